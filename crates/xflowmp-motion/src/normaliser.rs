@@ -1,0 +1,219 @@
+use crate::{Channel, MotionError, MotionLayout};
+
+/// The normaliser of SPEC §2: per coordinate a centre `c` and radius `r`, and a duration `T`.
+///
+/// * positions `q̃ = (q − c)/r`, into `[-1, 1]` for `q` inside the bounds `[c − r, c + r]`;
+/// * velocities with respect to normalised time `u = t/T`: `q̃' = T q̇ / r`;
+/// * accelerations `q̃'' = T² q̈ / r`.
+///
+/// With these scalings `dq̃/du = q̃'` and `d²q̃/du² = q̃''` hold exactly, so finite differences
+/// of the position channel are comparable with the velocity channel.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Normaliser {
+    /// Centre `c` per coordinate (physical units).
+    pub center: Vec<f64>,
+    /// Radius `r > 0` per coordinate (physical units).
+    pub radius: Vec<f64>,
+    /// Duration `T > 0` of a motion in seconds.
+    pub duration: f64,
+}
+
+impl Normaliser {
+    /// From position bounds `lower < upper` per coordinate: `c = (lower + upper)/2`,
+    /// `r = (upper − lower)/2`.
+    pub fn from_bounds(lower: &[f64], upper: &[f64], duration: f64) -> Result<Self, MotionError> {
+        if lower.len() != upper.len() {
+            return Err(MotionError::ShapeMismatch {
+                what: "normaliser upper bounds",
+                expected: lower.len(),
+                got: upper.len(),
+            });
+        }
+        if lower.is_empty() {
+            return Err(MotionError::InvalidLayout("normaliser with no coordinate".into()));
+        }
+        if !(duration.is_finite() && duration > 0.0) {
+            return Err(MotionError::OutOfRange {
+                what: "duration T",
+                value: duration,
+                range: "(0, ∞)",
+            });
+        }
+        let mut center = Vec::with_capacity(lower.len());
+        let mut radius = Vec::with_capacity(lower.len());
+        for (&lo, &hi) in lower.iter().zip(upper) {
+            if !(lo.is_finite() && hi.is_finite()) {
+                return Err(MotionError::NonFinite("normaliser bounds"));
+            }
+            if hi <= lo {
+                return Err(MotionError::OutOfRange {
+                    what: "upper − lower bound",
+                    value: hi - lo,
+                    range: "(0, ∞)",
+                });
+            }
+            center.push(0.5 * (lo + hi));
+            radius.push(0.5 * (hi - lo));
+        }
+        Ok(Self {
+            center,
+            radius,
+            duration,
+        })
+    }
+
+    /// Number of coordinates `d`.
+    pub fn dof(&self) -> usize {
+        self.center.len()
+    }
+
+    /// Scale of channel `c` for coordinate `j`: `1/r`, `T/r` or `T²/r`.
+    fn scale(&self, c: Channel, j: usize) -> f64 {
+        let t = self.duration;
+        match c {
+            Channel::Position => 1.0 / self.radius[j],
+            Channel::Velocity => t / self.radius[j],
+            Channel::Acceleration => t * t / self.radius[j],
+        }
+    }
+
+    fn check(&self, layout: &MotionLayout, len: usize) -> Result<(), MotionError> {
+        if layout.dof != self.dof() {
+            return Err(MotionError::ShapeMismatch {
+                what: "normaliser dof",
+                expected: self.dof(),
+                got: layout.dof,
+            });
+        }
+        layout.check_width("motion", len)
+    }
+
+    /// Physical position → normalised, `q̃ = (q − c)/r`.
+    pub fn normalise_position(&self, q: &[f64]) -> Result<Vec<f32>, MotionError> {
+        if q.len() != self.dof() {
+            return Err(MotionError::ShapeMismatch {
+                what: "position",
+                expected: self.dof(),
+                got: q.len(),
+            });
+        }
+        Ok(q.iter()
+            .enumerate()
+            .map(|(j, v)| ((v - self.center[j]) / self.radius[j]) as f32)
+            .collect())
+    }
+
+    /// Normalised position → physical, `q = c + r q̃`.
+    pub fn denormalise_position(&self, q: &[f32]) -> Result<Vec<f64>, MotionError> {
+        if q.len() != self.dof() {
+            return Err(MotionError::ShapeMismatch {
+                what: "position",
+                expected: self.dof(),
+                got: q.len(),
+            });
+        }
+        Ok(q.iter()
+            .enumerate()
+            .map(|(j, &v)| self.center[j] + self.radius[j] * v as f64)
+            .collect())
+    }
+
+    /// Rewrites a flat physical motion `[q, q̇, q̈]` in normalised units, in place.
+    pub fn normalise_motion(
+        &self,
+        layout: &MotionLayout,
+        motion: &mut [f32],
+    ) -> Result<(), MotionError> {
+        self.check(layout, motion.len())?;
+        for l in 0..layout.len {
+            for c in Channel::ALL {
+                for j in 0..layout.dof {
+                    let k = layout.index(l, c, j);
+                    let shift = if c == Channel::Position { self.center[j] } else { 0.0 };
+                    motion[k] = ((motion[k] as f64 - shift) * self.scale(c, j)) as f32;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Rewrites a flat normalised motion in physical units, in place (inverse of
+    /// [`Normaliser::normalise_motion`]).
+    pub fn denormalise_motion(
+        &self,
+        layout: &MotionLayout,
+        motion: &mut [f32],
+    ) -> Result<(), MotionError> {
+        self.check(layout, motion.len())?;
+        for l in 0..layout.len {
+            for c in Channel::ALL {
+                for j in 0..layout.dof {
+                    let k = layout.index(l, c, j);
+                    let shift = if c == Channel::Position { self.center[j] } else { 0.0 };
+                    motion[k] = (motion[k] as f64 / self.scale(c, j) + shift) as f32;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use proptest::prelude::*;
+
+    #[test]
+    fn bounds_map_to_unit_box() {
+        let n = Normaliser::from_bounds(&[-2.0, 0.0], &[2.0, 10.0], 5.0).unwrap();
+        assert_eq!(n.normalise_position(&[-2.0, 10.0]).unwrap(), vec![-1.0, 1.0]);
+        assert_eq!(n.normalise_position(&[0.0, 5.0]).unwrap(), vec![0.0, 0.0]);
+    }
+
+    #[test]
+    fn derivative_scaling_keeps_du_consistency() {
+        // q(t) = a t² on t ∈ [0, T]: q̇ = 2at, q̈ = 2a. In normalised time u = t/T,
+        // q̃(u) = a T² u² / r, so dq̃/du = 2 a T² u / r = T q̇ / r.
+        let (a, t_end, r) = (0.3, 4.0, 2.0);
+        let n = Normaliser::from_bounds(&[-r], &[r], t_end).unwrap();
+        let lay = MotionLayout::new(3, 1).unwrap();
+        let ts = [0.0, 2.0, 4.0];
+        let mut m: Vec<f32> = ts
+            .iter()
+            .flat_map(|&t| [(a * t * t) as f32, (2.0 * a * t) as f32, (2.0 * a) as f32])
+            .collect();
+        n.normalise_motion(&lay, &mut m).unwrap();
+        for (l, &t) in ts.iter().enumerate() {
+            let u = t / t_end;
+            assert_relative_eq!(m[3 * l] as f64, a * t_end * t_end * u * u / r, epsilon = 1e-6);
+            assert_relative_eq!(m[3 * l + 1] as f64, 2.0 * a * t_end * t_end * u / r, epsilon = 1e-6);
+            assert_relative_eq!(m[3 * l + 2] as f64, 2.0 * a * t_end * t_end / r, epsilon = 1e-6);
+        }
+    }
+
+    #[test]
+    fn bad_bounds_are_errors() {
+        assert!(Normaliser::from_bounds(&[1.0], &[1.0], 1.0).is_err());
+        assert!(Normaliser::from_bounds(&[0.0], &[1.0], 0.0).is_err());
+        assert!(Normaliser::from_bounds(&[0.0, 1.0], &[1.0], 1.0).is_err());
+        assert!(Normaliser::from_bounds(&[f64::NAN], &[1.0], 1.0).is_err());
+        let n = Normaliser::from_bounds(&[0.0], &[1.0], 1.0).unwrap();
+        let lay = MotionLayout::new(4, 2).unwrap();
+        assert!(n.normalise_motion(&lay, &mut [0.0; 24]).is_err());
+    }
+
+    proptest! {
+        #[test]
+        fn round_trip(vals in proptest::collection::vec(-50.0f32..50.0, 12), t in 0.5f64..20.0) {
+            let n = Normaliser::from_bounds(&[-3.0, 1.0], &[5.0, 2.0], t).unwrap();
+            let lay = MotionLayout::new(2, 2).unwrap();
+            let mut m = vals.clone();
+            n.normalise_motion(&lay, &mut m).unwrap();
+            n.denormalise_motion(&lay, &mut m).unwrap();
+            for (a, b) in m.iter().zip(&vals) {
+                prop_assert!((a - b).abs() <= 1e-4 * (1.0 + b.abs()));
+            }
+        }
+    }
+}
