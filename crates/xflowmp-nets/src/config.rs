@@ -1,0 +1,153 @@
+//! The architecture configuration of the temporal U-Net and its presets.
+
+use serde::{Deserialize, Serialize};
+use xflowmp_motion::MotionLayout;
+
+use crate::NetError;
+
+/// Activation used after every group norm.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Activation {
+    /// `silu(z) = z σ(z)` with the logistic `σ`.
+    Silu,
+    /// `mish(z) = z tanh(softplus(z))`, `softplus(z) = ln(1 + eᶻ)`.
+    Mish,
+}
+
+/// Named size presets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ArchPreset {
+    /// A few thousand parameters, for tests.
+    Tiny,
+    /// ≈ 0.36 M parameters (FlowMP's size): base width 32, levels (1, 2, 4).
+    Default,
+    /// ≈ 2.5 M parameters: base width 48, levels (1, 2, 4), two blocks a level.
+    Large,
+}
+
+impl std::str::FromStr for ArchPreset {
+    type Err = NetError;
+    fn from_str(s: &str) -> Result<Self, NetError> {
+        match s {
+            "tiny" => Ok(Self::Tiny),
+            "default" => Ok(Self::Default),
+            "large" => Ok(Self::Large),
+            other => Err(NetError::Config(format!(
+                "unknown preset `{other}` (tiny, default, large)"
+            ))),
+        }
+    }
+}
+
+/// Architecture of a FiLM-conditioned temporal U-Net over channels-last motions `(B, L, C)`.
+///
+/// Level `i` has width `base_width · mults[i]` and `blocks_per_level` residual blocks on the way
+/// down and on the way up; between levels the horizon is halved (strided convolution, kernel 3)
+/// and doubled (nearest-neighbour repeat), so `L` must be divisible by `2^(levels−1)`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct UNetConfig {
+    /// Input channels `3d` (q, q̇, q̈).
+    pub in_channels: usize,
+    /// Output channels (`3d` for the motion field and the score network).
+    pub out_channels: usize,
+    /// Task input size: `2d` (start and goal).
+    pub task_dim: usize,
+    /// Number of classes of the optional class-embedding table (0: no table).
+    pub num_classes: usize,
+    /// Base channel width.
+    pub base_width: usize,
+    /// Width multipliers of the levels.
+    pub mults: Vec<usize>,
+    /// Residual blocks per level, on each side of the U.
+    pub blocks_per_level: usize,
+    /// Width of the time/task embedding (the FiLM conditioning vector).
+    pub emb_dim: usize,
+    /// Groups of every group norm (must divide every level width).
+    pub groups: usize,
+    /// Kernel size of the residual-block convolutions (odd).
+    pub kernel: usize,
+    /// Activation after every norm.
+    pub activation: Activation,
+}
+
+impl UNetConfig {
+    /// The preset `p` for motions of `layout` (`3d` channels in and out, task `2d`) with
+    /// `num_classes` classes (0 for none).
+    pub fn preset(p: ArchPreset, layout: MotionLayout, num_classes: usize) -> Self {
+        let c = layout.channels();
+        let (base_width, mults, blocks_per_level, emb_dim, groups) = match p {
+            ArchPreset::Tiny => (8, vec![1, 2], 1, 16, 2),
+            ArchPreset::Default => (32, vec![1, 2, 4], 1, 64, 8),
+            ArchPreset::Large => (48, vec![1, 2, 4], 2, 128, 8),
+        };
+        Self {
+            in_channels: c,
+            out_channels: c,
+            task_dim: 2 * layout.dof,
+            num_classes,
+            base_width,
+            mults,
+            blocks_per_level,
+            emb_dim,
+            groups,
+            kernel: 5,
+            activation: Activation::Mish,
+        }
+    }
+
+    /// Widths `base_width · mults[i]` of the levels.
+    pub fn widths(&self) -> Vec<usize> {
+        self.mults.iter().map(|m| m * self.base_width).collect()
+    }
+
+    /// Total down-sampling factor `2^(levels−1)`.
+    pub fn factor(&self) -> usize {
+        1usize << self.mults.len().saturating_sub(1)
+    }
+
+    /// Checks internal consistency.
+    pub fn validate(&self) -> Result<(), NetError> {
+        let bad = |m: String| Err(NetError::Config(m));
+        if self.in_channels == 0 || self.out_channels == 0 {
+            return bad("zero input or output channels".into());
+        }
+        if self.task_dim == 0 {
+            return bad("task_dim = 0".into());
+        }
+        if self.mults.is_empty() || self.mults.contains(&0) {
+            return bad(format!("level multipliers {:?} must be non-empty and positive", self.mults));
+        }
+        if self.mults.len() > 12 {
+            return bad("more than 12 levels".into());
+        }
+        if self.base_width == 0 || self.blocks_per_level == 0 || self.emb_dim < 2 {
+            return bad("base_width, blocks_per_level must be ≥ 1 and emb_dim ≥ 2".into());
+        }
+        if self.emb_dim % 2 != 0 {
+            return bad(format!("emb_dim = {} must be even (sin/cos pairs)", self.emb_dim));
+        }
+        if self.kernel % 2 == 0 {
+            return bad(format!("kernel = {} must be odd", self.kernel));
+        }
+        if self.groups == 0 {
+            return bad("groups = 0".into());
+        }
+        for w in self.widths() {
+            if w % self.groups != 0 {
+                return bad(format!("groups = {} does not divide width {w}", self.groups));
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks that a horizon `L` fits the U-Net.
+    pub fn check_len(&self, len: usize) -> Result<(), NetError> {
+        let f = self.factor();
+        if len == 0 || len % f != 0 {
+            return Err(NetError::Horizon { len, factor: f });
+        }
+        Ok(())
+    }
+}

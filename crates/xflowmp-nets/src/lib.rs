@@ -1,0 +1,34 @@
+//! # xflowmp-nets
+//!
+//! The neural networks of XFlowMP (SPEC §4–5): a FiLM-conditioned temporal U-Net over
+//! channels-last motions `(B, L, 3d)`, used both as motion field `v_θ(x_s, s | 𝒯)` and as score
+//! network `s_θ(x_s, s | 𝒯)`; its training on bridge batches with the loss
+//! `𝓛 = mean ‖v_θ − u‖² + mean ‖σ_s s_θ + ε‖²` (SPEC §3), Adam, gradient clipping, an EMA of the
+//! weights and resumable checkpoints; self-describing safetensors files; and [`FastNet`], the
+//! tape-free forward pass the sampler calls.
+//!
+//! * training path: dfdx 0.13's autograd tape with hand-written custom ops ([`tape`]);
+//! * sampling path: the same kernels ([`kernels`]) without a tape, weights packed once,
+//!   buffers reused, threads across the batch ([`fast`]).
+
+pub mod config;
+mod error;
+pub mod fast;
+pub mod kernels;
+mod network;
+mod real;
+pub mod tape;
+pub mod unet;
+
+pub use config::{Activation, ArchPreset, UNetConfig};
+pub use error::NetError;
+
+pub use network::Network;
+pub use real::Real;
+
+/// The types most users need.
+pub mod prelude {
+    pub use crate::{Activation, ArchPreset, NetError, Network, UNetConfig};
+}
+#[cfg(test)]
+mod gradcheck;

@@ -1,0 +1,459 @@
+//! The training path: every layer is a custom dfdx operation on dfdx 0.13's autograd tape.
+//!
+//! dfdx provides the tape ([`OwnedTape`]), the gradient store ([`Gradients`]) and
+//! `backward()`; the forward and backward arithmetic of each layer are the explicit kernels of
+//! [`crate::kernels`]. Each op records one backward closure that takes the input gradients out of
+//! the store, *adds* its contribution (never overwrites: SPEC §5's slice trap) and puts them back.
+//!
+//! Why not dfdx modules: dfdx 0.13 parameters must have compile-time shapes
+//! (`TensorOptions` is `#[non_exhaustive]` with `ConstShape`-only constructors), which rules out
+//! an architecture chosen from a serde config; its `Adam` keeps its moments private (no resume)
+//! and its safetensors writer stores no metadata. So parameters are flat runtime-shaped dfdx
+//! tensors, and Adam, EMA and safetensors I/O live in this crate.
+
+use std::cell::RefCell;
+use std::rc::Rc;
+use std::sync::Arc;
+
+use dfdx::prelude::{Backward, Cpu, Gradients, OwnedTape, PutTape, ReshapeTo, Tape, Tensor, TensorFromVec};
+
+use crate::kernels::{conv, elementwise as ew, linear, norm, Par};
+use crate::unet::{Backend, Conv, Lin, Norm, ParamId};
+use crate::{Activation, NetError, Real};
+
+type T1<E> = Tensor<(usize,), E, Cpu>;
+
+/// An activation on the tape: the dfdx tensor (its id keys the gradient) and a shared copy of
+/// its values for the kernels (dfdx 0.13 exposes no borrow of a tensor's buffer).
+#[derive(Clone)]
+pub(crate) struct Act<E: Real> {
+    pub t: T1<E>,
+    pub v: Arc<Vec<E>>,
+    pub b: usize,
+    pub l: usize,
+    pub c: usize,
+}
+
+/// Scratch buffers shared by the forward pass and the backward closures (which run one after
+/// another), kept across training steps so the im2col matrices do not page-fault every step.
+#[derive(Default)]
+pub(crate) struct Scratch<E> {
+    a: Vec<E>,
+    b: Vec<E>,
+}
+
+impl<E: Real> Scratch<E> {
+    fn two(&mut self, na: usize, nb: usize) -> (&mut [E], &mut [E]) {
+        if self.a.len() < na {
+            self.a.resize(na, E::ZERO);
+        }
+        if self.b.len() < nb {
+            self.b.resize(nb, E::ZERO);
+        }
+        (&mut self.a[..na], &mut self.b[..nb])
+    }
+}
+
+/// The dfdx-tape backend of [`crate::unet::UNet::forward`].
+pub(crate) struct TapeBackend<E: Real> {
+    dev: Cpu,
+    tape: OwnedTape<E, Cpu>,
+    params: Vec<(T1<E>, Arc<Vec<E>>)>,
+    scratch: Rc<RefCell<Scratch<E>>>,
+}
+
+impl<E: Real> TapeBackend<E>
+where
+    Cpu: TensorFromVec<E>,
+{
+    /// A tape over parameters `params` (copied into fresh leaf tensors).
+    pub fn new(dev: &Cpu, params: &[Vec<E>], scratch: Rc<RefCell<Scratch<E>>>) -> Self {
+        let params = params
+            .iter()
+            .map(|p| {
+                let n = p.len();
+                (dev.tensor_from_vec(p.clone(), (n,)), Arc::new(p.clone()))
+            })
+            .collect();
+        Self {
+            dev: dev.clone(),
+            tape: OwnedTape::default(),
+            params,
+            scratch,
+        }
+    }
+
+    fn param(&self, id: ParamId) -> (T1<E>, Arc<Vec<E>>) {
+        self.params[id].clone()
+    }
+}
+
+/// The gradient buffer of `t` in the store (allocated as zeros when absent).
+fn grad_buf<'a, E: Real>(
+    grads: &'a mut Gradients<E, Cpu>,
+    t: &T1<E>,
+) -> Result<&'a mut Vec<E>, dfdx::tensor::CpuError> {
+    let g = grads.get_or_alloc_mut(t)?;
+    Ok(&mut **g)
+}
+
+/// Identity of a value buffer (clones of one act share it): the dedup key of [`TapeBackend::record`].
+fn key<E>(v: &Arc<Vec<E>>) -> usize {
+    Arc::as_ptr(v) as usize
+}
+
+impl<E: Real> TapeBackend<E>
+where
+    Cpu: TensorFromVec<E>,
+{
+
+    /// Records `out` as the result of an op over `inputs`; `bwd(dout, grads)` must add the
+    /// input gradients into `grads[i]` (same order as `inputs`).
+    fn record<F>(
+        &mut self,
+        out: Vec<E>,
+        (b, l, c): (usize, usize, usize),
+        inputs: Vec<(T1<E>, usize)>,
+        bwd: F,
+    ) -> Result<Act<E>, NetError>
+    where
+        F: 'static + FnOnce(&[E], &mut [Vec<E>]),
+    {
+        let n = out.len();
+        let t = self.dev.try_tensor_from_vec(out.clone(), (n,))?;
+        let out_t = t.clone();
+        self.tape.add_backward_op(move |grads: &mut Gradients<E, Cpu>| {
+            let mut taken: Vec<Vec<E>> = Vec::with_capacity(inputs.len());
+            let mut first: Vec<usize> = Vec::with_capacity(inputs.len());
+            for (i, (t, key)) in inputs.iter().enumerate() {
+                // the same tensor twice in one op gets a private buffer, summed back below
+                match inputs[..i].iter().position(|u| u.1 == *key) {
+                    Some(j) => {
+                        first.push(j);
+                        taken.push(vec![E::ZERO; taken[j].len()]);
+                    }
+                    None => {
+                        first.push(i);
+                        let g = grad_buf(grads, t)?;
+                        taken.push(std::mem::take(g));
+                    }
+                }
+            }
+            let g = grad_buf(grads, &out_t)?;
+            let dout = std::mem::take(g);
+            bwd(&dout, &mut taken);
+            let g = grad_buf(grads, &out_t)?;
+            *g = dout;
+            for i in (0..inputs.len()).rev() {
+                let v = std::mem::take(&mut taken[i]);
+                if first[i] != i {
+                    ew::add_into(&mut taken[first[i]], &v);
+                } else {
+                    let g = grad_buf(grads, &inputs[i].0)?;
+                    *g = v;
+                }
+            }
+            Ok(())
+        });
+        Ok(Act {
+            t,
+            v: Arc::new(out),
+            b,
+            l,
+            c,
+        })
+    }
+
+    /// Mean-squared loss of SPEC §3 in its stable form:
+    /// `𝓛 = mean_{i,k} (v_ik − u_ik)² + mean_{i,k} (σ_i ŝ_ik + ε_ik)²` (second term when a score
+    /// head is given). Returns the loss act (one element) and the two terms.
+    pub fn loss(
+        &mut self,
+        v: Act<E>,
+        u: Vec<E>,
+        score: Option<(Act<E>, Vec<E>, Vec<E>)>,
+    ) -> Result<(Act<E>, f64, f64), NetError> {
+        let n = v.v.len();
+        if u.len() != n {
+            return Err(NetError::shape("drift target u", n, u.len()));
+        }
+        let inv = E::ONE / E::of(n as f64);
+        let fm: E = v.v.iter().zip(&u).map(|(&a, &b)| (a - b) * (a - b)).fold(E::ZERO, |s, x| s + x) * inv;
+        let mut inputs = vec![(v.t.clone(), key(&v.v))];
+        let vv = v.v.clone();
+        let (sm, sc) = match score {
+            Some((s, sigma, eps)) => {
+                if s.v.len() != n || eps.len() != n || sigma.len() != s.b {
+                    return Err(NetError::shape("score head / ε / σ", n, s.v.len()));
+                }
+                let per = n / s.b;
+                let mut acc = E::ZERO;
+                for (k, (&sv, &e)) in s.v.iter().zip(&eps).enumerate() {
+                    let r = sigma[k / per] * sv + e;
+                    acc += r * r;
+                }
+                inputs.push((s.t.clone(), key(&s.v)));
+                (acc * inv, Some((s.v.clone(), sigma, eps, per)))
+            }
+            None => (E::ZERO, None),
+        };
+        let out = self.record(vec![fm + sm], (1, 1, 1), inputs, move |d, g| {
+            let two = E::of(2.0) * inv * d[0];
+            for ((gk, &a), &b) in g[0].iter_mut().zip(vv.iter()).zip(&u) {
+                *gk += two * (a - b);
+            }
+            if let Some((sv, sigma, eps, per)) = sc {
+                for (k, gk) in g[1].iter_mut().enumerate() {
+                    let s = sigma[k / per];
+                    *gk += two * s * (s * sv[k] + eps[k]);
+                }
+            }
+        })?;
+        Ok((out, fm.f64(), sm.f64()))
+    }
+
+    /// Runs backward from the one-element `loss` and returns the gradient of every parameter.
+    pub fn backward(self, loss: Act<E>) -> Result<Vec<Vec<E>>, NetError> {
+        let scalar = loss.t.try_reshape_like(&())?.put_tape(self.tape);
+        let mut grads = scalar.try_backward()?;
+        self.params
+            .iter()
+            .map(|(t, _)| {
+                let g = grad_buf(&mut grads, t)?;
+                Ok(g.clone())
+            })
+            .collect()
+    }
+
+    /// Runs backward from a weighted sum `Σ wᵢ outᵢ` of an output act (for gradient checks):
+    /// returns the parameter gradients and the gradients of `inputs`.
+    #[cfg(test)]
+    #[allow(clippy::type_complexity)]
+    pub fn backward_weighted(
+        mut self,
+        out: Act<E>,
+        w: Vec<E>,
+        inputs: &[Act<E>],
+    ) -> Result<(Vec<Vec<E>>, Vec<Vec<E>>), NetError> {
+        let val = out.v.iter().zip(&w).fold(E::ZERO, |s, (&a, &b)| s + a * b);
+        let loss = self.record(vec![val], (1, 1, 1), vec![(out.t.clone(), key(&out.v))], move |d, g| {
+            for (gk, &wk) in g[0].iter_mut().zip(&w) {
+                *gk += d[0] * wk;
+            }
+        })?;
+        let scalar = loss.t.try_reshape_like(&())?.put_tape(self.tape);
+        let mut grads = scalar.try_backward()?;
+        let gx = inputs
+            .iter()
+            .map(|a| Ok(grad_buf(&mut grads, &a.t)?.clone()))
+            .collect::<Result<Vec<_>, NetError>>()?;
+        let gp = self
+            .params
+            .iter()
+            .map(|(t, _)| Ok(grad_buf(&mut grads, t)?.clone()))
+            .collect::<Result<Vec<_>, NetError>>()?;
+        Ok((gp, gx))
+    }
+}
+
+impl<E: Real> Backend<E> for TapeBackend<E>
+where
+    Cpu: TensorFromVec<E>,
+{
+    type V = Act<E>;
+
+    fn input(&mut self, data: Vec<E>, b: usize, l: usize, c: usize) -> Result<Act<E>, NetError> {
+        if data.len() != b * l * c {
+            return Err(NetError::shape("network input", b * l * c, data.len()));
+        }
+        let n = data.len();
+        let t = self.dev.try_tensor_from_vec(data.clone(), (n,))?;
+        Ok(Act {
+            t,
+            v: Arc::new(data),
+            b,
+            l,
+            c,
+        })
+    }
+
+    fn conv(&mut self, x: Act<E>, cv: &Conv) -> Result<Act<E>, NetError> {
+        let g = cv.g;
+        if x.c != g.cin {
+            return Err(NetError::shape("conv input channels", g.cin, x.c));
+        }
+        let (b, l_in) = (x.b, x.l);
+        let l_out = g.out_len(l_in);
+        let (wt, w) = self.param(cv.w);
+        let (bt, bias) = self.param(cv.b);
+        let mut out = vec![E::ZERO; b * l_out * g.cout];
+        {
+            let mut s = self.scratch.borrow_mut();
+            let (cols, _) = s.two(b * l_out * g.kc(), 0);
+            conv::forward(&x.v, b, l_in, &g, &w, &bias, &mut out, cols, Par::Rayon);
+        }
+        let xv = x.v.clone();
+        let scratch = self.scratch.clone();
+        self.record(out, (b, l_out, g.cout), vec![(x.t, key(&x.v)), (wt, key(&w)), (bt, key(&bias))], move |dy, gr| {
+            let mut s = scratch.borrow_mut();
+            let n = b * l_out * g.kc();
+            let (cols, dcols) = s.two(n, n);
+            let (gx, rest) = gr.split_at_mut(1);
+            let (gw, gb) = rest.split_at_mut(1);
+            conv::backward(
+                &xv,
+                b,
+                l_in,
+                &g,
+                &w,
+                dy,
+                Some(&mut gx[0]),
+                &mut gw[0],
+                &mut gb[0],
+                cols,
+                dcols,
+                Par::Rayon,
+            );
+        })
+    }
+
+    fn norm(
+        &mut self,
+        x: Act<E>,
+        n: &Norm,
+        film: Option<Act<E>>,
+        groups: usize,
+        act: Activation,
+    ) -> Result<Act<E>, NetError> {
+        if x.c != n.c {
+            return Err(NetError::shape("norm channels", n.c, x.c));
+        }
+        let (b, l, c) = (x.b, x.l, x.c);
+        if let Some(f) = &film {
+            if f.b != b || f.l * f.c != 2 * c {
+                return Err(NetError::shape("FiLM (scale, shift) width", 2 * c, f.l * f.c));
+            }
+        }
+        let g = norm::NormGeom { l, c, groups, act };
+        let (gt, gamma) = self.param(n.gamma);
+        let (btn, beta) = self.param(n.beta);
+        let mut out = vec![E::ZERO; b * l * c];
+        let mut xhat = vec![E::ZERO; b * l * c];
+        let mut rstd = vec![E::ZERO; b * groups];
+        let fv = film.as_ref().map(|f| f.v.clone());
+        norm::forward(
+            &g,
+            b,
+            &x.v,
+            &gamma,
+            &beta,
+            fv.as_deref().map(|v| v.as_slice()),
+            &mut out,
+            Some(&mut xhat),
+            &mut rstd,
+            Par::Rayon,
+        );
+        let mut inputs = vec![(x.t, key(&x.v)), (gt, key(&gamma)), (btn, key(&beta))];
+        if let Some(f) = &film {
+            inputs.push((f.t.clone(), key(&f.v)));
+        }
+        let scratch = self.scratch.clone();
+        self.record(out, (b, l, c), inputs, move |dy, gr| {
+            let mut s = scratch.borrow_mut();
+            let (sc, _) = s.two(b * (l * c + 2 * c), 0);
+            let (gx, rest) = gr.split_at_mut(1);
+            let (gg, rest) = rest.split_at_mut(1);
+            let (gbeta, gf) = rest.split_at_mut(1);
+            norm::backward(
+                &g,
+                b,
+                &xhat,
+                &rstd,
+                &gamma,
+                &beta,
+                fv.as_deref().map(|v| v.as_slice()),
+                dy,
+                &mut gx[0],
+                &mut gg[0],
+                &mut gbeta[0],
+                gf.first_mut().map(|v| v.as_mut_slice()),
+                sc,
+            );
+        })
+    }
+
+    fn linear(&mut self, x: Act<E>, ln: &Lin) -> Result<Act<E>, NetError> {
+        let rows = x.b * x.l;
+        if x.c != ln.i {
+            return Err(NetError::shape("linear input width", ln.i, x.c));
+        }
+        let (wt, w) = self.param(ln.w);
+        let (bt, bias) = self.param(ln.b);
+        let mut out = vec![E::ZERO; rows * ln.o];
+        linear::forward(&x.v, rows, ln.i, ln.o, &w, &bias, &mut out, Par::Seq);
+        let xv = x.v.clone();
+        let (i, o) = (ln.i, ln.o);
+        self.record(out, (x.b, x.l, o), vec![(x.t, key(&x.v)), (wt, key(&w)), (bt, key(&bias))], move |dy, gr| {
+            let (gx, rest) = gr.split_at_mut(1);
+            let (gw, gb) = rest.split_at_mut(1);
+            linear::backward(&xv, rows, i, o, &w, dy, Some(&mut gx[0]), &mut gw[0], &mut gb[0], Par::Seq);
+        })
+    }
+
+    fn act(&mut self, x: Act<E>, a: Activation) -> Result<Act<E>, NetError> {
+        let mut out = vec![E::ZERO; x.v.len()];
+        ew::act_forward(a, &x.v, &mut out);
+        let xv = x.v.clone();
+        self.record(out, (x.b, x.l, x.c), vec![(x.t, key(&x.v))], move |dy, gr| {
+            ew::act_backward(a, &xv, dy, &mut gr[0]);
+        })
+    }
+
+    fn add(&mut self, a: Act<E>, b: Act<E>) -> Result<Act<E>, NetError> {
+        if a.v.len() != b.v.len() {
+            return Err(NetError::shape("sum operands", a.v.len(), b.v.len()));
+        }
+        let out: Vec<E> = a.v.iter().zip(b.v.iter()).map(|(&x, &y)| x + y).collect();
+        self.record(out, (a.b, a.l, a.c), vec![(a.t, key(&a.v)), (b.t, key(&b.v))], move |dy, gr| {
+            ew::add_into(&mut gr[0], dy);
+            ew::add_into(&mut gr[1], dy);
+        })
+    }
+
+    fn concat(&mut self, a: Act<E>, b: Act<E>) -> Result<Act<E>, NetError> {
+        if a.b != b.b || a.l != b.l {
+            return Err(NetError::shape("skip connection length", a.b * a.l, b.b * b.l));
+        }
+        let (ca, cb) = (a.c, b.c);
+        let mut out = vec![E::ZERO; a.b * a.l * (ca + cb)];
+        ew::concat_forward(&a.v, ca, &b.v, cb, &mut out);
+        self.record(out, (a.b, a.l, ca + cb), vec![(a.t, key(&a.v)), (b.t, key(&b.v))], move |dy, gr| {
+            let (ga, gb) = gr.split_at_mut(1);
+            ew::concat_backward(dy, ca, cb, Some(&mut ga[0]), Some(&mut gb[0]));
+        })
+    }
+
+    fn upsample(&mut self, x: Act<E>) -> Result<Act<E>, NetError> {
+        let (b, l, c) = (x.b, x.l, x.c);
+        let mut out = vec![E::ZERO; 2 * x.v.len()];
+        ew::upsample_forward(&x.v, b, l, c, &mut out);
+        self.record(out, (b, 2 * l, c), vec![(x.t, key(&x.v))], move |dy, gr| {
+            ew::upsample_backward(dy, b, l, c, &mut gr[0]);
+        })
+    }
+
+    fn gather(&mut self, table: ParamId, e: usize, ids: &[usize]) -> Result<Act<E>, NetError> {
+        let (tt, tv) = self.param(table);
+        let k = tv.len() / e;
+        if let Some(&bad) = ids.iter().find(|&&i| i >= k) {
+            return Err(NetError::ClassId { id: bad, classes: k });
+        }
+        let mut out = vec![E::ZERO; ids.len() * e];
+        ew::gather_forward(&tv, e, ids, &mut out);
+        let ids = ids.to_vec();
+        let b = ids.len();
+        self.record(out, (b, 1, e), vec![(tt, key(&tv))], move |dy, gr| {
+            ew::gather_backward(dy, e, &ids, &mut gr[0]);
+        })
+    }
+}
