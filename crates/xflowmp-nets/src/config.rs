@@ -23,7 +23,7 @@ pub enum ArchPreset {
     Tiny,
     /// ≈ 0.36 M parameters (FlowMP's size): base width 32, levels (1, 2, 4).
     Default,
-    /// ≈ 2.5 M parameters: base width 48, levels (1, 2, 4), two blocks a level.
+    /// ≈ 1.6 M parameters: base width 48, levels (1, 2, 4), two blocks a level.
     Large,
 }
 

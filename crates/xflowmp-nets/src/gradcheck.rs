@@ -217,3 +217,30 @@ fn loss_value_by_hand() {
         .unwrap();
     assert!((fm - 1.5).abs() < 1e-12 && (sm - 27.5 / 4.0).abs() < 1e-12, "{fm} {sm}");
 }
+
+#[test]
+fn whole_network_gradients() {
+    use crate::unet::UNet;
+    use crate::{ArchPreset, UNetConfig};
+    use xflowmp_motion::{MotionLayout, Task};
+    let layout = MotionLayout::new(8, 2).unwrap();
+    let mut cfg = UNetConfig::preset(ArchPreset::Tiny, layout, 3);
+    cfg.blocks_per_level = 2; // exercises identity residuals too
+    let unet = UNet::new(&cfg).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(15);
+    let params: Vec<Vec<f64>> = unet.init_params(&mut rng);
+    let tasks = vec![
+        Task::with_class(vec![0.1, -0.2], vec![0.5, 0.4], Some(2)).unwrap(),
+        Task::with_class(vec![-0.3, 0.2], vec![0.0, -0.9], Some(0)).unwrap(),
+    ];
+    let s = [0.3f32, 0.8];
+    let (temb, tin, ids) = unet.conditioning::<f64>(&s, &tasks).unwrap();
+    let x = rand_vec(&mut rng, 2 * 8 * 6, 1.0);
+    check(
+        params,
+        vec![(x, (2, 8, 6))],
+        move |be, a| unet.forward(be, a[0].clone(), temb.clone(), tin.clone(), ids.as_deref()),
+        6,
+        15,
+    );
+}

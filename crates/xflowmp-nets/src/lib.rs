@@ -23,12 +23,13 @@ pub mod unet;
 pub use config::{Activation, ArchPreset, UNetConfig};
 pub use error::NetError;
 
+pub use fast::FastNet;
 pub use network::Network;
 pub use real::Real;
 
 /// The types most users need.
 pub mod prelude {
-    pub use crate::{Activation, ArchPreset, NetError, Network, UNetConfig};
+    pub use crate::{Activation, ArchPreset, FastNet, NetError, Network, UNetConfig};
 }
 #[cfg(test)]
 mod gradcheck;
