@@ -1,0 +1,226 @@
+//! Inequality rows `a·x ≤ b` over the free samples, with the fixed endpoints eliminated.
+//!
+//! The endpoints `q_0 = start`, `q_{L−1} = goal` are substituted rather than imposed as
+//! equality rows: they then hold *exactly* (no solver tolerance) and the QP is smaller. A row
+//! `Σ_l c_l q_l ≤ β` becomes `Σ_{free l} c_l q_l ≤ β − c_0·start − c_{L−1}·goal`; its constant
+//! part is kept separately so the right-hand side can be rebuilt per motion without touching
+//! the matrix.
+
+use clarabel::algebra::CscMatrix;
+
+use crate::{DiffOperator, LimitKind, Limits, LimitsError};
+
+/// One inequality row `free·x + Σ ends_k·e_k ≤ bound`, `e` the vector `[start…, goal…]`.
+#[derive(Debug, Clone)]
+struct Row {
+    free: Vec<(usize, f64)>,
+    ends: Vec<(usize, f64)>,
+    bound: f64,
+    kind: LimitKind,
+}
+
+/// A set of inequality rows over `n` free variables, buildable into clarabel's `A` and `b`.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Inequalities {
+    n: usize,
+    rows: Vec<Row>,
+    /// Rows without free variable: only a check on the endpoints.
+    constant: Vec<Row>,
+}
+
+/// Where sample `l` of coordinate `j` lives: a free variable or an endpoint entry.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Indexer {
+    /// Horizon `L`.
+    pub len: usize,
+    /// Number of coordinates `d` in the endpoint vector `[start_0…start_{d−1}, goal_0…]`.
+    pub dof: usize,
+    /// First variable index of coordinate `j` is `base(j) = j·stride`.
+    pub stride: usize,
+}
+
+impl Indexer {
+    /// `Ok(var)` for a free sample, `Err(endpoint index)` for `l = 0` or `l = L − 1`.
+    pub fn locate(&self, l: usize, j: usize) -> Result<usize, usize> {
+        if l == 0 {
+            Err(j)
+        } else if l + 1 == self.len {
+            Err(self.dof + j)
+        } else {
+            Ok(j * self.stride + l - 1)
+        }
+    }
+}
+
+impl Inequalities {
+    /// An empty set over `n` free variables.
+    pub fn new(n: usize) -> Self {
+        Self {
+            n,
+            ..Self::default()
+        }
+    }
+
+    /// Number of rows that go to the solver.
+    pub fn len(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// Limit family of each solver row.
+    pub fn kinds(&self) -> Vec<LimitKind> {
+        self.rows.iter().map(|r| r.kind).collect()
+    }
+
+    /// Adds `Σ_{(l,j,c) ∈ terms} c·q_{l,j} ≤ bound`.
+    pub fn push(
+        &mut self,
+        idx: &Indexer,
+        terms: impl IntoIterator<Item = (usize, usize, f64)>,
+        bound: f64,
+        kind: LimitKind,
+    ) {
+        let mut row = Row {
+            free: Vec::new(),
+            ends: Vec::new(),
+            bound,
+            kind,
+        };
+        for (l, j, c) in terms {
+            if c == 0.0 {
+                continue;
+            }
+            match idx.locate(l, j) {
+                Ok(v) => row.free.push((v, c)),
+                Err(e) => row.ends.push((e, c)),
+            }
+        }
+        if row.free.is_empty() {
+            self.constant.push(row);
+        } else {
+            self.rows.push(row);
+        }
+    }
+
+    /// Adds `|D q_j| ≤ b` for every row of `D` as the two rows `D q_j ≤ b`, `−D q_j ≤ b`
+    /// (clarabel has no box cone). Skipped when `b = +∞`.
+    pub fn push_two_sided(
+        &mut self,
+        idx: &Indexer,
+        j: usize,
+        op: &DiffOperator,
+        b: f64,
+        kind: LimitKind,
+    ) {
+        if b == f64::INFINITY {
+            return;
+        }
+        for stencil in op.rows() {
+            for sign in [1.0, -1.0] {
+                self.push(idx, stencil.iter().map(|&(l, c)| (l, j, sign * c)), b, kind);
+            }
+        }
+    }
+
+    /// Adds every limit of coordinate `j` (positions on free samples only; the endpoints are
+    /// checked by [`check_endpoints`]), with difference step `h`.
+    pub fn push_limits(&mut self, idx: &Indexer, j: usize, limits: &Limits, h: f64) {
+        let len = idx.len;
+        for l in 1..len.saturating_sub(1) {
+            if limits.upper[j] < f64::INFINITY {
+                self.push(idx, [(l, j, 1.0)], limits.upper[j], LimitKind::Position);
+            }
+            if limits.lower[j] > f64::NEG_INFINITY {
+                self.push(idx, [(l, j, -1.0)], -limits.lower[j], LimitKind::Position);
+            }
+        }
+        let v = DiffOperator::velocity(len, h);
+        self.push_two_sided(idx, j, &v, limits.v_max[j], LimitKind::Velocity);
+        let a = DiffOperator::acceleration(len, h);
+        self.push_two_sided(idx, j, &a, limits.a_max[j], LimitKind::Acceleration);
+        if let Some(jm) = &limits.j_max {
+            let d3 = DiffOperator::jerk(len, h);
+            self.push_two_sided(idx, j, &d3, jm[j], LimitKind::Jerk);
+        }
+    }
+
+    /// The matrix `A` (`rows × n`) of the solver rows.
+    pub fn matrix(&self) -> CscMatrix<f64> {
+        let (mut i, mut j, mut v) = (Vec::new(), Vec::new(), Vec::new());
+        for (r, row) in self.rows.iter().enumerate() {
+            for &(k, c) in &row.free {
+                i.push(r);
+                j.push(k);
+                v.push(c);
+            }
+        }
+        CscMatrix::new_from_triplets(self.rows.len(), self.n, i, j, v)
+    }
+
+    /// Right-hand side `b_r = bound_r − Σ ends_k·e_k` for endpoint vector `e`, after checking
+    /// the rows that involve only endpoints (`Err(Infeasible)` naming their family).
+    pub fn rhs(&self, ends: &[f64], coordinate: Option<usize>) -> Result<Vec<f64>, LimitsError> {
+        let value = |row: &Row| row.bound - row.ends.iter().map(|&(k, c)| c * ends[k]).sum::<f64>();
+        for row in &self.constant {
+            let slack = value(row);
+            // A tiny tolerance: these rows are exact arithmetic on given numbers.
+            if slack < -1e-12 * (1.0 + row.bound.abs()) {
+                return Err(LimitsError::Infeasible {
+                    coordinate,
+                    binding: vec![row.kind],
+                });
+            }
+        }
+        Ok(self.rows.iter().map(value).collect())
+    }
+}
+
+/// Checks `lower ≤ start, goal ≤ upper` and the cheap reachability bound
+/// `|goal − start| ≤ v_max·T`, `T = (L − 1)·h`, for every coordinate.
+///
+/// Why this is the right pre-check: the straight line from start to goal has constant
+/// velocity `(goal − start)/T` and zero acceleration and jerk under every operator of
+/// [`DiffOperator`], and stays inside the (convex) position box, so it is feasible whenever the
+/// check passes; conversely central differences telescope to `|goal − start| ≤ v_max·T`.
+pub(crate) fn check_endpoints(
+    limits: &Limits,
+    start: &[f64],
+    goal: &[f64],
+    len: usize,
+    h: f64,
+) -> Result<(), LimitsError> {
+    let horizon = (len as f64 - 1.0) * h;
+    for j in 0..limits.dof() {
+        for (endpoint, value) in [("start", start[j]), ("goal", goal[j])] {
+            if value < limits.lower[j] || value > limits.upper[j] {
+                return Err(LimitsError::EndpointOutOfBounds {
+                    endpoint,
+                    coordinate: j,
+                    value,
+                    lower: limits.lower[j],
+                    upper: limits.upper[j],
+                });
+            }
+        }
+        let distance = (goal[j] - start[j]).abs();
+        let reach = limits.v_max[j] * horizon;
+        // Relative slack so that a motion exactly at the limit is not rejected by rounding.
+        if distance > reach * (1.0 + 1e-12) {
+            return Err(LimitsError::GoalUnreachable {
+                coordinate: j,
+                distance,
+                v_max: limits.v_max[j],
+                horizon,
+                reach,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// `Err(NonFinite)` at the first NaN or infinite entry of `v`.
+pub(crate) fn check_finite(what: &'static str, v: &[f64]) -> Result<(), LimitsError> {
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(index) => Err(LimitsError::NonFinite { what, index }),
+        None => Ok(()),
+    }
+}
