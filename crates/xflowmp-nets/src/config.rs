@@ -117,7 +117,10 @@ impl UNetConfig {
             return bad("task_dim = 0".into());
         }
         if self.mults.is_empty() || self.mults.contains(&0) {
-            return bad(format!("level multipliers {:?} must be non-empty and positive", self.mults));
+            return bad(format!(
+                "level multipliers {:?} must be non-empty and positive",
+                self.mults
+            ));
         }
         if self.mults.len() > 12 {
             return bad("more than 12 levels".into());
@@ -126,7 +129,10 @@ impl UNetConfig {
             return bad("base_width, blocks_per_level must be ≥ 1 and emb_dim ≥ 2".into());
         }
         if self.emb_dim % 2 != 0 {
-            return bad(format!("emb_dim = {} must be even (sin/cos pairs)", self.emb_dim));
+            return bad(format!(
+                "emb_dim = {} must be even (sin/cos pairs)",
+                self.emb_dim
+            ));
         }
         if self.kernel % 2 == 0 {
             return bad(format!("kernel = {} must be odd", self.kernel));
@@ -136,7 +142,10 @@ impl UNetConfig {
         }
         for w in self.widths() {
             if w % self.groups != 0 {
-                return bad(format!("groups = {} does not divide width {w}", self.groups));
+                return bad(format!(
+                    "groups = {} does not divide width {w}",
+                    self.groups
+                ));
             }
         }
         Ok(())

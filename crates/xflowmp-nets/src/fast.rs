@@ -109,9 +109,21 @@ impl Backend<f32> for FastBackend<'_> {
             out.par_chunks_mut(l_out * g.cout)
                 .zip(x.data.par_chunks(l_in * g.cin))
                 .zip(self.cols[..b * per].par_chunks_mut(per))
-                .for_each(|((ob, xb), cb)| conv::forward(xb, 1, l_in, &g, w, bias, ob, cb, Par::Seq));
+                .for_each(|((ob, xb), cb)| {
+                    conv::forward(xb, 1, l_in, &g, w, bias, ob, cb, Par::Seq)
+                });
         } else {
-            conv::forward(&x.data, 1, l_in, &g, w, bias, &mut out, self.cols, Par::Rayon);
+            conv::forward(
+                &x.data,
+                1,
+                l_in,
+                &g,
+                w,
+                bias,
+                &mut out,
+                self.cols,
+                Par::Rayon,
+            );
         }
         self.pool.put(x);
         Ok(self.wrap(out, b, l_out, g.cout))
@@ -159,7 +171,16 @@ impl Backend<f32> for FastBackend<'_> {
         }
         let rows = x.b * x.l;
         let mut out = self.pool.take(rows * ln.o);
-        linear::forward(&x.data, rows, ln.i, ln.o, &self.params[ln.w], &self.params[ln.b], &mut out, Par::Seq);
+        linear::forward(
+            &x.data,
+            rows,
+            ln.i,
+            ln.o,
+            &self.params[ln.w],
+            &self.params[ln.b],
+            &mut out,
+            Par::Seq,
+        );
         let (b, l) = (x.b, x.l);
         self.pool.put(x);
         Ok(self.wrap(out, b, l, ln.o))
@@ -189,7 +210,11 @@ impl Backend<f32> for FastBackend<'_> {
 
     fn concat(&mut self, a: FV, b: FV) -> Result<FV, NetError> {
         if a.b != b.b || a.l != b.l {
-            return Err(NetError::shape("skip connection length", a.b * a.l, b.b * b.l));
+            return Err(NetError::shape(
+                "skip connection length",
+                a.b * a.l,
+                b.b * b.l,
+            ));
         }
         let mut out = self.pool.take(a.b * a.l * (a.c + b.c));
         ew::concat_forward(&a.data, a.c, &b.data, b.c, &mut out);
@@ -211,7 +236,10 @@ impl Backend<f32> for FastBackend<'_> {
         let t = &self.params[table];
         let k = t.len() / e;
         if let Some(&bad) = ids.iter().find(|&&i| i >= k) {
-            return Err(NetError::ClassId { id: bad, classes: k });
+            return Err(NetError::ClassId {
+                id: bad,
+                classes: k,
+            });
         }
         let mut out = self.pool.take(ids.len() * e);
         ew::gather_forward(t, e, ids, &mut out);
@@ -272,7 +300,11 @@ impl FastNet {
         }
         let wo = len * cfg.out_channels;
         if out.nrows() != b || out.ncols() != wo {
-            return Err(NetError::shape("output matrix (rows·cols)", b * wo, out.nrows() * out.ncols()));
+            return Err(NetError::shape(
+                "output matrix (rows·cols)",
+                b * wo,
+                out.nrows() * out.ncols(),
+            ));
         }
         let (temb, tin, ids) = self.unet.conditioning::<f32>(s, tasks)?;
         // faer matrices are column-major: gather rows into the channels-last buffer

@@ -21,13 +21,20 @@ fn rand_vec(rng: &mut ChaCha8Rng, n: usize, scale: f64) -> Vec<f64> {
 
 /// Checks `d/dθ Σ w·op(inputs; θ)` against central differences for every input and parameter
 /// entry (or `max_entries` random entries per tensor).
-fn check<F>(params: Vec<Vec<f64>>, inputs: Vec<(Vec<f64>, Shape3)>, op: F, max_entries: usize, seed: u64)
-where
+fn check<F>(
+    params: Vec<Vec<f64>>,
+    inputs: Vec<(Vec<f64>, Shape3)>,
+    op: F,
+    max_entries: usize,
+    seed: u64,
+) where
     F: Fn(&mut TapeBackend<f64>, Vec<Act<f64>>) -> Result<Act<f64>, NetError>,
 {
     let dev = Cpu::default();
     let scratch = Rc::new(RefCell::new(Scratch::default()));
-    let eval = |params: &[Vec<f64>], inputs: &[(Vec<f64>, Shape3)]| -> (TapeBackend<f64>, Act<f64>, Vec<Act<f64>>) {
+    let eval = |params: &[Vec<f64>],
+                inputs: &[(Vec<f64>, Shape3)]|
+     -> (TapeBackend<f64>, Act<f64>, Vec<Act<f64>>) {
         let mut be = TapeBackend::new(&dev, params, scratch.clone());
         let acts: Vec<Act<f64>> = inputs
             .iter()
@@ -83,11 +90,26 @@ where
 
 fn conv_case(cin: usize, cout: usize, k: usize, stride: usize, b: usize, l: usize, seed: u64) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let g = ConvGeom { cin, cout, k, stride, pad: (k - 1) / 2 };
-    let params = vec![rand_vec(&mut rng, k * cin * cout, 0.5), rand_vec(&mut rng, cout, 0.5)];
+    let g = ConvGeom {
+        cin,
+        cout,
+        k,
+        stride,
+        pad: (k - 1) / 2,
+    };
+    let params = vec![
+        rand_vec(&mut rng, k * cin * cout, 0.5),
+        rand_vec(&mut rng, cout, 0.5),
+    ];
     let x = rand_vec(&mut rng, b * l * cin, 1.0);
     let cv = Conv { w: 0, b: 1, g };
-    check(params, vec![(x, (b, l, cin))], move |be, a| be.conv(a[0].clone(), &cv), usize::MAX, seed);
+    check(
+        params,
+        vec![(x, (b, l, cin))],
+        move |be, a| be.conv(a[0].clone(), &cv),
+        usize::MAX,
+        seed,
+    );
 }
 
 #[test]
@@ -113,7 +135,11 @@ fn norm_case(film: bool, act: Activation, seed: u64) {
     if film {
         inputs.push((rand_vec(&mut rng, b * 2 * c, 0.7), (b, 1, 2 * c)));
     }
-    let n = Norm { gamma: 0, beta: 1, c };
+    let n = Norm {
+        gamma: 0,
+        beta: 1,
+        c,
+    };
     check(
         params,
         inputs,
@@ -144,7 +170,13 @@ fn linear_gradients() {
     let (i, o, b) = (4, 3, 5);
     let params = vec![rand_vec(&mut rng, i * o, 1.0), rand_vec(&mut rng, o, 1.0)];
     let ln = Lin { w: 0, b: 1, i, o };
-    check(params, vec![(rand_vec(&mut rng, b * i, 1.0), (b, 1, i))], move |be, a| be.linear(a[0].clone(), &ln), usize::MAX, 7);
+    check(
+        params,
+        vec![(rand_vec(&mut rng, b * i, 1.0), (b, 1, i))],
+        move |be, a| be.linear(a[0].clone(), &ln),
+        usize::MAX,
+        7,
+    );
 }
 
 #[test]
@@ -154,9 +186,21 @@ fn elementwise_gradients() {
     let x = rand_vec(&mut rng, 24, 3.0);
     let y = rand_vec(&mut rng, 24, 3.0);
     for a in [Activation::Silu, Activation::Mish] {
-        check(vec![], vec![(x.clone(), s)], move |be, v| be.act(v[0].clone(), a), usize::MAX, 8);
+        check(
+            vec![],
+            vec![(x.clone(), s)],
+            move |be, v| be.act(v[0].clone(), a),
+            usize::MAX,
+            8,
+        );
     }
-    check(vec![], vec![(x.clone(), s), (y.clone(), s)], |be, v| be.add(v[0].clone(), v[1].clone()), usize::MAX, 9);
+    check(
+        vec![],
+        vec![(x.clone(), s), (y.clone(), s)],
+        |be, v| be.add(v[0].clone(), v[1].clone()),
+        usize::MAX,
+        9,
+    );
     let z = rand_vec(&mut rng, 16, 1.0);
     check(
         vec![],
@@ -165,7 +209,13 @@ fn elementwise_gradients() {
         usize::MAX,
         10,
     );
-    check(vec![], vec![(x.clone(), s)], |be, v| be.upsample(v[0].clone()), usize::MAX, 11);
+    check(
+        vec![],
+        vec![(x.clone(), s)],
+        |be, v| be.upsample(v[0].clone()),
+        usize::MAX,
+        11,
+    );
     // an act used twice by one op and by two ops: gradients must add up
     check(
         vec![],
@@ -184,7 +234,13 @@ fn elementwise_gradients() {
 fn gather_gradients() {
     let mut rng = ChaCha8Rng::seed_from_u64(13);
     let table = rand_vec(&mut rng, 4 * 3, 1.0);
-    check(vec![table], vec![], |be, _| be.gather(0, 3, &[2, 0, 2]), usize::MAX, 13);
+    check(
+        vec![table],
+        vec![],
+        |be, _| be.gather(0, 3, &[2, 0, 2]),
+        usize::MAX,
+        13,
+    );
 }
 
 #[test]
@@ -194,11 +250,21 @@ fn loss_gradients() {
     let u = rand_vec(&mut rng, b * n, 1.0);
     let eps = rand_vec(&mut rng, b * n, 1.0);
     let sigma = vec![0.3, 0.0, 1.2];
-    let inputs = vec![(rand_vec(&mut rng, b * n, 1.0), (b, 1, n)), (rand_vec(&mut rng, b * n, 1.0), (b, 1, n))];
+    let inputs = vec![
+        (rand_vec(&mut rng, b * n, 1.0), (b, 1, n)),
+        (rand_vec(&mut rng, b * n, 1.0), (b, 1, n)),
+    ];
     check(
         vec![],
         inputs,
-        move |be, a| Ok(be.loss(a[0].clone(), u.clone(), Some((a[1].clone(), sigma.clone(), eps.clone())))?.0),
+        move |be, a| {
+            Ok(be
+                .loss(
+                    Some((a[0].clone(), u.clone())),
+                    Some((a[1].clone(), sigma.clone(), eps.clone())),
+                )?
+                .0)
+        },
         usize::MAX,
         14,
     );
@@ -213,9 +279,15 @@ fn loss_value_by_hand() {
     // ‖v−u‖² mean: ((1−0)² + (2−1)² + 0 + (0−2)²)/4 = 6/4
     // (σ ŝ + ε)² mean with σ = (0.5, 2), ε = (1, −1, 0, 3): (1.5² + (−0.5)² + 4² + 3²)/4 = 27.5/4
     let (_, fm, sm) = be
-        .loss(v, vec![0.0, 1.0, 0.0, 2.0], Some((s, vec![0.5, 2.0], vec![1.0, -1.0, 0.0, 3.0])))
+        .loss(
+            Some((v, vec![0.0, 1.0, 0.0, 2.0])),
+            Some((s, vec![0.5, 2.0], vec![1.0, -1.0, 0.0, 3.0])),
+        )
         .unwrap();
-    assert!((fm - 1.5).abs() < 1e-12 && (sm - 27.5 / 4.0).abs() < 1e-12, "{fm} {sm}");
+    assert!(
+        (fm - 1.5).abs() < 1e-12 && (sm - 27.5 / 4.0).abs() < 1e-12,
+        "{fm} {sm}"
+    );
 }
 
 #[test]

@@ -14,22 +14,32 @@
 pub mod config;
 mod error;
 pub mod fast;
+pub mod io;
 pub mod kernels;
 mod network;
+pub mod optim;
 mod real;
+pub mod source;
 pub mod tape;
+pub mod train;
 pub mod unet;
 
 pub use config::{Activation, ArchPreset, UNetConfig};
 pub use error::NetError;
 
 pub use fast::FastNet;
+pub use io::Model;
 pub use network::Network;
 pub use real::Real;
+pub use source::{BatchSource, MemorySource};
+pub use train::{StepStats, TrainConfig, Trainer};
 
 /// The types most users need.
 pub mod prelude {
-    pub use crate::{Activation, ArchPreset, FastNet, NetError, Network, UNetConfig};
+    pub use crate::{
+        Activation, ArchPreset, BatchSource, FastNet, MemorySource, Model, NetError, Network,
+        StepStats, TrainConfig, Trainer, UNetConfig,
+    };
 }
 #[cfg(test)]
 mod gradcheck;

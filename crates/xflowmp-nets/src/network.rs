@@ -35,13 +35,22 @@ where
     /// A network from a graph and matching weights.
     pub fn from_params(unet: UNet, params: Vec<Vec<E>>) -> Result<Self, NetError> {
         if params.len() != unet.specs().len() {
-            return Err(NetError::shape("parameter tensors", unet.specs().len(), params.len()));
+            return Err(NetError::shape(
+                "parameter tensors",
+                unet.specs().len(),
+                params.len(),
+            ));
         }
         for (s, p) in unet.specs().iter().zip(&params) {
             if p.len() != s.numel() {
                 return Err(NetError::Tensor {
                     name: s.name.clone(),
-                    problem: format!("has {} values, expected {} ({:?})", p.len(), s.numel(), s.shape),
+                    problem: format!(
+                        "has {} values, expected {} ({:?})",
+                        p.len(),
+                        s.numel(),
+                        s.shape
+                    ),
                 });
             }
         }
@@ -74,7 +83,12 @@ where
     }
 
     /// Checks a batch `x (B × L·C_in)` against the network and returns `L`.
-    pub(crate) fn check_input(&self, rows: usize, cols: usize, tasks: usize) -> Result<usize, NetError> {
+    pub(crate) fn check_input(
+        &self,
+        rows: usize,
+        cols: usize,
+        tasks: usize,
+    ) -> Result<usize, NetError> {
         let cin = self.config().in_channels;
         if cols % cin != 0 {
             return Err(NetError::Shape {
@@ -93,7 +107,12 @@ where
 
     /// Forward pass through the dfdx tape (the training path): `x (B × L·C_in)`, flow times
     /// `s` and tasks ↦ `B × L·C_out`.
-    pub fn forward_tape(&self, x: MatRef<'_, E>, s: &[f32], tasks: &[Task]) -> Result<Mat<E>, NetError> {
+    pub fn forward_tape(
+        &self,
+        x: MatRef<'_, E>,
+        s: &[f32],
+        tasks: &[Task],
+    ) -> Result<Mat<E>, NetError> {
         let (b, w) = (x.nrows(), x.ncols());
         let len = self.check_input(b, w, tasks.len())?;
         if s.len() != b {
@@ -101,8 +120,14 @@ where
         }
         let (temb, tin, ids) = self.unet.conditioning::<E>(s, tasks)?;
         let dev = Cpu::default();
-        let mut be = TapeBackend::new(&dev, &self.params, Rc::new(RefCell::new(Scratch::default())));
-        let data: Vec<E> = (0..b).flat_map(|i| (0..w).map(move |k| x[(i, k)])).collect();
+        let mut be = TapeBackend::new(
+            &dev,
+            &self.params,
+            Rc::new(RefCell::new(Scratch::default())),
+        );
+        let data: Vec<E> = (0..b)
+            .flat_map(|i| (0..w).map(move |k| x[(i, k)]))
+            .collect();
         let xin = crate::unet::Backend::input(&mut be, data, b, len, self.config().in_channels)?;
         let out = self.unet.forward(&mut be, xin, temb, tin, ids.as_deref())?;
         let wo = out.l * out.c;

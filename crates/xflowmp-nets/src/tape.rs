@@ -15,7 +15,9 @@ use std::cell::RefCell;
 use std::rc::Rc;
 use std::sync::Arc;
 
-use dfdx::prelude::{Backward, Cpu, Gradients, OwnedTape, PutTape, ReshapeTo, Tape, Tensor, TensorFromVec};
+use dfdx::prelude::{
+    Backward, Cpu, Gradients, OwnedTape, PutTape, ReshapeTo, Tape, Tensor, TensorFromVec,
+};
 
 use crate::kernels::{conv, elementwise as ew, linear, norm, Par};
 use crate::unet::{Backend, Conv, Lin, Norm, ParamId};
@@ -106,7 +108,6 @@ impl<E: Real> TapeBackend<E>
 where
     Cpu: TensorFromVec<E>,
 {
-
     /// Records `out` as the result of an op over `inputs`; `bwd(dout, grads)` must add the
     /// input gradients into `grads[i]` (same order as `inputs`).
     fn record<F>(
@@ -122,39 +123,40 @@ where
         let n = out.len();
         let t = self.dev.try_tensor_from_vec(out.clone(), (n,))?;
         let out_t = t.clone();
-        self.tape.add_backward_op(move |grads: &mut Gradients<E, Cpu>| {
-            let mut taken: Vec<Vec<E>> = Vec::with_capacity(inputs.len());
-            let mut first: Vec<usize> = Vec::with_capacity(inputs.len());
-            for (i, (t, key)) in inputs.iter().enumerate() {
-                // the same tensor twice in one op gets a private buffer, summed back below
-                match inputs[..i].iter().position(|u| u.1 == *key) {
-                    Some(j) => {
-                        first.push(j);
-                        taken.push(vec![E::ZERO; taken[j].len()]);
-                    }
-                    None => {
-                        first.push(i);
-                        let g = grad_buf(grads, t)?;
-                        taken.push(std::mem::take(g));
+        self.tape
+            .add_backward_op(move |grads: &mut Gradients<E, Cpu>| {
+                let mut taken: Vec<Vec<E>> = Vec::with_capacity(inputs.len());
+                let mut first: Vec<usize> = Vec::with_capacity(inputs.len());
+                for (i, (t, key)) in inputs.iter().enumerate() {
+                    // the same tensor twice in one op gets a private buffer, summed back below
+                    match inputs[..i].iter().position(|u| u.1 == *key) {
+                        Some(j) => {
+                            first.push(j);
+                            taken.push(vec![E::ZERO; taken[j].len()]);
+                        }
+                        None => {
+                            first.push(i);
+                            let g = grad_buf(grads, t)?;
+                            taken.push(std::mem::take(g));
+                        }
                     }
                 }
-            }
-            let g = grad_buf(grads, &out_t)?;
-            let dout = std::mem::take(g);
-            bwd(&dout, &mut taken);
-            let g = grad_buf(grads, &out_t)?;
-            *g = dout;
-            for i in (0..inputs.len()).rev() {
-                let v = std::mem::take(&mut taken[i]);
-                if first[i] != i {
-                    ew::add_into(&mut taken[first[i]], &v);
-                } else {
-                    let g = grad_buf(grads, &inputs[i].0)?;
-                    *g = v;
+                let g = grad_buf(grads, &out_t)?;
+                let dout = std::mem::take(g);
+                bwd(&dout, &mut taken);
+                let g = grad_buf(grads, &out_t)?;
+                *g = dout;
+                for i in (0..inputs.len()).rev() {
+                    let v = std::mem::take(&mut taken[i]);
+                    if first[i] != i {
+                        ew::add_into(&mut taken[first[i]], &v);
+                    } else {
+                        let g = grad_buf(grads, &inputs[i].0)?;
+                        *g = v;
+                    }
                 }
-            }
-            Ok(())
-        });
+                Ok(())
+            });
         Ok(Act {
             t,
             v: Arc::new(out),
@@ -165,45 +167,68 @@ where
     }
 
     /// Mean-squared loss of SPEC §3 in its stable form:
-    /// `𝓛 = mean_{i,k} (v_ik − u_ik)² + mean_{i,k} (σ_i ŝ_ik + ε_ik)²` (second term when a score
-    /// head is given). Returns the loss act (one element) and the two terms.
+    /// `𝓛 = mean_{i,k} (v_ik − u_ik)² + mean_{i,k} (σ_i ŝ_ik + ε_ik)²`; either term may be absent
+    /// (the motion field and the score network share no weights, so each can be
+    /// back-propagated on its own tape). Returns the loss act (one element) and the two terms.
+    #[allow(clippy::type_complexity)]
     pub fn loss(
         &mut self,
-        v: Act<E>,
-        u: Vec<E>,
+        field: Option<(Act<E>, Vec<E>)>,
         score: Option<(Act<E>, Vec<E>, Vec<E>)>,
     ) -> Result<(Act<E>, f64, f64), NetError> {
-        let n = v.v.len();
-        if u.len() != n {
-            return Err(NetError::shape("drift target u", n, u.len()));
-        }
-        let inv = E::ONE / E::of(n as f64);
-        let fm: E = v.v.iter().zip(&u).map(|(&a, &b)| (a - b) * (a - b)).fold(E::ZERO, |s, x| s + x) * inv;
-        let mut inputs = vec![(v.t.clone(), key(&v.v))];
-        let vv = v.v.clone();
-        let (sm, sc) = match score {
+        let mut inputs = Vec::new();
+        let fterm = match field {
+            Some((v, u)) => {
+                let n = v.v.len();
+                if u.len() != n {
+                    return Err(NetError::shape("drift target u", n, u.len()));
+                }
+                let inv = E::ONE / E::of(n as f64);
+                let fm =
+                    v.v.iter()
+                        .zip(&u)
+                        .fold(E::ZERO, |s, (&a, &b)| s + (a - b) * (a - b))
+                        * inv;
+                inputs.push((v.t.clone(), key(&v.v)));
+                Some((v.v.clone(), u, inv, fm))
+            }
+            None => None,
+        };
+        let sterm = match score {
             Some((s, sigma, eps)) => {
-                if s.v.len() != n || eps.len() != n || sigma.len() != s.b {
-                    return Err(NetError::shape("score head / ε / σ", n, s.v.len()));
+                let n = s.v.len();
+                if eps.len() != n {
+                    return Err(NetError::shape("noise ε", n, eps.len()));
+                }
+                if sigma.len() != s.b {
+                    return Err(NetError::shape("σ_s (one per sample)", s.b, sigma.len()));
                 }
                 let per = n / s.b;
+                let inv = E::ONE / E::of(n as f64);
                 let mut acc = E::ZERO;
                 for (k, (&sv, &e)) in s.v.iter().zip(&eps).enumerate() {
                     let r = sigma[k / per] * sv + e;
                     acc += r * r;
                 }
                 inputs.push((s.t.clone(), key(&s.v)));
-                (acc * inv, Some((s.v.clone(), sigma, eps, per)))
+                Some((s.v.clone(), sigma, eps, per, inv, acc * inv))
             }
-            None => (E::ZERO, None),
+            None => None,
         };
+        let fm = fterm.as_ref().map_or(E::ZERO, |f| f.3);
+        let sm = sterm.as_ref().map_or(E::ZERO, |s| s.5);
         let out = self.record(vec![fm + sm], (1, 1, 1), inputs, move |d, g| {
-            let two = E::of(2.0) * inv * d[0];
-            for ((gk, &a), &b) in g[0].iter_mut().zip(vv.iter()).zip(&u) {
-                *gk += two * (a - b);
+            let mut gi = 0;
+            if let Some((vv, u, inv, _)) = fterm {
+                let two = E::of(2.0) * inv * d[0];
+                for ((gk, &a), &b) in g[0].iter_mut().zip(vv.iter()).zip(&u) {
+                    *gk += two * (a - b);
+                }
+                gi = 1;
             }
-            if let Some((sv, sigma, eps, per)) = sc {
-                for (k, gk) in g[1].iter_mut().enumerate() {
+            if let Some((sv, sigma, eps, per, inv, _)) = sterm {
+                let two = E::of(2.0) * inv * d[0];
+                for (k, gk) in g[gi].iter_mut().enumerate() {
                     let s = sigma[k / per];
                     *gk += two * s * (s * sv[k] + eps[k]);
                 }
@@ -236,11 +261,16 @@ where
         inputs: &[Act<E>],
     ) -> Result<(Vec<Vec<E>>, Vec<Vec<E>>), NetError> {
         let val = out.v.iter().zip(&w).fold(E::ZERO, |s, (&a, &b)| s + a * b);
-        let loss = self.record(vec![val], (1, 1, 1), vec![(out.t.clone(), key(&out.v))], move |d, g| {
-            for (gk, &wk) in g[0].iter_mut().zip(&w) {
-                *gk += d[0] * wk;
-            }
-        })?;
+        let loss = self.record(
+            vec![val],
+            (1, 1, 1),
+            vec![(out.t.clone(), key(&out.v))],
+            move |d, g| {
+                for (gk, &wk) in g[0].iter_mut().zip(&w) {
+                    *gk += d[0] * wk;
+                }
+            },
+        )?;
         let scalar = loss.t.try_reshape_like(&())?.put_tape(self.tape);
         let mut grads = scalar.try_backward()?;
         let gx = inputs
@@ -294,27 +324,32 @@ where
         }
         let xv = x.v.clone();
         let scratch = self.scratch.clone();
-        self.record(out, (b, l_out, g.cout), vec![(x.t, key(&x.v)), (wt, key(&w)), (bt, key(&bias))], move |dy, gr| {
-            let mut s = scratch.borrow_mut();
-            let n = b * l_out * g.kc();
-            let (cols, dcols) = s.two(n, n);
-            let (gx, rest) = gr.split_at_mut(1);
-            let (gw, gb) = rest.split_at_mut(1);
-            conv::backward(
-                &xv,
-                b,
-                l_in,
-                &g,
-                &w,
-                dy,
-                Some(&mut gx[0]),
-                &mut gw[0],
-                &mut gb[0],
-                cols,
-                dcols,
-                Par::Rayon,
-            );
-        })
+        self.record(
+            out,
+            (b, l_out, g.cout),
+            vec![(x.t, key(&x.v)), (wt, key(&w)), (bt, key(&bias))],
+            move |dy, gr| {
+                let mut s = scratch.borrow_mut();
+                let n = b * l_out * g.kc();
+                let (cols, dcols) = s.two(n, n);
+                let (gx, rest) = gr.split_at_mut(1);
+                let (gw, gb) = rest.split_at_mut(1);
+                conv::backward(
+                    &xv,
+                    b,
+                    l_in,
+                    &g,
+                    &w,
+                    dy,
+                    Some(&mut gx[0]),
+                    &mut gw[0],
+                    &mut gb[0],
+                    cols,
+                    dcols,
+                    Par::Rayon,
+                );
+            },
+        )
     }
 
     fn norm(
@@ -331,7 +366,11 @@ where
         let (b, l, c) = (x.b, x.l, x.c);
         if let Some(f) = &film {
             if f.b != b || f.l * f.c != 2 * c {
-                return Err(NetError::shape("FiLM (scale, shift) width", 2 * c, f.l * f.c));
+                return Err(NetError::shape(
+                    "FiLM (scale, shift) width",
+                    2 * c,
+                    f.l * f.c,
+                ));
             }
         }
         let g = norm::NormGeom { l, c, groups, act };
@@ -393,20 +432,41 @@ where
         linear::forward(&x.v, rows, ln.i, ln.o, &w, &bias, &mut out, Par::Seq);
         let xv = x.v.clone();
         let (i, o) = (ln.i, ln.o);
-        self.record(out, (x.b, x.l, o), vec![(x.t, key(&x.v)), (wt, key(&w)), (bt, key(&bias))], move |dy, gr| {
-            let (gx, rest) = gr.split_at_mut(1);
-            let (gw, gb) = rest.split_at_mut(1);
-            linear::backward(&xv, rows, i, o, &w, dy, Some(&mut gx[0]), &mut gw[0], &mut gb[0], Par::Seq);
-        })
+        self.record(
+            out,
+            (x.b, x.l, o),
+            vec![(x.t, key(&x.v)), (wt, key(&w)), (bt, key(&bias))],
+            move |dy, gr| {
+                let (gx, rest) = gr.split_at_mut(1);
+                let (gw, gb) = rest.split_at_mut(1);
+                linear::backward(
+                    &xv,
+                    rows,
+                    i,
+                    o,
+                    &w,
+                    dy,
+                    Some(&mut gx[0]),
+                    &mut gw[0],
+                    &mut gb[0],
+                    Par::Seq,
+                );
+            },
+        )
     }
 
     fn act(&mut self, x: Act<E>, a: Activation) -> Result<Act<E>, NetError> {
         let mut out = vec![E::ZERO; x.v.len()];
         ew::act_forward(a, &x.v, &mut out);
         let xv = x.v.clone();
-        self.record(out, (x.b, x.l, x.c), vec![(x.t, key(&x.v))], move |dy, gr| {
-            ew::act_backward(a, &xv, dy, &mut gr[0]);
-        })
+        self.record(
+            out,
+            (x.b, x.l, x.c),
+            vec![(x.t, key(&x.v))],
+            move |dy, gr| {
+                ew::act_backward(a, &xv, dy, &mut gr[0]);
+            },
+        )
     }
 
     fn add(&mut self, a: Act<E>, b: Act<E>) -> Result<Act<E>, NetError> {
@@ -414,23 +474,37 @@ where
             return Err(NetError::shape("sum operands", a.v.len(), b.v.len()));
         }
         let out: Vec<E> = a.v.iter().zip(b.v.iter()).map(|(&x, &y)| x + y).collect();
-        self.record(out, (a.b, a.l, a.c), vec![(a.t, key(&a.v)), (b.t, key(&b.v))], move |dy, gr| {
-            ew::add_into(&mut gr[0], dy);
-            ew::add_into(&mut gr[1], dy);
-        })
+        self.record(
+            out,
+            (a.b, a.l, a.c),
+            vec![(a.t, key(&a.v)), (b.t, key(&b.v))],
+            move |dy, gr| {
+                ew::add_into(&mut gr[0], dy);
+                ew::add_into(&mut gr[1], dy);
+            },
+        )
     }
 
     fn concat(&mut self, a: Act<E>, b: Act<E>) -> Result<Act<E>, NetError> {
         if a.b != b.b || a.l != b.l {
-            return Err(NetError::shape("skip connection length", a.b * a.l, b.b * b.l));
+            return Err(NetError::shape(
+                "skip connection length",
+                a.b * a.l,
+                b.b * b.l,
+            ));
         }
         let (ca, cb) = (a.c, b.c);
         let mut out = vec![E::ZERO; a.b * a.l * (ca + cb)];
         ew::concat_forward(&a.v, ca, &b.v, cb, &mut out);
-        self.record(out, (a.b, a.l, ca + cb), vec![(a.t, key(&a.v)), (b.t, key(&b.v))], move |dy, gr| {
-            let (ga, gb) = gr.split_at_mut(1);
-            ew::concat_backward(dy, ca, cb, Some(&mut ga[0]), Some(&mut gb[0]));
-        })
+        self.record(
+            out,
+            (a.b, a.l, ca + cb),
+            vec![(a.t, key(&a.v)), (b.t, key(&b.v))],
+            move |dy, gr| {
+                let (ga, gb) = gr.split_at_mut(1);
+                ew::concat_backward(dy, ca, cb, Some(&mut ga[0]), Some(&mut gb[0]));
+            },
+        )
     }
 
     fn upsample(&mut self, x: Act<E>) -> Result<Act<E>, NetError> {
@@ -446,7 +520,10 @@ where
         let (tt, tv) = self.param(table);
         let k = tv.len() / e;
         if let Some(&bad) = ids.iter().find(|&&i| i >= k) {
-            return Err(NetError::ClassId { id: bad, classes: k });
+            return Err(NetError::ClassId {
+                id: bad,
+                classes: k,
+            });
         }
         let mut out = vec![E::ZERO; ids.len() * e];
         ew::gather_forward(&tv, e, ids, &mut out);

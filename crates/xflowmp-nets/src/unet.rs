@@ -144,7 +144,11 @@ impl Builder {
     }
     fn conv(&mut self, name: &str, cin: usize, cout: usize, k: usize, stride: usize) -> Conv {
         let bound = 1.0 / ((k * cin) as f64).sqrt();
-        let w = self.push(format!("{name}.weight"), vec![k * cin, cout], Init::Uniform(bound));
+        let w = self.push(
+            format!("{name}.weight"),
+            vec![k * cin, cout],
+            Init::Uniform(bound),
+        );
         let b = self.push(format!("{name}.bias"), vec![cout], Init::Uniform(bound));
         Conv {
             w,

@@ -66,28 +66,53 @@ fn fast_path_rejects_bad_inputs() {
     // L = 15 is not divisible by 2
     let x = Mat::<f32>::zeros(1, 15 * 6);
     let mut out15 = Mat::<f32>::zeros(1, 15 * 6);
-    assert!(matches!(fast.forward(x.as_ref(), &[0.5], &t, out15.as_mut()), Err(NetError::Horizon { len: 15, factor: 2 })));
+    assert!(matches!(
+        fast.forward(x.as_ref(), &[0.5], &t, out15.as_mut()),
+        Err(NetError::Horizon { len: 15, factor: 2 })
+    ));
     let x = Mat::<f32>::zeros(1, layout.width());
-    assert!(matches!(fast.forward(x.as_ref(), &[0.5, 0.1], &t, out.as_mut()), Err(NetError::Shape { .. })));
+    assert!(matches!(
+        fast.forward(x.as_ref(), &[0.5, 0.1], &t, out.as_mut()),
+        Err(NetError::Shape { .. })
+    ));
     let bad = vec![Task::new(vec![0.0; 3], vec![0.5; 3]).unwrap()];
-    assert!(fast.forward(x.as_ref(), &[0.5], &bad, out.as_mut()).is_err());
+    assert!(fast
+        .forward(x.as_ref(), &[0.5], &bad, out.as_mut())
+        .is_err());
     assert!(net.forward_tape(x.as_ref(), &[f32::NAN], &t).is_err());
     // a class table needs class ids in range
     let cfg = UNetConfig::preset(ArchPreset::Tiny, layout, 3);
     let net = Network::<f32>::new(&cfg, 1).unwrap();
     let mut fast = FastNet::new(&net);
     let no_class = vec![Task::new(vec![0.0; 2], vec![0.5; 2]).unwrap()];
-    assert!(matches!(fast.forward(x.as_ref(), &[0.5], &no_class, out.as_mut()), Err(NetError::Task(_))));
+    assert!(matches!(
+        fast.forward(x.as_ref(), &[0.5], &no_class, out.as_mut()),
+        Err(NetError::Task(_))
+    ));
     let big = vec![Task::with_class(vec![0.0; 2], vec![0.5; 2], Some(3)).unwrap()];
-    assert!(matches!(fast.forward(x.as_ref(), &[0.5], &big, out.as_mut()), Err(NetError::ClassId { id: 3, classes: 3 })));
+    assert!(matches!(
+        fast.forward(x.as_ref(), &[0.5], &big, out.as_mut()),
+        Err(NetError::ClassId { id: 3, classes: 3 })
+    ));
 }
 
 #[test]
 fn preset_sizes() {
     let layout = MotionLayout::new(256, 2).unwrap();
-    let n = |p| Network::<f32>::new(&UNetConfig::preset(p, layout, 0), 0).unwrap().num_params();
-    let (tiny, default, large) = (n(ArchPreset::Tiny), n(ArchPreset::Default), n(ArchPreset::Large));
+    let n = |p| {
+        Network::<f32>::new(&UNetConfig::preset(p, layout, 0), 0)
+            .unwrap()
+            .num_params()
+    };
+    let (tiny, default, large) = (
+        n(ArchPreset::Tiny),
+        n(ArchPreset::Default),
+        n(ArchPreset::Large),
+    );
     eprintln!("parameters: tiny {tiny}, default {default}, large {large}");
-    assert!((300_000..=420_000).contains(&default), "default preset has {default} parameters");
+    assert!(
+        (300_000..=420_000).contains(&default),
+        "default preset has {default} parameters"
+    );
     assert!(tiny < 20_000 && large > 4 * default);
 }

@@ -116,7 +116,17 @@ pub fn forward<E: Real>(
         im2col(x, nb, l_in, g, &mut cols[..rows * g.kc()]);
         View::rm(&cols[..rows * g.kc()], g.kc())
     };
-    matmul(rows, g.cout, g.kc(), out, g.cout, true, lhs, View::rm(w, g.cout), par);
+    matmul(
+        rows,
+        g.cout,
+        g.kc(),
+        out,
+        g.cout,
+        true,
+        lhs,
+        View::rm(w, g.cout),
+        par,
+    );
 }
 
 /// Backward of [`forward`]: adds into `dx`, `dw`, `db`. `cols` and `dcols` are scratch of
@@ -151,15 +161,45 @@ pub fn backward<E: Real>(
         View::rm_t(&cols[..rows * kc], kc)
     };
     // ∂W (K·C_in × C_out) += colsᵀ · ∂Y
-    matmul(kc, g.cout, rows, dw, g.cout, true, colsv, View::rm(dy, g.cout), par);
+    matmul(
+        kc,
+        g.cout,
+        rows,
+        dw,
+        g.cout,
+        true,
+        colsv,
+        View::rm(dy, g.cout),
+        par,
+    );
     if let Some(dx) = dx {
         // ∂cols = ∂Y · Wᵀ
         let wt = View::rm_t(w, g.cout);
         if g.pointwise() {
-            matmul(rows, kc, g.cout, dx, kc, true, View::rm(dy, g.cout), wt, par);
+            matmul(
+                rows,
+                kc,
+                g.cout,
+                dx,
+                kc,
+                true,
+                View::rm(dy, g.cout),
+                wt,
+                par,
+            );
         } else {
             let dc = &mut dcols[..rows * kc];
-            matmul(rows, kc, g.cout, dc, kc, false, View::rm(dy, g.cout), wt, par);
+            matmul(
+                rows,
+                kc,
+                g.cout,
+                dc,
+                kc,
+                false,
+                View::rm(dy, g.cout),
+                wt,
+                par,
+            );
             col2im_add(dc, nb, l_in, g, dx);
         }
     }

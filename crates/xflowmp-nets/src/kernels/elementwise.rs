@@ -51,7 +51,10 @@ pub fn concat_backward<E: Real>(
     }
     if let Some(db) = db {
         for r in 0..rows {
-            add_into(&mut db[r * cb..(r + 1) * cb], &dout[r * c + ca..(r + 1) * c]);
+            add_into(
+                &mut db[r * cb..(r + 1) * cb],
+                &dout[r * c + ca..(r + 1) * c],
+            );
         }
     }
 }

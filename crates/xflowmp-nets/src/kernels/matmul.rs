@@ -18,11 +18,19 @@ pub struct View<'a, E> {
 impl<'a, E> View<'a, E> {
     /// Row-major `rows × cols` (`rs = cols`, `cs = 1`).
     pub fn rm(data: &'a [E], cols: usize) -> Self {
-        Self { data, rs: cols, cs: 1 }
+        Self {
+            data,
+            rs: cols,
+            cs: 1,
+        }
     }
     /// The transpose of a row-major matrix with `cols` columns.
     pub fn rm_t(data: &'a [E], cols: usize) -> Self {
-        Self { data, rs: 1, cs: cols }
+        Self {
+            data,
+            rs: 1,
+            cs: cols,
+        }
     }
     fn check(&self, rows: usize, cols: usize) {
         if rows > 0 && cols > 0 {
@@ -59,7 +67,10 @@ pub fn matmul<E: Real>(
         }
         return;
     }
-    assert!((m - 1) * dst_rs + n <= dst.len(), "matmul destination too small");
+    assert!(
+        (m - 1) * dst_rs + n <= dst.len(),
+        "matmul destination too small"
+    );
     lhs.check(m, k);
     rhs.check(k, n);
     let parallelism = match par {
@@ -103,11 +114,31 @@ mod tests {
         let a = [1.0f64, 2., 3., 4., 5., 6.];
         let b = [1.0f64, 0., 0., 1., 1., 1.];
         let mut c = [0.0f64; 4];
-        matmul(2, 2, 3, &mut c, 2, false, View::rm(&a, 3), View::rm(&b, 2), Par::Seq);
+        matmul(
+            2,
+            2,
+            3,
+            &mut c,
+            2,
+            false,
+            View::rm(&a, 3),
+            View::rm(&b, 2),
+            Par::Seq,
+        );
         assert_eq!(c, [4., 5., 10., 11.]);
         // accumulate aᵀ-side: (aᵀ)ᵀ = a via rm_t of the transpose storage
         let at = [1.0f64, 4., 2., 5., 3., 6.]; // 3×2 row-major = aᵀ
-        matmul(2, 2, 3, &mut c, 2, true, View::rm_t(&at, 2), View::rm(&b, 2), Par::Rayon);
+        matmul(
+            2,
+            2,
+            3,
+            &mut c,
+            2,
+            true,
+            View::rm_t(&at, 2),
+            View::rm(&b, 2),
+            Par::Rayon,
+        );
         assert_eq!(c, [8., 10., 20., 22.]);
     }
 }

@@ -120,7 +120,11 @@ pub fn forward<E: Real>(
     par: Par,
 ) {
     let lc = g.l * g.c;
-    let (x, out, rstd) = (&x[..nb * lc], &mut out[..nb * lc], &mut rstd[..nb * g.groups]);
+    let (x, out, rstd) = (
+        &x[..nb * lc],
+        &mut out[..nb * lc],
+        &mut rstd[..nb * g.groups],
+    );
     let c2 = 2 * g.c;
     let one = |b: usize, xb: &[E], ob: &mut [E], xh: Option<&mut [E]>, rb: &mut [E]| {
         let fb = film.map(|f| &f[b * c2..(b + 1) * c2]);

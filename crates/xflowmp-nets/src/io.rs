@@ -1,0 +1,275 @@
+//! Self-describing safetensors files.
+//!
+//! A weights file holds the tensors `field.<name>` (and `score.<name>` when the method has a
+//! score head) as little-endian f32 with their row-major shapes, and the metadata keys
+//! `xflowmp.format` (= [`FORMAT`]), `xflowmp.arch` (the [`UNetConfig`], JSON),
+//! `xflowmp.bridge` (the serialised `Bridge`), `xflowmp.layout` (the `MotionLayout`) and
+//! `xflowmp.normaliser` (the `Normaliser` or `null`), so a loader needs nothing else. PyTorch's
+//! `safetensors.torch.load_file` reads it as is. Files are written to a temporary file beside
+//! the target and renamed over it, so a crash never leaves a half-written file.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use xflowmp_bridge::Bridge;
+use xflowmp_motion::{MotionLayout, Normaliser};
+
+use crate::unet::UNet;
+use crate::{NetError, Network, UNetConfig};
+
+/// Value of the `xflowmp.format` metadata key.
+pub const FORMAT: &str = "xflowmp-nets/1";
+
+/// Everything a planner needs to sample: the motion field, the optional score network, the
+/// bridge they were trained for, the motion layout and the normaliser of the data.
+#[derive(Debug, Clone)]
+pub struct Model {
+    /// Motion field `v_θ`.
+    pub field: Network<f32>,
+    /// Score network `s_θ` (methods with a score head).
+    pub score: Option<Network<f32>>,
+    /// The bridge (method preset) the networks were trained with.
+    pub bridge: Bridge,
+    /// Layout of the motions.
+    pub layout: MotionLayout,
+    /// Normaliser of the training data, when known.
+    pub normaliser: Option<Normaliser>,
+}
+
+impl Model {
+    /// Writes the model to `path` atomically (see the module docs for the format).
+    pub fn save(&self, path: &Path) -> Result<(), NetError> {
+        let mut t = Vec::new();
+        push_net(&mut t, "field.", self.field.unet(), self.field.params());
+        if let Some(s) = &self.score {
+            push_net(&mut t, "score.", s.unet(), s.params());
+        }
+        write_file(path, &t, self.metadata()?)
+    }
+
+    /// Reads a model written by [`Model::save`] (or a training checkpoint).
+    pub fn load(path: &Path) -> Result<Self, NetError> {
+        let bytes = std::fs::read(path).map_err(|e| NetError::io(path, e))?;
+        let file = Parsed::new(path, &bytes)?;
+        file.model()
+    }
+
+    pub(crate) fn metadata(&self) -> Result<HashMap<String, String>, NetError> {
+        let json = |field: &str, r: Result<String, serde_json::Error>| {
+            r.map_err(|e| NetError::Metadata {
+                field: field.into(),
+                problem: e.to_string(),
+            })
+        };
+        let mut m = HashMap::new();
+        m.insert("xflowmp.format".into(), FORMAT.into());
+        m.insert(
+            "xflowmp.arch".into(),
+            json("xflowmp.arch", serde_json::to_string(self.field.config()))?,
+        );
+        m.insert(
+            "xflowmp.bridge".into(),
+            json("xflowmp.bridge", serde_json::to_string(&self.bridge))?,
+        );
+        m.insert(
+            "xflowmp.layout".into(),
+            json("xflowmp.layout", serde_json::to_string(&self.layout))?,
+        );
+        m.insert(
+            "xflowmp.normaliser".into(),
+            json(
+                "xflowmp.normaliser",
+                serde_json::to_string(&self.normaliser),
+            )?,
+        );
+        Ok(m)
+    }
+}
+
+/// `(name, shape, values)` of one tensor to write.
+pub(crate) type NamedTensor<'a> = (String, Vec<usize>, &'a [f32]);
+
+pub(crate) fn push_net<'a>(
+    out: &mut Vec<NamedTensor<'a>>,
+    prefix: &str,
+    unet: &UNet,
+    params: &'a [Vec<f32>],
+) {
+    for (s, p) in unet.specs().iter().zip(params) {
+        out.push((format!("{prefix}{}", s.name), s.shape.clone(), p.as_slice()));
+    }
+}
+
+/// Writes tensors and metadata to `path` through a temporary file and a rename.
+pub(crate) fn write_file(
+    path: &Path,
+    tensors: &[NamedTensor<'_>],
+    meta: HashMap<String, String>,
+) -> Result<(), NetError> {
+    let bytes: Vec<Vec<u8>> = tensors
+        .iter()
+        .map(|(_, _, v)| v.iter().flat_map(|x| x.to_le_bytes()).collect())
+        .collect();
+    let views = tensors
+        .iter()
+        .zip(&bytes)
+        .map(|((name, shape, _), b)| {
+            TensorView::new(Dtype::F32, shape.clone(), b)
+                .map(|v| (name.clone(), v))
+                .map_err(|e| NetError::Tensor {
+                    name: name.clone(),
+                    problem: e.to_string(),
+                })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let buf = safetensors::serialize(views, &Some(meta)).map_err(|e| NetError::Format {
+        path: path.display().to_string(),
+        problem: e.to_string(),
+    })?;
+    write_atomic(path, &buf)
+}
+
+/// Writes `bytes` to `path` via `path.<pid>.tmp` + fsync + rename.
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), NetError> {
+    use std::io::Write;
+    let tmp = tmp_path(path);
+    let res = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if let Err(e) = res {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(NetError::io(path, e));
+    }
+    Ok(())
+}
+
+fn tmp_path(path: &Path) -> PathBuf {
+    let mut name = path
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
+    name.push(format!(".{}.tmp", std::process::id()));
+    path.with_file_name(name)
+}
+
+/// A parsed safetensors file.
+pub(crate) struct Parsed<'a> {
+    st: SafeTensors<'a>,
+    meta: HashMap<String, String>,
+}
+
+impl<'a> Parsed<'a> {
+    pub fn new(path: &Path, bytes: &'a [u8]) -> Result<Self, NetError> {
+        let fmt = |e: safetensors::SafeTensorError| NetError::Format {
+            path: path.display().to_string(),
+            problem: format!("{e:?}"),
+        };
+        let (_, header) = SafeTensors::read_metadata(bytes).map_err(fmt)?;
+        let st = SafeTensors::deserialize(bytes).map_err(fmt)?;
+        let meta = header.metadata().clone().unwrap_or_default();
+        let p = Self { st, meta };
+        let f = p.meta_str("xflowmp.format")?;
+        if f != FORMAT {
+            return Err(NetError::Metadata {
+                field: "xflowmp.format".into(),
+                problem: format!("is `{f}`, this reader understands `{FORMAT}`"),
+            });
+        }
+        Ok(p)
+    }
+
+    pub fn meta_str(&self, field: &str) -> Result<&str, NetError> {
+        self.meta
+            .get(field)
+            .map(|s| s.as_str())
+            .ok_or_else(|| NetError::Metadata {
+                field: field.into(),
+                problem: "missing".into(),
+            })
+    }
+
+    pub fn meta_json<T: serde::de::DeserializeOwned>(&self, field: &str) -> Result<T, NetError> {
+        serde_json::from_str(self.meta_str(field)?).map_err(|e| NetError::Metadata {
+            field: field.into(),
+            problem: format!("malformed: {e}"),
+        })
+    }
+
+    /// The f32 tensor `name`, checked against `shape`.
+    pub fn tensor(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>, NetError> {
+        let bad = |problem: String| NetError::Tensor {
+            name: name.into(),
+            problem,
+        };
+        let v = self
+            .st
+            .tensor(name)
+            .map_err(|_| bad("missing from the file".into()))?;
+        if v.dtype() != Dtype::F32 {
+            return Err(bad(format!("dtype {:?}, expected F32", v.dtype())));
+        }
+        if v.shape() != shape {
+            return Err(bad(format!("shape {:?}, expected {:?}", v.shape(), shape)));
+        }
+        let out: Vec<f32> = v
+            .data()
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        if let Some(i) = out.iter().position(|x| !x.is_finite()) {
+            return Err(bad(format!("non-finite value at flat index {i}")));
+        }
+        Ok(out)
+    }
+
+    /// The parameters of `unet` under `prefix`.
+    pub fn net_params(&self, prefix: &str, unet: &UNet) -> Result<Vec<Vec<f32>>, NetError> {
+        unet.specs()
+            .iter()
+            .map(|s| self.tensor(&format!("{prefix}{}", s.name), &s.shape))
+            .collect()
+    }
+
+    pub fn model(&self) -> Result<Model, NetError> {
+        let arch: UNetConfig = self.meta_json("xflowmp.arch")?;
+        arch.validate().map_err(|e| NetError::Metadata {
+            field: "xflowmp.arch".into(),
+            problem: e.to_string(),
+        })?;
+        let bridge: Bridge = self.meta_json("xflowmp.bridge")?;
+        let layout: MotionLayout = self.meta_json("xflowmp.layout")?;
+        let normaliser: Option<Normaliser> = self.meta_json("xflowmp.normaliser")?;
+        if arch.in_channels != layout.channels() || arch.out_channels != layout.channels() {
+            return Err(NetError::Metadata {
+                field: "xflowmp.arch".into(),
+                problem: format!(
+                    "channels in/out {}/{} do not match the layout's 3d = {}",
+                    arch.in_channels,
+                    arch.out_channels,
+                    layout.channels()
+                ),
+            });
+        }
+        let unet = UNet::new(&arch)?;
+        let field = Network::from_params(unet.clone(), self.net_params("field.", &unet)?)?;
+        let score = if bridge.has_score() {
+            Some(Network::from_params(
+                unet.clone(),
+                self.net_params("score.", &unet)?,
+            )?)
+        } else {
+            None
+        };
+        Ok(Model {
+            field,
+            score,
+            bridge,
+            layout,
+            normaliser,
+        })
+    }
+}

@@ -1,0 +1,509 @@
+//! Training: bridge batches → loss `mean‖v_θ − u‖² + mean‖σ_s s_θ + ε‖²` on the dfdx tape →
+//! global-norm clipping → Adam → EMA; resumable checkpoints and a CSV loss log.
+
+use std::cell::RefCell;
+use std::path::{Path, PathBuf};
+use std::rc::Rc;
+use std::time::Instant;
+
+use dfdx::prelude::Cpu;
+use faer::Mat;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use xflowmp_bridge::Bridge;
+use xflowmp_motion::{MotionLayout, Normaliser, Task};
+
+use crate::io::{push_net, write_atomic, write_file, Model, NamedTensor, Parsed};
+use crate::optim::{clip, ema_update, global_norm, Adam, AdamConfig};
+use crate::source::BatchSource;
+use crate::tape::{Scratch, TapeBackend};
+use crate::unet::Backend;
+use crate::{NetError, Network, UNetConfig};
+
+/// Training hyper-parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    /// Motions per minibatch.
+    pub batch_size: usize,
+    /// Adam settings.
+    pub adam: AdamConfig,
+    /// Maximum global gradient norm (≤ 0: no clipping).
+    pub grad_clip: f64,
+    /// EMA decay of the sampling weights.
+    pub ema_decay: f64,
+    /// Seed of initialisation and of every random draw of training.
+    pub seed: u64,
+    /// Write a checkpoint every this many steps (0: only at the end of `train_until`).
+    pub checkpoint_every: u64,
+    /// Show a progress bar.
+    pub progress: bool,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            batch_size: 32,
+            adam: AdamConfig::default(),
+            grad_clip: 1.0,
+            ema_decay: 0.999,
+            seed: 0,
+            checkpoint_every: 1000,
+            progress: true,
+        }
+    }
+}
+
+/// What one step measured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepStats {
+    /// Step number after the update (1-based).
+    pub step: u64,
+    /// Total loss.
+    pub loss: f64,
+    /// `mean‖v_θ − u‖²`.
+    pub field_loss: f64,
+    /// `mean‖σ_s s_θ + ε‖²` (0 without a score head).
+    pub score_loss: f64,
+    /// Global gradient norm before clipping.
+    pub grad_norm: f64,
+    /// Training throughput of the step.
+    pub samples_per_s: f64,
+}
+
+#[derive(Serialize, Deserialize)]
+struct TrainState {
+    step: u64,
+    adam_t: u64,
+    cfg: TrainConfig,
+    rng_seed: Vec<u8>,
+    rng_stream: u64,
+    rng_word_pos: String,
+}
+
+/// Trains a motion field (and a score network when the bridge has a score head).
+pub struct Trainer {
+    field: Network<f32>,
+    score: Option<Network<f32>>,
+    ema_field: Vec<Vec<f32>>,
+    ema_score: Option<Vec<Vec<f32>>>,
+    adam_field: Adam,
+    adam_score: Option<Adam>,
+    bridge: Bridge,
+    layout: MotionLayout,
+    normaliser: Option<Normaliser>,
+    cfg: TrainConfig,
+    rng: ChaCha8Rng,
+    step: u64,
+    log: Vec<StepStats>,
+    dev: Cpu,
+    scratch: Rc<RefCell<Scratch<f32>>>,
+}
+
+fn rows(m: &Mat<f32>) -> Vec<f32> {
+    let (b, w) = (m.nrows(), m.ncols());
+    let mut v = vec![0.0; b * w];
+    for k in 0..w {
+        for i in 0..b {
+            v[i * w + k] = m[(i, k)];
+        }
+    }
+    v
+}
+
+impl Trainer {
+    /// A fresh trainer; networks initialised from `cfg.seed` (score net from `cfg.seed + 1`).
+    pub fn new(
+        arch: &UNetConfig,
+        bridge: Bridge,
+        layout: MotionLayout,
+        normaliser: Option<Normaliser>,
+        cfg: TrainConfig,
+    ) -> Result<Self, NetError> {
+        bridge
+            .validate()
+            .map_err(|e| NetError::Bridge(e.to_string()))?;
+        if arch.in_channels != layout.channels() || arch.out_channels != layout.channels() {
+            return Err(NetError::Config(format!(
+                "channels in/out {}/{} do not match the layout's 3d = {}",
+                arch.in_channels,
+                arch.out_channels,
+                layout.channels()
+            )));
+        }
+        if arch.task_dim != 2 * layout.dof {
+            return Err(NetError::Config(format!(
+                "task_dim {} ≠ 2d = {}",
+                arch.task_dim,
+                2 * layout.dof
+            )));
+        }
+        arch.check_len(layout.len)?;
+        if cfg.batch_size == 0 {
+            return Err(NetError::Config("batch_size = 0".into()));
+        }
+        let field = Network::new(arch, cfg.seed)?;
+        let score = if bridge.has_score() {
+            Some(Network::new(arch, cfg.seed.wrapping_add(1))?)
+        } else {
+            None
+        };
+        Ok(Self {
+            ema_field: field.params().to_vec(),
+            ema_score: score.as_ref().map(|s| s.params().to_vec()),
+            adam_field: Adam::new(cfg.adam, field.params()),
+            adam_score: score.as_ref().map(|s| Adam::new(cfg.adam, s.params())),
+            field,
+            score,
+            bridge,
+            layout,
+            normaliser,
+            rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x7866_6c6f_776d_70),
+            cfg,
+            step: 0,
+            log: Vec::new(),
+            dev: Cpu::default(),
+            scratch: Rc::new(RefCell::new(Scratch::default())),
+        })
+    }
+
+    /// Steps taken so far.
+    pub fn step_count(&self) -> u64 {
+        self.step
+    }
+
+    /// The loss log, one row per step.
+    pub fn log(&self) -> &[StepStats] {
+        &self.log
+    }
+
+    /// The current (raw) networks as a model.
+    pub fn model(&self) -> Model {
+        Model {
+            field: self.field.clone(),
+            score: self.score.clone(),
+            bridge: self.bridge,
+            layout: self.layout,
+            normaliser: self.normaliser.clone(),
+        }
+    }
+
+    /// The EMA weights as a model: what sampling should use.
+    pub fn ema_model(&self) -> Result<Model, NetError> {
+        let field = Network::from_params(self.field.unet().clone(), self.ema_field.clone())?;
+        let score = match (&self.score, &self.ema_score) {
+            (Some(s), Some(e)) => Some(Network::from_params(s.unet().clone(), e.clone())?),
+            _ => None,
+        };
+        Ok(Model {
+            field,
+            score,
+            bridge: self.bridge,
+            layout: self.layout,
+            normaliser: self.normaliser.clone(),
+        })
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn grads(
+        &self,
+        net: &Network<f32>,
+        xs: Vec<f32>,
+        s: &[f32],
+        tasks: &[Task],
+        field_target: Option<Vec<f32>>,
+        score_target: Option<(Vec<f32>, Vec<f32>)>,
+    ) -> Result<(Vec<Vec<f32>>, f64), NetError> {
+        let b = s.len();
+        let mut be = TapeBackend::new(&self.dev, net.params(), self.scratch.clone());
+        let (temb, tin, ids) = net.unet().conditioning::<f32>(s, tasks)?;
+        let x = be.input(xs, b, self.layout.len, self.layout.channels())?;
+        let out = net.unet().forward(&mut be, x, temb, tin, ids.as_deref())?;
+        let (loss, fm, sm) = match (field_target, score_target) {
+            (Some(u), _) => be.loss(Some((out, u)), None)?,
+            (None, Some((sigma, eps))) => be.loss(None, Some((out, sigma, eps)))?,
+            (None, None) => return Err(NetError::Config("internal: no loss term".into())),
+        };
+        let value = fm + sm;
+        if !value.is_finite() {
+            return Err(NetError::NonFinite(format!(
+                "training loss at step {}",
+                self.step + 1
+            )));
+        }
+        Ok((be.backward(loss)?, value))
+    }
+
+    /// One optimisation step on a minibatch from `source`.
+    pub fn step(&mut self, source: &mut dyn BatchSource) -> Result<StepStats, NetError> {
+        let t0 = Instant::now();
+        if source.layout() != self.layout {
+            return Err(NetError::Source(format!(
+                "layout {:?} differs from the trainer's {:?}",
+                source.layout(),
+                self.layout
+            )));
+        }
+        let (x1, tasks) = source.batch(self.cfg.batch_size, &mut self.rng)?;
+        if tasks.len() != x1.batch() {
+            return Err(NetError::shape(
+                "tasks from the batch source",
+                x1.batch(),
+                tasks.len(),
+            ));
+        }
+        let tb = self
+            .bridge
+            .training_batch(&x1, &mut self.rng)
+            .map_err(|e| NetError::Bridge(e.to_string()))?;
+        let tb_tasks: Vec<Task> = tb.data_index.iter().map(|&j| tasks[j].clone()).collect();
+        let xs = rows(&tb.x_s);
+        let (mut gf, fm) = self.grads(
+            &self.field,
+            xs.clone(),
+            &tb.s,
+            &tb_tasks,
+            Some(rows(&tb.drift)),
+            None,
+        )?;
+        let (mut gs, sm) = match &self.score {
+            Some(sn) => {
+                let (g, v) = self.grads(
+                    sn,
+                    xs,
+                    &tb.s,
+                    &tb_tasks,
+                    None,
+                    Some((tb.sigma.clone(), rows(&tb.eps))),
+                )?;
+                (Some(g), v)
+            }
+            None => (None, 0.0),
+        };
+        let norm = match &gs {
+            Some(g) => global_norm(&[&gf, g]),
+            None => global_norm(&[&gf]),
+        };
+        match &mut gs {
+            Some(g) => clip(&mut [&mut gf, g], self.cfg.grad_clip, norm),
+            None => clip(&mut [&mut gf], self.cfg.grad_clip, norm),
+        };
+        self.adam_field.step(self.field.params_mut(), &gf);
+        ema_update(
+            &mut self.ema_field,
+            self.field.params(),
+            self.cfg.ema_decay,
+            self.step,
+        );
+        if let (Some(sn), Some(a), Some(g), Some(e)) = (
+            &mut self.score,
+            &mut self.adam_score,
+            &gs,
+            &mut self.ema_score,
+        ) {
+            a.step(sn.params_mut(), g);
+            ema_update(e, sn.params(), self.cfg.ema_decay, self.step);
+        }
+        self.step += 1;
+        let dt = t0.elapsed().as_secs_f64();
+        let st = StepStats {
+            step: self.step,
+            loss: fm + sm,
+            field_loss: fm,
+            score_loss: sm,
+            grad_norm: norm,
+            samples_per_s: self.cfg.batch_size as f64 / dt.max(1e-9),
+        };
+        self.log.push(st);
+        Ok(st)
+    }
+
+    /// Trains until `total_steps` steps have been taken (continuing after a resume), writing a
+    /// checkpoint to `checkpoint` every `checkpoint_every` steps and at the end, with the loss
+    /// log beside it.
+    pub fn train_until(
+        &mut self,
+        source: &mut dyn BatchSource,
+        total_steps: u64,
+        checkpoint: Option<&Path>,
+    ) -> Result<(), NetError> {
+        let bar = if self.cfg.progress {
+            let b = indicatif::ProgressBar::new(total_steps);
+            if let Ok(style) = indicatif::ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:30}] {pos}/{len} {msg}",
+            ) {
+                b.set_style(style);
+            }
+            b
+        } else {
+            indicatif::ProgressBar::hidden()
+        };
+        bar.set_position(self.step);
+        while self.step < total_steps {
+            let st = self.step(source)?;
+            bar.set_position(st.step);
+            bar.set_message(format!(
+                "loss {:.4} | {:.0} samples/s",
+                st.loss, st.samples_per_s
+            ));
+            if let Some(p) = checkpoint {
+                if self.cfg.checkpoint_every > 0 && st.step % self.cfg.checkpoint_every == 0 {
+                    self.save_checkpoint(p)?;
+                }
+            }
+        }
+        bar.finish();
+        if let Some(p) = checkpoint {
+            self.save_checkpoint(p)?;
+        }
+        Ok(())
+    }
+
+    /// Path of the CSV loss log beside a checkpoint: `<checkpoint>.loss.csv`.
+    pub fn log_path(checkpoint: &Path) -> PathBuf {
+        let mut name = checkpoint
+            .file_name()
+            .map(|n| n.to_os_string())
+            .unwrap_or_default();
+        name.push(".loss.csv");
+        checkpoint.with_file_name(name)
+    }
+
+    /// Writes a checkpoint (atomically): the EMA weights under `field.`/`score.` (so the file
+    /// loads as a [`Model`]), the raw weights under `raw.`, the Adam moments under
+    /// `adam.m.`/`adam.v.`, and the step, Adam step, training config and RNG state in the
+    /// metadata key `xflowmp.train`; plus the CSV loss log beside it.
+    pub fn save_checkpoint(&self, path: &Path) -> Result<(), NetError> {
+        let ema = self.ema_model()?;
+        let mut meta = ema.metadata()?;
+        let state = TrainState {
+            step: self.step,
+            adam_t: self.adam_field.t,
+            cfg: self.cfg.clone(),
+            rng_seed: self.rng.get_seed().to_vec(),
+            rng_stream: self.rng.get_stream(),
+            rng_word_pos: self.rng.get_word_pos().to_string(),
+        };
+        meta.insert(
+            "xflowmp.train".into(),
+            serde_json::to_string(&state).map_err(|e| NetError::Metadata {
+                field: "xflowmp.train".into(),
+                problem: e.to_string(),
+            })?,
+        );
+        let unet = self.field.unet();
+        let mut t: Vec<NamedTensor<'_>> = Vec::new();
+        push_net(&mut t, "field.", unet, &self.ema_field);
+        push_net(&mut t, "raw.field.", unet, self.field.params());
+        push_net(&mut t, "adam.m.field.", unet, &self.adam_field.m);
+        push_net(&mut t, "adam.v.field.", unet, &self.adam_field.v);
+        if let (Some(s), Some(e), Some(a)) = (&self.score, &self.ema_score, &self.adam_score) {
+            push_net(&mut t, "score.", unet, e);
+            push_net(&mut t, "raw.score.", unet, s.params());
+            push_net(&mut t, "adam.m.score.", unet, &a.m);
+            push_net(&mut t, "adam.v.score.", unet, &a.v);
+        }
+        write_file(path, &t, meta)?;
+        let mut csv = String::from("step,loss,field_loss,score_loss,grad_norm,samples_per_s\n");
+        for s in &self.log {
+            csv.push_str(&format!(
+                "{},{:.8e},{:.8e},{:.8e},{:.6e},{:.2}\n",
+                s.step, s.loss, s.field_loss, s.score_loss, s.grad_norm, s.samples_per_s
+            ));
+        }
+        write_atomic(&Self::log_path(path), csv.as_bytes())
+    }
+
+    /// Resumes from a checkpoint written by [`Trainer::save_checkpoint`]: weights, EMA, Adam
+    /// moments, step and RNG state; continuing gives the same result as never stopping.
+    pub fn resume(path: &Path) -> Result<Self, NetError> {
+        let bytes = std::fs::read(path).map_err(|e| NetError::io(path, e))?;
+        let file = Parsed::new(path, &bytes)?;
+        let ema = file.model()?;
+        let state: TrainState = file.meta_json("xflowmp.train")?;
+        let unet = ema.field.unet().clone();
+        let bad_state = |p: &str| NetError::Metadata {
+            field: "xflowmp.train".into(),
+            problem: p.into(),
+        };
+        let seed: [u8; 32] = state
+            .rng_seed
+            .as_slice()
+            .try_into()
+            .map_err(|_| bad_state("rng_seed is not 32 bytes"))?;
+        let word_pos: u128 = state
+            .rng_word_pos
+            .parse()
+            .map_err(|_| bad_state("rng_word_pos is not an integer"))?;
+        let mut rng = ChaCha8Rng::from_seed(seed);
+        rng.set_stream(state.rng_stream);
+        rng.set_word_pos(word_pos);
+        let field = Network::from_params(unet.clone(), file.net_params("raw.field.", &unet)?)?;
+        let adam_field = Adam {
+            cfg: state.cfg.adam,
+            t: state.adam_t,
+            m: file.net_params("adam.m.field.", &unet)?,
+            v: file.net_params("adam.v.field.", &unet)?,
+        };
+        let (score, adam_score, ema_score) = if ema.bridge.has_score() {
+            (
+                Some(Network::from_params(
+                    unet.clone(),
+                    file.net_params("raw.score.", &unet)?,
+                )?),
+                Some(Adam {
+                    cfg: state.cfg.adam,
+                    t: state.adam_t,
+                    m: file.net_params("adam.m.score.", &unet)?,
+                    v: file.net_params("adam.v.score.", &unet)?,
+                }),
+                ema.score.map(|s| s.params().to_vec()),
+            )
+        } else {
+            (None, None, None)
+        };
+        let log = read_log(&Self::log_path(path), state.step);
+        Ok(Self {
+            ema_field: ema.field.params().to_vec(),
+            ema_score,
+            adam_field,
+            adam_score,
+            field,
+            score,
+            bridge: ema.bridge,
+            layout: ema.layout,
+            normaliser: ema.normaliser,
+            cfg: state.cfg,
+            rng,
+            step: state.step,
+            log,
+            dev: Cpu::default(),
+            scratch: Rc::new(RefCell::new(Scratch::default())),
+        })
+    }
+}
+
+/// Rows of an existing loss log up to `step` (a missing or unreadable log starts empty).
+fn read_log(path: &Path, step: u64) -> Vec<StepStats> {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return Vec::new();
+    };
+    text.lines()
+        .skip(1)
+        .filter_map(|line| {
+            let f: Vec<&str> = line.split(',').collect();
+            if f.len() != 6 {
+                return None;
+            }
+            Some(StepStats {
+                step: f[0].parse().ok()?,
+                loss: f[1].parse().ok()?,
+                field_loss: f[2].parse().ok()?,
+                score_loss: f[3].parse().ok()?,
+                grad_norm: f[4].parse().ok()?,
+                samples_per_s: f[5].parse().ok()?,
+            })
+        })
+        .filter(|s| s.step <= step)
+        .collect()
+}

@@ -1,0 +1,273 @@
+//! Training behaviour: overfitting, reproducible resume, weights files and their errors.
+
+use std::path::PathBuf;
+
+use faer::Mat;
+use xflowmp_bridge::{Bridge, Method};
+use xflowmp_motion::{diff::fill_derivatives, MotionBatch, MotionLayout, Normaliser, Task};
+use xflowmp_nets::prelude::*;
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("xflowmp-nets-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+/// `n` smooth 2-D motions (amplitude `amp`) from start to goal with a bump, and their tasks.
+fn dataset(layout: MotionLayout, n: usize, amp: f32) -> MemorySource {
+    let mut rows = Vec::new();
+    let mut tasks = Vec::new();
+    for i in 0..n {
+        let a = (i as f32 + 1.0) / n as f32;
+        let start = vec![-0.8 * amp * a, 0.5 * amp];
+        let goal = vec![0.7 * amp, -0.6 * amp * a];
+        let mut m = vec![0.0f32; layout.width()];
+        for l in 0..layout.len {
+            let u = l as f32 / (layout.len - 1) as f32;
+            for j in 0..2 {
+                let bump = amp * (1.0 - 2.0 * j as f32) * a * (std::f32::consts::PI * u).sin();
+                m[l * 6 + j] = start[j] + (goal[j] - start[j]) * u + bump;
+            }
+        }
+        fill_derivatives(&layout, &mut m).unwrap();
+        // derivatives of normalised time grow with the bump; keep them O(amp)
+        for l in 0..layout.len {
+            for c in 2..6 {
+                m[l * 6 + c] *= 0.1;
+            }
+        }
+        rows.push(m);
+        tasks.push(Task::new(start, goal).unwrap());
+    }
+    MemorySource::new(MotionBatch::from_rows(layout, &rows).unwrap(), tasks).unwrap()
+}
+
+fn quiet(seed: u64, batch: usize, lr: f64) -> TrainConfig {
+    let mut c = TrainConfig {
+        batch_size: batch,
+        seed,
+        progress: false,
+        checkpoint_every: 0,
+        ..TrainConfig::default()
+    };
+    c.adam.lr = lr;
+    c
+}
+
+#[test]
+fn tiny_net_overfits_a_handful_of_motions() {
+    let layout = MotionLayout::new(16, 2).unwrap();
+    let mut src = dataset(layout, 4, 3.0);
+    let arch = UNetConfig::preset(ArchPreset::Tiny, layout, 0);
+    let mut tr = Trainer::new(
+        &arch,
+        Bridge::preset(Method::OtCfm),
+        layout,
+        None,
+        quiet(1, 32, 1e-2),
+    )
+    .unwrap();
+    tr.train_until(&mut src, 800, None).unwrap();
+    let log = tr.log();
+    let mean = |s: &[StepStats]| s.iter().map(|x| x.loss).sum::<f64>() / s.len() as f64;
+    let (first, last) = (mean(&log[..10]), mean(&log[log.len() - 20..]));
+    eprintln!("overfit: first-10 mean loss {first:.4}, last-20 mean loss {last:.4}");
+    assert!(last * 10.0 < first, "loss fell only from {first} to {last}");
+}
+
+#[test]
+fn resume_continues_exactly() {
+    let layout = MotionLayout::new(8, 2).unwrap();
+    let arch = UNetConfig::preset(ArchPreset::Tiny, layout, 0);
+    let bridge = Bridge::preset(Method::XFlowMp); // Sinkhorn coupling + score network
+    let cfg = quiet(5, 6, 1e-3);
+    let mut a = Trainer::new(&arch, bridge, layout, None, cfg.clone()).unwrap();
+    a.train_until(&mut dataset(layout, 5, 1.0), 8, None)
+        .unwrap();
+
+    let ckpt = tmp("resume.safetensors");
+    let mut src = dataset(layout, 5, 1.0);
+    let mut b = Trainer::new(&arch, bridge, layout, None, cfg).unwrap();
+    b.train_until(&mut src, 4, Some(&ckpt)).unwrap();
+    drop(b);
+    let mut c = Trainer::resume(&ckpt).unwrap();
+    assert_eq!(c.step_count(), 4);
+    c.train_until(&mut src, 8, Some(&ckpt)).unwrap();
+
+    let (ma, mc) = (a.model(), c.model());
+    assert_eq!(
+        ma.field.params(),
+        mc.field.params(),
+        "raw field weights differ"
+    );
+    assert_eq!(
+        ma.score.as_ref().unwrap().params(),
+        mc.score.as_ref().unwrap().params()
+    );
+    let (ea, ec) = (a.ema_model().unwrap(), c.ema_model().unwrap());
+    assert_eq!(ea.field.params(), ec.field.params(), "EMA weights differ");
+    let la: Vec<f64> = a.log().iter().map(|s| s.loss).collect();
+    let lc: Vec<f64> = c.log().iter().map(|s| s.loss).collect();
+    assert_eq!(la.len(), lc.len());
+    for (x, y) in la.iter().zip(&lc) {
+        // the log keeps 9 significant digits
+        assert!((x - y).abs() <= 1e-7 * x.abs().max(1.0), "{x} vs {y}");
+    }
+    let csv = std::fs::read_to_string(Trainer::log_path(&ckpt)).unwrap();
+    assert_eq!(csv.lines().count(), 9, "header + 8 steps");
+    // the checkpoint is also a loadable model holding the EMA weights
+    let m = Model::load(&ckpt).unwrap();
+    assert_eq!(m.field.params(), ec.field.params());
+}
+
+fn sample_model() -> Model {
+    let layout = MotionLayout::new(16, 2).unwrap();
+    let arch = UNetConfig::preset(ArchPreset::Tiny, layout, 4);
+    Model {
+        field: Network::new(&arch, 1).unwrap(),
+        score: Some(Network::new(&arch, 2).unwrap()),
+        bridge: Bridge::preset(Method::XFlowMp),
+        layout,
+        normaliser: Some(Normaliser::from_bounds(&[-1.0, -2.0], &[1.0, 2.0], 3.0).unwrap()),
+    }
+}
+
+#[test]
+fn save_load_round_trip_is_bit_exact() {
+    let m = sample_model();
+    let p = tmp("model.safetensors");
+    m.save(&p).unwrap();
+    let back = Model::load(&p).unwrap();
+    assert_eq!(back.bridge, m.bridge);
+    assert_eq!(back.layout, m.layout);
+    assert_eq!(back.normaliser, m.normaliser);
+    assert_eq!(back.field.config(), m.field.config());
+    let b = 3;
+    let x = Mat::<f32>::from_fn(b, m.layout.width(), |i, k| {
+        ((i * 31 + k * 7) % 13) as f32 / 6.0 - 1.0
+    });
+    let s = [0.1f32, 0.5, 0.9];
+    let t: Vec<Task> = (0..b)
+        .map(|i| Task::with_class(vec![0.1 * i as f32, -0.2], vec![0.3, 0.4], Some(i)).unwrap())
+        .collect();
+    for (a, c) in [
+        (&m.field, &back.field),
+        (m.score.as_ref().unwrap(), back.score.as_ref().unwrap()),
+    ] {
+        let (mut fa, mut fc) = (FastNet::new(a), FastNet::new(c));
+        let mut oa = Mat::<f32>::zeros(b, m.layout.width());
+        let mut oc = Mat::<f32>::zeros(b, m.layout.width());
+        fa.forward(x.as_ref(), &s, &t, oa.as_mut()).unwrap();
+        fc.forward(x.as_ref(), &s, &t, oc.as_mut()).unwrap();
+        assert!(oa == oc, "outputs after reload differ");
+    }
+    // no temporary file left behind
+    let leftovers: Vec<_> = std::fs::read_dir(p.parent().unwrap())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty());
+}
+
+#[test]
+fn bad_files_are_typed_errors() {
+    let m = sample_model();
+    let p = tmp("bad-source.safetensors");
+    m.save(&p).unwrap();
+    let bytes = std::fs::read(&p).unwrap();
+
+    // missing file
+    assert!(matches!(
+        Model::load(&tmp("does-not-exist.safetensors")),
+        Err(NetError::Io { .. })
+    ));
+    // truncated file
+    let q = tmp("truncated.safetensors");
+    std::fs::write(&q, &bytes[..bytes.len() / 2]).unwrap();
+    assert!(
+        matches!(Model::load(&q), Err(NetError::Format { .. })),
+        "{:?}",
+        Model::load(&q).err()
+    );
+    // garbage
+    std::fs::write(&q, b"definitely not a safetensors file").unwrap();
+    assert!(matches!(Model::load(&q), Err(NetError::Format { .. })));
+
+    // rewrite with edited metadata / tensors
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+    let meta = header.metadata().clone().unwrap();
+    let write = |meta: &std::collections::HashMap<String, String>,
+                 skip: &str,
+                 reshape: Option<&str>| {
+        let mut views = Vec::new();
+        let mut owned = Vec::new();
+        for (name, v) in st.tensors() {
+            if name == skip {
+                continue;
+            }
+            owned.push((name.clone(), v.shape().to_vec(), v.data().to_vec()));
+        }
+        for (name, shape, data) in &owned {
+            let shape = if Some(name.as_str()) == reshape {
+                vec![shape.iter().product::<usize>()]
+            } else {
+                shape.clone()
+            };
+            views.push((
+                name.clone(),
+                safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape, data).unwrap(),
+            ));
+        }
+        let buf = safetensors::serialize(views, &Some(meta.clone())).unwrap();
+        std::fs::write(&q, buf).unwrap();
+        Model::load(&q)
+    };
+    // a missing tensor is named
+    match write(&meta, "score.final.out.weight", None) {
+        Err(NetError::Tensor { name, .. }) => assert_eq!(name, "score.final.out.weight"),
+        other => panic!("expected a tensor error, got {:?}", other.err()),
+    }
+    // a wrongly shaped tensor is named
+    match write(&meta, "", Some("field.down.0.block.0.conv1.weight")) {
+        Err(NetError::Tensor { name, problem }) => {
+            assert_eq!(name, "field.down.0.block.0.conv1.weight");
+            assert!(problem.contains("shape"));
+        }
+        other => panic!("expected a tensor error, got {:?}", other.err()),
+    }
+    // metadata: missing, malformed, mismatched with the tensors
+    let mut m2 = meta.clone();
+    m2.remove("xflowmp.bridge");
+    assert!(
+        matches!(write(&m2, "", None), Err(NetError::Metadata { field, .. }) if field == "xflowmp.bridge")
+    );
+    let mut m2 = meta.clone();
+    m2.insert("xflowmp.arch".into(), "{not json".into());
+    assert!(
+        matches!(write(&m2, "", None), Err(NetError::Metadata { field, .. }) if field == "xflowmp.arch")
+    );
+    let mut m2 = meta.clone();
+    m2.insert("xflowmp.format".into(), "something-else/9".into());
+    assert!(
+        matches!(write(&m2, "", None), Err(NetError::Metadata { field, .. }) if field == "xflowmp.format")
+    );
+    let mut m2 = meta.clone();
+    let mut arch = m.field.config().clone();
+    arch.base_width = 16; // the tensors are for width 8
+    m2.insert("xflowmp.arch".into(), serde_json::to_string(&arch).unwrap());
+    assert!(matches!(write(&m2, "", None), Err(NetError::Tensor { .. })));
+    let mut m2 = meta.clone();
+    m2.insert(
+        "xflowmp.layout".into(),
+        serde_json::to_string(&MotionLayout::new(16, 3).unwrap()).unwrap(),
+    );
+    assert!(
+        matches!(write(&m2, "", None), Err(NetError::Metadata { field, .. }) if field == "xflowmp.arch")
+    );
+    // not a checkpoint: resume names the missing training state
+    assert!(
+        matches!(Trainer::resume(&p), Err(NetError::Metadata { field, .. }) if field == "xflowmp.train")
+    );
+}
