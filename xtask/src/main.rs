@@ -1,1 +1,61 @@
-fn main() {}
+//! `cargo xtask <command>`: the project's automation (the rust-analyzer pattern). Each
+//! subcommand is a thin driver over the library crates; nothing here is needed to use them.
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use xflowmp_bridge::{Bridge, Method};
+use xflowmp_motion::MotionLayout;
+
+#[derive(Parser)]
+#[command(name = "cargo xtask", about = "xflowmp project automation")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Print the four bridge presets (coupling, mean path, noise, score head) and their
+    /// targets for one small motion at a few flow times.
+    Presets {
+        /// Print JSON only.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn main() -> anyhow::Result<()> {
+    match Cli::parse().command {
+        Command::Presets { json } => presets(json),
+    }
+}
+
+fn presets(json: bool) -> anyhow::Result<()> {
+    let layout = MotionLayout::new(2, 1)?;
+    let x0 = [1.0f64, 2.0, 3.0, 4.0, 5.0, 6.0];
+    let x1 = [10.0f64, 20.0, 30.0, 40.0, 50.0, 60.0];
+    let eps = [0.5f64; 6];
+    let mut all = serde_json::Map::new();
+    for m in Method::ALL {
+        let bridge = Bridge::preset(m);
+        let text = serde_json::to_value(bridge).context("serialising a preset")?;
+        if !json {
+            println!("{} ({})\n  {}", m.key(), m.paper_name(), text);
+            for s in [0.25, 0.5, 0.75] {
+                let t = bridge.sample_at(&layout, s, &x0, &x1, &eps)?;
+                println!(
+                    "  s = {s:.2}: x_s[q] = {:9.4}  u[q] = {:9.4}  σ_s = {:.4}  score = {}",
+                    t.x_s[0],
+                    t.drift[0],
+                    t.sigma,
+                    t.score.map_or("none".into(), |v| format!("{:.4}", v[0]))
+                );
+            }
+        }
+        all.insert(m.key().into(), text);
+    }
+    if json {
+        println!("{}", serde_json::to_string_pretty(&all)?);
+    }
+    Ok(())
+}

@@ -108,7 +108,10 @@ mod tests {
     fn short_horizons() {
         assert_eq!(first_derivative(&[1.0, 3.0], 0.5), vec![4.0, 4.0]);
         assert_eq!(second_derivative(&[1.0, 3.0], 0.5), vec![0.0, 0.0]);
-        assert_eq!(second_derivative(&[0.0, 1.0, 4.0], 1.0), vec![2.0, 2.0, 2.0]);
+        assert_eq!(
+            second_derivative(&[0.0, 1.0, 4.0], 1.0),
+            vec![2.0, 2.0, 2.0]
+        );
     }
 
     #[test]
@@ -122,8 +125,16 @@ mod tests {
         fill_derivatives(&lay, &mut m).unwrap();
         for l in 0..11 {
             let u = l as f64 / 10.0;
-            assert_relative_eq!(m[lay.index(l, Channel::Velocity, 0)] as f64, 2.0 * u, epsilon = 1e-5);
-            assert_relative_eq!(m[lay.index(l, Channel::Acceleration, 0)] as f64, 2.0, epsilon = 1e-4);
+            assert_relative_eq!(
+                m[lay.index(l, Channel::Velocity, 0)] as f64,
+                2.0 * u,
+                epsilon = 1e-5
+            );
+            assert_relative_eq!(
+                m[lay.index(l, Channel::Acceleration, 0)] as f64,
+                2.0,
+                epsilon = 1e-4
+            );
         }
     }
 }

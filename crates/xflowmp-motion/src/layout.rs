@@ -39,7 +39,9 @@ impl MotionLayout {
             )));
         }
         if dof == 0 {
-            return Err(MotionError::InvalidLayout("d = 0 degrees of freedom".into()));
+            return Err(MotionError::InvalidLayout(
+                "d = 0 degrees of freedom".into(),
+            ));
         }
         Ok(Self { len, dof })
     }

@@ -30,7 +30,9 @@ impl Normaliser {
             });
         }
         if lower.is_empty() {
-            return Err(MotionError::InvalidLayout("normaliser with no coordinate".into()));
+            return Err(MotionError::InvalidLayout(
+                "normaliser with no coordinate".into(),
+            ));
         }
         if !(duration.is_finite() && duration > 0.0) {
             return Err(MotionError::OutOfRange {
@@ -129,7 +131,11 @@ impl Normaliser {
             for c in Channel::ALL {
                 for j in 0..layout.dof {
                     let k = layout.index(l, c, j);
-                    let shift = if c == Channel::Position { self.center[j] } else { 0.0 };
+                    let shift = if c == Channel::Position {
+                        self.center[j]
+                    } else {
+                        0.0
+                    };
                     motion[k] = ((motion[k] as f64 - shift) * self.scale(c, j)) as f32;
                 }
             }
@@ -149,7 +155,11 @@ impl Normaliser {
             for c in Channel::ALL {
                 for j in 0..layout.dof {
                     let k = layout.index(l, c, j);
-                    let shift = if c == Channel::Position { self.center[j] } else { 0.0 };
+                    let shift = if c == Channel::Position {
+                        self.center[j]
+                    } else {
+                        0.0
+                    };
                     motion[k] = (motion[k] as f64 / self.scale(c, j) + shift) as f32;
                 }
             }
@@ -167,7 +177,10 @@ mod tests {
     #[test]
     fn bounds_map_to_unit_box() {
         let n = Normaliser::from_bounds(&[-2.0, 0.0], &[2.0, 10.0], 5.0).unwrap();
-        assert_eq!(n.normalise_position(&[-2.0, 10.0]).unwrap(), vec![-1.0, 1.0]);
+        assert_eq!(
+            n.normalise_position(&[-2.0, 10.0]).unwrap(),
+            vec![-1.0, 1.0]
+        );
         assert_eq!(n.normalise_position(&[0.0, 5.0]).unwrap(), vec![0.0, 0.0]);
     }
 
@@ -186,9 +199,21 @@ mod tests {
         n.normalise_motion(&lay, &mut m).unwrap();
         for (l, &t) in ts.iter().enumerate() {
             let u = t / t_end;
-            assert_relative_eq!(m[3 * l] as f64, a * t_end * t_end * u * u / r, epsilon = 1e-6);
-            assert_relative_eq!(m[3 * l + 1] as f64, 2.0 * a * t_end * t_end * u / r, epsilon = 1e-6);
-            assert_relative_eq!(m[3 * l + 2] as f64, 2.0 * a * t_end * t_end / r, epsilon = 1e-6);
+            assert_relative_eq!(
+                m[3 * l] as f64,
+                a * t_end * t_end * u * u / r,
+                epsilon = 1e-6
+            );
+            assert_relative_eq!(
+                m[3 * l + 1] as f64,
+                2.0 * a * t_end * t_end * u / r,
+                epsilon = 1e-6
+            );
+            assert_relative_eq!(
+                m[3 * l + 2] as f64,
+                2.0 * a * t_end * t_end / r,
+                epsilon = 1e-6
+            );
         }
     }
 

@@ -27,7 +27,9 @@ impl Task {
         class_id: Option<usize>,
     ) -> Result<Self, MotionError> {
         if start.is_empty() {
-            return Err(MotionError::InvalidLayout("task start has no coordinate".into()));
+            return Err(MotionError::InvalidLayout(
+                "task start has no coordinate".into(),
+            ));
         }
         if goal.len() != start.len() {
             return Err(MotionError::ShapeMismatch {

@@ -1,0 +1,255 @@
+//! The bridge: coupling + mean path + noise schedule (+ score head), and the targets it trains.
+
+use faer::Mat;
+use rand::Rng;
+use rand_distr::StandardNormal;
+use xflowmp_motion::{MotionBatch, MotionLayout};
+
+use crate::method::{preset_parts, xflowmp_parts};
+use crate::{BridgeError, Coupling, MeanPath, Method, NoiseSchedule, Real};
+
+/// How far flow time is kept from 0 and 1 where a term divides by `s(1−s)` (SPEC §3).
+pub const S_CLAMP: f64 = 1e-5;
+
+/// A bridge between noise (`s = 0`) and data (`s = 1`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Bridge {
+    /// Pairing of noise and data within a minibatch.
+    pub coupling: Coupling,
+    /// Mean path `μ_s`.
+    pub path: MeanPath,
+    /// Noise scale `σ_s`.
+    pub noise: NoiseSchedule,
+    /// Whether a score network `s_θ ≈ ∇log p_s` is trained beside the motion field.
+    pub score_head: bool,
+}
+
+/// What [`Bridge::sample_at`] returns for one motion at one flow time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BridgeSample<T> {
+    /// `x_s = μ_s + σ_s ε`.
+    pub x_s: Vec<T>,
+    /// Drift target `u = μ̇_s + σ̇_s ε`.
+    pub drift: Vec<T>,
+    /// Score target `−ε/σ_s` (only where the method has a score head and `σ_s > 0`).
+    pub score: Option<Vec<T>>,
+    /// `σ_s`.
+    pub sigma: f64,
+    /// Score-loss weight `λ(s) = σ_s²` (0 without a score head).
+    pub lambda: f64,
+}
+
+/// One minibatch of training inputs and targets, produced by [`Bridge::training_batch`].
+///
+/// The score loss `λ(s) ‖s_θ − (−ε/σ_s)‖²` equals `‖σ_s s_θ + ε‖²`, the stable form a trainer
+/// should compute from `sigma` and `eps`.
+#[derive(Debug, Clone)]
+pub struct TrainingBatch {
+    /// Sample `i` pairs with data row `data_index[i]`: that row's task conditions it.
+    pub data_index: Vec<usize>,
+    /// Flow time per sample, in `[S_CLAMP, 1 − S_CLAMP]`.
+    pub s: Vec<f32>,
+    /// Network input `x_s`, `B × L·3d`.
+    pub x_s: Mat<f32>,
+    /// Drift target `u`, `B × L·3d`.
+    pub drift: Mat<f32>,
+    /// The noise `ε`, `B × L·3d`.
+    pub eps: Mat<f32>,
+    /// `σ_s` per sample.
+    pub sigma: Vec<f32>,
+    /// `λ(s) = σ_s²` per sample (0 where there is no score head).
+    pub lambda: Vec<f32>,
+}
+
+fn check_s(s: f64) -> Result<(), BridgeError> {
+    if !(0.0..=1.0).contains(&s) {
+        return Err(BridgeError::FlowTimeOutOfRange(s));
+    }
+    Ok(())
+}
+
+fn check_finite<T: Real>(what: &'static str, v: &[T]) -> Result<(), BridgeError> {
+    if v.iter().any(|x| !x.to_f64().is_finite()) {
+        return Err(BridgeError::NonFinite(what));
+    }
+    Ok(())
+}
+
+impl Bridge {
+    /// The SPEC §3 preset of a method.
+    pub fn preset(method: Method) -> Self {
+        let (coupling, path, noise, score_head) = preset_parts(method);
+        Self {
+            coupling,
+            path,
+            noise,
+            score_head,
+        }
+    }
+
+    /// XFlowMP with diffusion `σ` and interpolant order `k`: Sinkhorn with reg `2σ²`,
+    /// `σ_s = σ √(s(1−s))`, score head.
+    pub fn xflowmp(sigma: f64, order: u8) -> Result<Self, BridgeError> {
+        let (coupling, path, noise, score_head) = xflowmp_parts(sigma, order);
+        let b = Self {
+            coupling,
+            path,
+            noise,
+            score_head,
+        };
+        b.validate()?;
+        Ok(b)
+    }
+
+    /// Checks every part's parameters, and that a score head has noise to learn from.
+    pub fn validate(&self) -> Result<(), BridgeError> {
+        self.coupling.validate()?;
+        self.path.validate()?;
+        self.noise.validate()?;
+        if self.score_head && !self.noise.is_stochastic() {
+            return Err(BridgeError::InvalidParameter {
+                name: "σ",
+                value: 0.0,
+                why: "a score head needs σ > 0",
+            });
+        }
+        Ok(())
+    }
+
+    /// Whether this bridge trains a score network.
+    pub fn has_score(&self) -> bool {
+        self.score_head
+    }
+
+    /// Diffusion `g` of the sampling SDE `dx = [v_θ + ½ g² s_θ] ds + g dW`.
+    pub fn diffusion(&self) -> f64 {
+        self.noise.diffusion()
+    }
+
+    /// `x_s`, the drift target and (with a score head) the score target for one motion.
+    ///
+    /// `x_s` is evaluated at `s` exactly (so `x_0 = x0` and `x_1 = μ_1`); the terms that divide
+    /// by `s(1 − s)` (σ̇_s of the Brownian bridge, the score `−ε/σ_s`) use `s` clamped into
+    /// `[S_CLAMP, 1 − S_CLAMP]`.
+    pub fn sample_at<T: Real>(
+        &self,
+        layout: &MotionLayout,
+        s: f64,
+        x0: &[T],
+        x1: &[T],
+        eps: &[T],
+    ) -> Result<BridgeSample<T>, BridgeError> {
+        check_s(s)?;
+        layout.check_width("x0", x0.len())?;
+        layout.check_width("x1", x1.len())?;
+        layout.check_width("ε", eps.len())?;
+        check_finite("x0", x0)?;
+        check_finite("x1", x1)?;
+        check_finite("ε", eps)?;
+        let w = layout.width();
+        let mut out = BridgeSample {
+            x_s: vec![T::from_f64(0.0); w],
+            drift: vec![T::from_f64(0.0); w],
+            score: self.score_head.then(|| vec![T::from_f64(0.0); w]),
+            sigma: 0.0,
+            lambda: 0.0,
+        };
+        let (sigma, lambda) = self.fill(
+            layout,
+            s,
+            x0,
+            x1,
+            eps,
+            &mut out.x_s,
+            &mut out.drift,
+            out.score.as_deref_mut(),
+        );
+        out.sigma = sigma;
+        out.lambda = lambda;
+        Ok(out)
+    }
+
+    /// The unchecked core of [`Bridge::sample_at`]; returns `(σ_s, λ(s))`.
+    #[allow(clippy::too_many_arguments)]
+    fn fill<T: Real>(
+        &self,
+        layout: &MotionLayout,
+        s: f64,
+        x0: &[T],
+        x1: &[T],
+        eps: &[T],
+        x_s: &mut [T],
+        drift: &mut [T],
+        score: Option<&mut [T]>,
+    ) -> (f64, f64) {
+        let sigma = self.noise.sigma(s);
+        let s_c = s.clamp(S_CLAMP, 1.0 - S_CLAMP);
+        let sigma_dot = self.noise.sigma_dot(s_c);
+        self.path.apply(layout, s, false, x0, x1, x_s);
+        self.path.apply(layout, s, true, x0, x1, drift);
+        if sigma != 0.0 || sigma_dot != 0.0 {
+            for i in 0..x_s.len() {
+                let e = eps[i].to_f64();
+                x_s[i] = T::from_f64(x_s[i].to_f64() + sigma * e);
+                drift[i] = T::from_f64(drift[i].to_f64() + sigma_dot * e);
+            }
+        }
+        if let Some(score) = score {
+            let sigma_c = self.noise.sigma(s_c);
+            for i in 0..score.len() {
+                score[i] = T::from_f64(-eps[i].to_f64() / sigma_c);
+            }
+        }
+        let lambda = if self.score_head { sigma * sigma } else { 0.0 };
+        (sigma, lambda)
+    }
+
+    /// One training minibatch from data `x1` (`B × L·3d`): draws `x0 ~ N(0, I)`, pairs it with
+    /// the data by the coupling, draws `s ~ U[S_CLAMP, 1 − S_CLAMP]` and `ε ~ N(0, I)` per pair,
+    /// and evaluates `x_s`, the drift target, `σ_s` and `λ(s)`.
+    pub fn training_batch<R: Rng + ?Sized>(
+        &self,
+        x1: &MotionBatch,
+        rng: &mut R,
+    ) -> Result<TrainingBatch, BridgeError> {
+        self.validate()?;
+        let (b, layout) = (x1.batch(), x1.layout());
+        if b == 0 {
+            return Err(BridgeError::EmptyBatch("training data"));
+        }
+        x1.check_finite("training data x1")?;
+        let w = layout.width();
+        let x0 = Mat::<f32>::from_fn(b, w, |_, _| rng.sample(StandardNormal));
+        let pairs = self.coupling.pair(&x0, x1.mat(), rng)?;
+        let mut out = TrainingBatch {
+            data_index: Vec::with_capacity(b),
+            s: Vec::with_capacity(b),
+            x_s: Mat::zeros(b, w),
+            drift: Mat::zeros(b, w),
+            eps: Mat::zeros(b, w),
+            sigma: Vec::with_capacity(b),
+            lambda: Vec::with_capacity(b),
+        };
+        let (mut a, mut c, mut e) = (vec![0f32; w], vec![0f32; w], vec![0f32; w]);
+        let (mut xs, mut u) = (vec![0f32; w], vec![0f32; w]);
+        for (k, (i, j)) in pairs.into_iter().enumerate() {
+            let s = rng.gen_range(S_CLAMP..=1.0 - S_CLAMP);
+            for col in 0..w {
+                a[col] = x0[(i, col)];
+                c[col] = x1.mat()[(j, col)];
+                e[col] = rng.sample(StandardNormal);
+            }
+            let (sigma, lambda) = self.fill(&layout, s, &a, &c, &e, &mut xs, &mut u, None);
+            for col in 0..w {
+                out.x_s[(k, col)] = xs[col];
+                out.drift[(k, col)] = u[col];
+                out.eps[(k, col)] = e[col];
+            }
+            out.data_index.push(j);
+            out.s.push(s as f32);
+            out.sigma.push(sigma as f32);
+            out.lambda.push(lambda as f32);
+        }
+        Ok(out)
+    }
+}

@@ -1,0 +1,105 @@
+//! Minibatch construction: shapes, pairing, seeds, and that the coupling does its job.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use xflowmp_bridge::coupling::{assignment_cost, squared_distances};
+use xflowmp_bridge::prelude::*;
+use xflowmp_bridge::S_CLAMP;
+use xflowmp_motion::{MotionBatch, MotionLayout};
+
+fn data(b: usize) -> MotionBatch {
+    let lay = MotionLayout::new(8, 2).unwrap();
+    let rows: Vec<Vec<f32>> = (0..b)
+        .map(|i| {
+            (0..lay.width())
+                .map(|k| ((i * 7 + k * 3) % 11) as f32 / 5.0 - 1.0)
+                .collect()
+        })
+        .collect();
+    MotionBatch::from_rows(lay, &rows).unwrap()
+}
+
+#[test]
+fn shapes_ranges_and_reproducibility() {
+    let x1 = data(16);
+    for m in Method::ALL {
+        let b = Bridge::preset(m);
+        let t = b
+            .training_batch(&x1, &mut ChaCha8Rng::seed_from_u64(3))
+            .unwrap();
+        assert_eq!(t.x_s.nrows(), 16);
+        assert_eq!(t.drift.ncols(), x1.layout().width());
+        assert_eq!(t.data_index.len(), 16);
+        assert!(t.data_index.iter().all(|&j| j < 16));
+        assert!(t
+            .s
+            .iter()
+            .all(|&s| (S_CLAMP as f32..=1.0 - S_CLAMP as f32).contains(&s)));
+        for (sig, lam) in t.sigma.iter().zip(&t.lambda) {
+            let expect = if b.has_score() { sig * sig } else { 0.0 };
+            assert!((lam - expect).abs() <= 1e-6 * expect.max(1e-6));
+        }
+        let again = b
+            .training_batch(&x1, &mut ChaCha8Rng::seed_from_u64(3))
+            .unwrap();
+        assert_eq!(t.x_s, again.x_s, "{m}: same seed must give the same batch");
+        assert_eq!(t.data_index, again.data_index);
+    }
+}
+
+#[test]
+fn independent_and_exact_couplings_use_each_data_row_once() {
+    let x1 = data(12);
+    for m in [Method::Fm, Method::Si, Method::OtCfm] {
+        let t = Bridge::preset(m)
+            .training_batch(&x1, &mut ChaCha8Rng::seed_from_u64(5))
+            .unwrap();
+        let mut idx = t.data_index.clone();
+        idx.sort_unstable();
+        assert_eq!(idx, (0..12).collect::<Vec<_>>(), "{m}");
+    }
+}
+
+#[test]
+fn ot_pairs_are_cheaper_than_independent_pairs() {
+    // The batch draws x0 first from the RNG, so the same seed reproduces it here.
+    let x1 = data(32);
+    let w = x1.layout().width();
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let x0 = faer::Mat::<f32>::from_fn(32, w, |_, _| rng.sample(StandardNormal));
+    let cost = squared_distances(&x0, x1.mat()).unwrap();
+    let t = Bridge::preset(Method::OtCfm)
+        .training_batch(&x1, &mut ChaCha8Rng::seed_from_u64(9))
+        .unwrap();
+    // Linear path: x_s = (1−s) x0 + s x1, so row k must come from x0 row k and x1 row data_index[k].
+    for k in 0..32 {
+        let (s, j) = (t.s[k], t.data_index[k]);
+        for c in 0..w {
+            let expect = (1.0 - s) * x0[(k, c)] + s * x1.mat()[(j, c)];
+            assert!((t.x_s[(k, c)] - expect).abs() < 1e-5);
+        }
+    }
+    let ot = assignment_cost(&cost, &t.data_index);
+    let identity = assignment_cost(&cost, &(0..32).collect::<Vec<_>>());
+    assert!(
+        ot < identity,
+        "OT pairing cost {ot} should be below the identity pairing {identity}"
+    );
+}
+
+#[test]
+fn empty_and_nan_batches_are_errors() {
+    let lay = MotionLayout::new(4, 1).unwrap();
+    let empty = MotionBatch::zeros(lay, 0);
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    assert!(matches!(
+        Bridge::preset(Method::Fm).training_batch(&empty, &mut rng),
+        Err(BridgeError::EmptyBatch(_))
+    ));
+    let mut bad = MotionBatch::zeros(lay, 2);
+    bad.mat_mut()[(0, 0)] = f32::NAN;
+    assert!(Bridge::preset(Method::XFlowMp)
+        .training_batch(&bad, &mut rng)
+        .is_err());
+}
