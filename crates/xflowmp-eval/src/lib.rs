@@ -1,0 +1,34 @@
+//! # xflowmp-eval
+//!
+//! The metrics of SPEC §9, computed in the normalised units of SPEC §2 (positions in `[-1, 1]`,
+//! time `u ∈ [0, 1]`): every report built on these must say so.
+//!
+//! * [`mmd`]: maximum mean discrepancy (paper Eq. 14, biased estimator) with a Gaussian kernel
+//!   mixture over the flattened position channel;
+//! * [`jerkiness`] (Eq. 15) and [`energy`] (Eq. 16), from finite differences of the positions;
+//! * [`judge_sample`] / [`TaskVerdict`]: per-sample success (collision free, inside limits,
+//!   ends within a tolerance of the goal) and per-task feasibility (at least one success);
+//! * [`consistency_error`]: how far the generated `q̇` channel is from the finite differences
+//!   of `q`;
+//! * [`Stats`]: mean, standard deviation, median and range of a set of numbers (timings).
+//!
+//! Nothing here knows how a motion was made: it judges motions, and takes the environment
+//! through the [`SampleChecker`] trait.
+
+mod error;
+mod feasibility;
+mod metrics;
+mod stats;
+
+pub use error::EvalError;
+pub use feasibility::{judge_sample, SampleChecker, SampleVerdict, TaskVerdict, GOAL_TOLERANCE};
+pub use metrics::{consistency_error, energy, jerkiness, mmd, positions, MMD_BANDWIDTHS};
+pub use stats::Stats;
+
+/// The types most users need.
+pub mod prelude {
+    pub use crate::{
+        consistency_error, energy, jerkiness, judge_sample, mmd, EvalError, SampleChecker,
+        SampleVerdict, Stats, TaskVerdict,
+    };
+}
