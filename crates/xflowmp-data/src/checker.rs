@@ -1,0 +1,166 @@
+//! The collision-checker abstraction the expert planner is generic over, and the trajectory
+//! check of SPEC §8.
+//!
+//! A checker knows its dimension `d`, box bounds `[lower, upper]` (workspace or joint limits), a
+//! margin `δ`, and a clearance `φ(q)` (signed distance to the nearest obstacle, in whatever
+//! metric the robot has: for a point robot the exact Euclidean one, for an arm the minimum over
+//! its collision spheres). A configuration is free when it is inside the bounds and `φ(q) > δ`.
+//! RobotPointMass implements it with exact gradients; the Kinova arm can implement only
+//! [`CollisionChecker::clearance`] and inherit a finite-difference gradient.
+
+use crate::DataError;
+
+/// Number of points interpolated strictly inside each segment of a trajectory by the collision
+/// check of SPEC §8 (MPD's protocol).
+pub const INTERPOLATED_POINTS: usize = 5;
+
+/// What the planner needs to know about a robot among obstacles.
+pub trait CollisionChecker: Sync {
+    /// Dimension `d` of the configuration space.
+    fn dof(&self) -> usize;
+    /// Lower bounds of the configuration box.
+    fn lower(&self) -> &[f64];
+    /// Upper bounds of the configuration box.
+    fn upper(&self) -> &[f64];
+    /// Collision margin `δ`: free means `φ(q) > δ`.
+    fn margin(&self) -> f64;
+    /// Clearance `φ(q)`: signed distance to the nearest obstacle (negative inside).
+    fn clearance(&self, q: &[f64]) -> f64;
+
+    /// Clearance and its gradient `∇φ(q)` written into `grad`. The default is central finite
+    /// differences with step `10⁻⁶`, `∂φ/∂q_j ≈ (φ(q + h e_j) − φ(q − h e_j))/2h`; override it
+    /// when an exact gradient is known.
+    fn clearance_grad(&self, q: &[f64], grad: &mut [f64]) -> f64 {
+        let h = 1e-6;
+        let mut x = q.to_vec();
+        for j in 0..q.len() {
+            x[j] = q[j] + h;
+            let fp = self.clearance(&x);
+            x[j] = q[j] - h;
+            let fm = self.clearance(&x);
+            x[j] = q[j];
+            grad[j] = (fp - fm) / (2.0 * h);
+        }
+        self.clearance(q)
+    }
+
+    /// `true` when `q` lies inside the bounds (inclusive).
+    fn in_bounds(&self, q: &[f64]) -> bool {
+        q.iter()
+            .zip(self.lower().iter().zip(self.upper()))
+            .all(|(v, (lo, hi))| *v >= *lo && *v <= *hi)
+    }
+
+    /// `true` when `q` is inside the bounds and `φ(q) > δ`.
+    fn is_free(&self, q: &[f64]) -> bool {
+        self.in_bounds(q) && self.clearance(q) > self.margin()
+    }
+}
+
+/// `true` when the straight segment `a → b` is free, checked at both ends and at points no
+/// further apart than `resolution` (so a planner's long edges are checked densely).
+pub fn segment_is_free<C: CollisionChecker + ?Sized>(
+    checker: &C,
+    a: &[f64],
+    b: &[f64],
+    resolution: f64,
+) -> bool {
+    let len: f64 = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt();
+    let n = ((len / resolution).ceil() as usize).max(1);
+    let mut p = vec![0.0; a.len()];
+    (0..=n).all(|i| {
+        let t = i as f64 / n as f64;
+        for ((pj, x), y) in p.iter_mut().zip(a).zip(b) {
+            *pj = x + t * (y - x);
+        }
+        checker.is_free(&p)
+    })
+}
+
+/// The trajectory check of SPEC §8 on positions stored row by row (`L × d`, flat): every
+/// waypoint and [`INTERPOLATED_POINTS`] equally spaced points strictly inside every segment must
+/// be free (inside the bounds, clearance above the margin). Returns the index of the first
+/// segment (or final waypoint) in collision, `None` when the trajectory is free.
+pub fn first_collision<C: CollisionChecker + ?Sized>(
+    checker: &C,
+    positions: &[f64],
+) -> Result<Option<usize>, DataError> {
+    let d = checker.dof();
+    if d == 0 || positions.len() % d != 0 || positions.is_empty() {
+        return Err(DataError::InvalidConfig(format!(
+            "trajectory of {} numbers is not a whole number of {d}-dimensional waypoints",
+            positions.len()
+        )));
+    }
+    let n = positions.len() / d;
+    let mut p = vec![0.0; d];
+    for l in 0..n {
+        let a = &positions[l * d..(l + 1) * d];
+        if !checker.is_free(a) {
+            return Ok(Some(l));
+        }
+        if l + 1 < n {
+            let b = &positions[(l + 1) * d..(l + 2) * d];
+            for i in 1..=INTERPOLATED_POINTS {
+                let t = i as f64 / (INTERPOLATED_POINTS + 1) as f64;
+                for ((pj, x), y) in p.iter_mut().zip(a).zip(b) {
+                    *pj = x + t * (y - x);
+                }
+                if !checker.is_free(&p) {
+                    return Ok(Some(l));
+                }
+            }
+        }
+    }
+    Ok(None)
+}
+
+/// `true` when [`first_collision`] finds nothing.
+pub fn trajectory_is_free<C: CollisionChecker + ?Sized>(
+    checker: &C,
+    positions: &[f64],
+) -> Result<bool, DataError> {
+    Ok(first_collision(checker, positions)?.is_none())
+}
+
+/// Checks that a task endpoint has the checker's dimension, is finite, inside the bounds and
+/// free; the typed error says which of these fails.
+pub fn check_endpoint<C: CollisionChecker + ?Sized>(
+    checker: &C,
+    what: &'static str,
+    q: &[f64],
+) -> Result<(), DataError> {
+    if q.len() != checker.dof() {
+        return Err(DataError::DimensionMismatch {
+            what,
+            expected: checker.dof(),
+            got: q.len(),
+        });
+    }
+    if q.iter().any(|v| !v.is_finite()) {
+        return Err(DataError::NonFinite(what));
+    }
+    if !checker.in_bounds(q) {
+        return Err(DataError::OutOfBounds {
+            what,
+            point: q.to_vec(),
+            lower: checker.lower().to_vec(),
+            upper: checker.upper().to_vec(),
+        });
+    }
+    let clearance = checker.clearance(q);
+    if clearance <= checker.margin() {
+        return Err(DataError::InCollision {
+            what,
+            point: q.to_vec(),
+            clearance,
+            margin: checker.margin(),
+        });
+    }
+    Ok(())
+}

@@ -1,0 +1,290 @@
+//! RobotPointMass datasets: tasks sampled in an environment, experts planned per task in
+//! parallel, stored as a [`Dataset`] in the cache.
+//!
+//! Reproducibility: task slot `k` of split `s` draws from its own generator seeded by
+//! `mix(seed, s, k)` (SplitMix64), samples its task and plans its experts from that stream,
+//! and if the task yields fewer than the experts asked for, samples another task from the
+//! same stream. Nothing depends on thread scheduling, so the bytes are identical for the same
+//! seed at any thread count.
+//!
+//! Split: train slots use stream `s = 0`, test slots `s = 1`; tasks are continuous random
+//! draws, and the generator checks that no test task equals a train task.
+
+use std::path::PathBuf;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use xflowmp_motion::{MotionBatch, MotionLayout, Normaliser, Task};
+
+use crate::dataset::{cache_dir, Dataset, DatasetMeta, Split, FORMAT_VERSION};
+use crate::expert::{plan_experts, Expert, ExpertConfig, PLANNER_VERSION};
+use crate::timing::motion_from_positions;
+use crate::{CollisionChecker, DataError, EnvKind};
+
+/// Settings of a RobotPointMass dataset.
+///
+/// Default: 200 train tasks × 20 experts (4 000 motions) and 20 test tasks × 20 experts,
+/// `L = 256`, `T = 5 s`. MPD used 500 × 20; 200 × 20 keeps generation to a few minutes on
+/// 2 cores and is ample for a 0.36M-parameter U-Net trained for well under an hour on the same
+/// machine (a few thousand steps of batch 32 see every motion tens of times).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PointMassConfig {
+    /// Environment.
+    pub env: EnvKind,
+    /// Number of train tasks.
+    pub train_tasks: usize,
+    /// Number of test tasks (≥ 1; the evaluation wants ≥ 10).
+    pub test_tasks: usize,
+    /// Experts per task.
+    pub experts_per_task: usize,
+    /// Duration `T` of a motion in seconds (metadata for converting back to physical time).
+    pub duration: f64,
+    /// Minimum start–goal distance (SPEC §8: more than 1.0).
+    pub min_distance: f64,
+    /// Extra clearance beyond the margin asked of sampled starts and goals, so the smoother has
+    /// room to keep its buffer near the endpoints.
+    pub endpoint_clearance: f64,
+    /// Master seed.
+    pub seed: u64,
+    /// Expert planner settings (includes `L`).
+    pub planner: ExpertConfig,
+    /// Draw a progress bar on stderr.
+    pub progress: bool,
+}
+
+impl Default for PointMassConfig {
+    fn default() -> Self {
+        Self {
+            env: EnvKind::Dense,
+            train_tasks: 200,
+            test_tasks: 20,
+            experts_per_task: 20,
+            duration: 5.0,
+            min_distance: 1.0,
+            endpoint_clearance: 0.02,
+            seed: 0,
+            planner: ExpertConfig::default(),
+            progress: true,
+        }
+    }
+}
+
+/// SplitMix64 finaliser: decorrelated seeds from `(seed, stream, slot)`.
+pub fn mix_seed(seed: u64, stream: u64, slot: u64) -> u64 {
+    let mut z = seed
+        ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ slot.wrapping_mul(0xD1B5_4A32_D192_ED03);
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Samples a task: start and goal uniform in the bounds, each with clearance above
+/// `margin + extra`, more than `min_distance` apart. Errors after 10 000 rejected draws.
+pub fn sample_task<C: CollisionChecker + ?Sized, R: Rng>(
+    checker: &C,
+    min_distance: f64,
+    extra: f64,
+    rng: &mut R,
+) -> Result<(Vec<f64>, Vec<f64>), DataError> {
+    let (lo, hi) = (checker.lower(), checker.upper());
+    let draw = |rng: &mut R| -> Vec<f64> {
+        lo.iter().zip(hi).map(|(l, h)| rng.gen_range(*l..=*h)).collect()
+    };
+    let free = |q: &[f64]| checker.in_bounds(q) && checker.clearance(q) > checker.margin() + extra;
+    for _ in 0..10_000 {
+        let s = draw(rng);
+        let g = draw(rng);
+        let dist: f64 = s.iter().zip(&g).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
+        if dist > min_distance && free(&s) && free(&g) {
+            return Ok((s, g));
+        }
+    }
+    Err(DataError::TaskSampling(format!(
+        "10 000 draws gave no free start and goal more than {min_distance} apart"
+    )))
+}
+
+/// The experts of one task slot, from that slot's own stream; retries with a new task when a
+/// task yields fewer than `n` experts.
+fn plan_slot<C: CollisionChecker + ?Sized>(
+    checker: &C,
+    cfg: &PointMassConfig,
+    stream: u64,
+    slot: u64,
+) -> Result<(Vec<f64>, Vec<f64>, Vec<Expert>), DataError> {
+    let mut rng = ChaCha8Rng::seed_from_u64(mix_seed(cfg.seed, stream, slot));
+    let mut last = String::new();
+    for _ in 0..20 {
+        let (s, g) = sample_task(checker, cfg.min_distance, cfg.endpoint_clearance, &mut rng)?;
+        let plan_seed = rng.gen::<u64>();
+        match plan_experts(checker, &s, &g, cfg.experts_per_task, plan_seed, &cfg.planner) {
+            Ok(e) if e.len() == cfg.experts_per_task => return Ok((s, g, e)),
+            Ok(e) => last = format!("only {} of {} experts", e.len(), cfg.experts_per_task),
+            Err(e) => last = e.to_string(),
+        }
+    }
+    Err(DataError::NoExpert {
+        attempts: 20,
+        reason: format!("20 tasks of slot {slot} failed, last: {last}"),
+    })
+}
+
+impl PointMassConfig {
+    /// Checks the settings.
+    pub fn validate(&self) -> Result<(), DataError> {
+        self.planner.validate()?;
+        if self.train_tasks == 0 || self.test_tasks == 0 || self.experts_per_task == 0 {
+            return Err(DataError::InvalidConfig(format!(
+                "need ≥ 1 train task, test task and expert per task (got {}, {}, {})",
+                self.train_tasks, self.test_tasks, self.experts_per_task
+            )));
+        }
+        if !(self.duration.is_finite() && self.duration > 0.0)
+            || !(self.min_distance.is_finite() && self.min_distance >= 0.0)
+            || !(self.endpoint_clearance.is_finite() && self.endpoint_clearance >= 0.0)
+        {
+            return Err(DataError::InvalidConfig(format!(
+                "duration {} must be > 0, min distance {} and endpoint clearance {} ≥ 0",
+                self.duration, self.min_distance, self.endpoint_clearance
+            )));
+        }
+        Ok(())
+    }
+
+    /// File name of this configuration's dataset in the cache: environment, sizes, `L`, seed
+    /// and planner version, plus a short hash of the full configuration.
+    pub fn file_name(&self) -> String {
+        use sha2::{Digest, Sha256};
+        let mut c = self.clone();
+        c.progress = false;
+        let json = serde_json::to_string(&c).unwrap_or_default();
+        let h = Sha256::digest(json.as_bytes());
+        let short: String = h[..4].iter().map(|b| format!("{b:02x}")).collect();
+        format!(
+            "rpm-{}-L{}-{}x{}-test{}-seed{}-{}-{short}.safetensors",
+            self.env.name(),
+            self.planner.len,
+            self.train_tasks,
+            self.experts_per_task,
+            self.test_tasks,
+            self.seed,
+            PLANNER_VERSION
+        )
+    }
+
+    /// Path of this configuration's dataset in [`cache_dir`].
+    pub fn cache_path(&self) -> PathBuf {
+        cache_dir().join(self.file_name())
+    }
+
+    /// Generates the dataset (parallel over tasks with rayon; deterministic, see the
+    /// [module docs](self)).
+    pub fn generate(&self) -> Result<Dataset, DataError> {
+        self.validate()?;
+        let env = self.env.build();
+        let layout = MotionLayout::new(self.planner.len, 2)?;
+        // The workspace is [-1, 1]²: centre 0, radius 1, so normalised = physical positions.
+        let normaliser = Normaliser::from_bounds(env.lower(), env.upper(), self.duration)?;
+        let total = (self.train_tasks + self.test_tasks) as u64;
+        let bar = if self.progress {
+            let b = ProgressBar::new(total);
+            if let Ok(style) = ProgressStyle::with_template(
+                "{msg} [{elapsed_precise}] {wide_bar} {pos}/{len} tasks (eta {eta})",
+            ) {
+                b.set_style(style);
+            }
+            b.set_message(format!("experts for {}", env.kind.name()));
+            b
+        } else {
+            ProgressBar::hidden()
+        };
+        let run = |stream: u64, count: usize| -> Result<Split, DataError> {
+            let slots: Vec<_> = (0..count as u64)
+                .into_par_iter()
+                .map(|k| {
+                    let r = plan_slot(&env, self, stream, k);
+                    bar.inc(1);
+                    r
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            let n = count * self.experts_per_task;
+            let mut motions = MotionBatch::zeros(layout, n);
+            let mut task_of = Vec::with_capacity(n);
+            let mut route = Vec::with_capacity(n);
+            let mut tasks = Vec::with_capacity(count);
+            let mut row = 0;
+            for (k, (s, g, experts)) in slots.into_iter().enumerate() {
+                tasks.push(Task::new(
+                    normaliser.normalise_position(&s)?,
+                    normaliser.normalise_position(&g)?,
+                )?);
+                for e in experts {
+                    let q: Vec<f64> = e
+                        .positions
+                        .chunks_exact(2)
+                        .flat_map(|p| {
+                            let v = normaliser.normalise_position(p).unwrap_or_default();
+                            v.into_iter().map(f64::from)
+                        })
+                        .collect();
+                    let m = motion_from_positions(&layout, &q)?;
+                    motions.set_row(row, &m)?;
+                    task_of.push(k);
+                    route.push(e.route);
+                    row += 1;
+                }
+            }
+            Split::new(motions, task_of, route, tasks)
+        };
+        let train = run(0, self.train_tasks)?;
+        let test = run(1, self.test_tasks)?;
+        bar.finish_and_clear();
+        for t in &test.tasks {
+            if train.tasks.iter().any(|u| u.start == t.start && u.goal == t.goal) {
+                return Err(DataError::TaskSampling(
+                    "a test task equals a train task; choose another seed".into(),
+                ));
+            }
+        }
+        let mut config = self.clone();
+        config.progress = false;
+        let meta = DatasetMeta {
+            format_version: FORMAT_VERSION,
+            benchmark: "RobotPointMass".into(),
+            environment: env.kind.name().into(),
+            layout,
+            normaliser,
+            seed: self.seed,
+            generator_version: PLANNER_VERSION.into(),
+            generator_config: serde_json::to_value(&config)
+                .map_err(|e| DataError::InvalidConfig(e.to_string()))?,
+            train_counts: (train.tasks.len(), train.motions.batch()),
+            test_counts: (test.tasks.len(), test.motions.batch()),
+            split: "independent task streams: train tasks from stream 0, test tasks from stream \
+                    1 of the seed; no test task equals a train task"
+                .into(),
+        };
+        Ok(Dataset { meta, train, test })
+    }
+
+    /// Loads this configuration's dataset from the cache, generating and saving it first if
+    /// it is missing (a file that does not parse is regenerated).
+    pub fn load_or_generate(&self) -> Result<Dataset, DataError> {
+        let path = self.cache_path();
+        if path.exists() {
+            match Dataset::load(&path) {
+                Ok(d) => return Ok(d),
+                Err(DataError::Malformed { .. }) => {}
+                Err(e) => return Err(e),
+            }
+        }
+        let d = self.generate()?;
+        d.save(&path)?;
+        Ok(d)
+    }
+}
