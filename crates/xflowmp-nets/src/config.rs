@@ -128,13 +128,13 @@ impl UNetConfig {
         if self.base_width == 0 || self.blocks_per_level == 0 || self.emb_dim < 2 {
             return bad("base_width, blocks_per_level must be ≥ 1 and emb_dim ≥ 2".into());
         }
-        if self.emb_dim % 2 != 0 {
+        if !self.emb_dim.is_multiple_of(2) {
             return bad(format!(
                 "emb_dim = {} must be even (sin/cos pairs)",
                 self.emb_dim
             ));
         }
-        if self.kernel % 2 == 0 {
+        if self.kernel.is_multiple_of(2) {
             return bad(format!("kernel = {} must be odd", self.kernel));
         }
         if self.groups == 0 {
@@ -154,7 +154,7 @@ impl UNetConfig {
     /// Checks that a horizon `L` fits the U-Net.
     pub fn check_len(&self, len: usize) -> Result<(), NetError> {
         let f = self.factor();
-        if len == 0 || len % f != 0 {
+        if len == 0 || !len.is_multiple_of(f) {
             return Err(NetError::Horizon { len, factor: f });
         }
         Ok(())

@@ -101,7 +101,9 @@ impl Backend<f32> for FastBackend<'_> {
         let l_out = g.out_len(l_in);
         let (w, bias) = (&self.params[cv.w], &self.params[cv.b]);
         let mut out = self.pool.take(b * l_out * g.cout);
-        let per = l_out * g.kc();
+        // per-sample gemm on the implicit im2col view of a zero-padded copy (see
+        // `conv::forward_view`): 1× instead of K× the activation is copied
+        let per = (l_in + 2 * g.pad) * g.cin;
         if self.cols.len() < b * per {
             self.cols.resize(b * per, 0.0);
         }
@@ -109,21 +111,11 @@ impl Backend<f32> for FastBackend<'_> {
             out.par_chunks_mut(l_out * g.cout)
                 .zip(x.data.par_chunks(l_in * g.cin))
                 .zip(self.cols[..b * per].par_chunks_mut(per))
-                .for_each(|((ob, xb), cb)| {
-                    conv::forward(xb, 1, l_in, &g, w, bias, ob, cb, Par::Seq)
+                .for_each(|((ob, xb), pb)| {
+                    conv::forward_view(xb, l_in, &g, w, bias, ob, pb, Par::Seq)
                 });
         } else {
-            conv::forward(
-                &x.data,
-                1,
-                l_in,
-                &g,
-                w,
-                bias,
-                &mut out,
-                self.cols,
-                Par::Rayon,
-            );
+            conv::forward_view(&x.data, l_in, &g, w, bias, &mut out, self.cols, Par::Rayon);
         }
         self.pool.put(x);
         Ok(self.wrap(out, b, l_out, g.cout))

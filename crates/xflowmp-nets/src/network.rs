@@ -90,7 +90,7 @@ where
         tasks: usize,
     ) -> Result<usize, NetError> {
         let cin = self.config().in_channels;
-        if cols % cin != 0 {
+        if !cols.is_multiple_of(cin) {
             return Err(NetError::Shape {
                 what: format!("motion width (a multiple of C_in = {cin})"),
                 expected: cin * (cols / cin).max(1),

@@ -93,7 +93,7 @@ pub fn global_norm(grads: &[&[Vec<f32>]]) -> f64 {
 
 /// Scales gradients by `min(1, c/‖g‖)` so their global norm is at most `c`; returns the factor.
 pub fn clip(grads: &mut [&mut Vec<Vec<f32>>], max_norm: f64, norm: f64) -> f64 {
-    if !(max_norm > 0.0) || norm <= max_norm || norm == 0.0 {
+    if max_norm.is_nan() || max_norm <= 0.0 || norm <= max_norm || norm == 0.0 {
         return 1.0;
     }
     let f = max_norm / norm;

@@ -158,7 +158,7 @@ impl Trainer {
             bridge,
             layout,
             normaliser,
-            rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x7866_6c6f_776d_70),
+            rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x0078_666c_6f77_6d70),
             cfg,
             step: 0,
             log: Vec::new(),

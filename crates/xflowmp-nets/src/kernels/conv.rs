@@ -46,6 +46,9 @@ impl ConvGeom {
 }
 
 /// Fills `cols` (`(nb·L_out) × (K·C_in)`) from `x` (`nb × L_in × C_in`).
+///
+/// Channels last makes the `K` input rows of an interior output position one contiguous run of
+/// `K·C_in` values, copied at once; only the padded border rows are assembled piecewise.
 pub fn im2col<E: Real>(x: &[E], nb: usize, l_in: usize, g: &ConvGeom, cols: &mut [E]) {
     let l_out = g.out_len(l_in);
     let (cin, kc) = (g.cin, g.kc());
@@ -53,8 +56,14 @@ pub fn im2col<E: Real>(x: &[E], nb: usize, l_in: usize, g: &ConvGeom, cols: &mut
         let xb = &x[b * l_in * cin..(b + 1) * l_in * cin];
         for o in 0..l_out {
             let row = &mut cols[(b * l_out + o) * kc..(b * l_out + o + 1) * kc];
+            let first = (o * g.stride) as isize - g.pad as isize;
+            if first >= 0 && first as usize + g.k <= l_in {
+                let f = first as usize;
+                row.copy_from_slice(&xb[f * cin..(f + g.k) * cin]);
+                continue;
+            }
             for kk in 0..g.k {
-                let li = (o * g.stride + kk) as isize - g.pad as isize;
+                let li = first + kk as isize;
                 let dst = &mut row[kk * cin..(kk + 1) * cin];
                 if li >= 0 && (li as usize) < l_in {
                     let li = li as usize;
@@ -201,6 +210,95 @@ pub fn backward<E: Real>(
                 par,
             );
             col2im_add(dc, nb, l_in, g, dx);
+        }
+    }
+}
+
+/// Forward on one sample without materialising im2col: in channels-last layout the im2col
+/// matrix of a zero-padded input `x̃` (`(L_in + 2·pad) × C_in`) is the overlapping-row view
+/// `cols[o, j] = x̃[o·stride·C_in + j]` (row stride `stride·C_in`, `K·C_in` contiguous columns),
+/// so one gemm reads it in place. `padded` is scratch of `(L_in + 2·pad)·C_in` values.
+#[allow(clippy::too_many_arguments)]
+pub fn forward_view<E: Real>(
+    x: &[E],
+    l_in: usize,
+    g: &ConvGeom,
+    w: &[E],
+    bias: &[E],
+    out: &mut [E],
+    padded: &mut [E],
+    par: Par,
+) {
+    let l_out = g.out_len(l_in);
+    for r in 0..l_out {
+        out[r * g.cout..(r + 1) * g.cout].copy_from_slice(bias);
+    }
+    let cin = g.cin;
+    let data: &[E] = if g.pad == 0 {
+        &x[..l_in * cin]
+    } else {
+        let lp = l_in + 2 * g.pad;
+        let xp = &mut padded[..lp * cin];
+        xp[..g.pad * cin].fill(E::ZERO);
+        xp[g.pad * cin..(g.pad + l_in) * cin].copy_from_slice(&x[..l_in * cin]);
+        xp[(g.pad + l_in) * cin..].fill(E::ZERO);
+        xp
+    };
+    let lhs = View {
+        data,
+        rs: g.stride * cin,
+        cs: 1,
+    };
+    matmul(
+        l_out,
+        g.cout,
+        g.kc(),
+        out,
+        g.cout,
+        true,
+        lhs,
+        View::rm(w, g.cout),
+        par,
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn view_forward_equals_im2col_forward() {
+        for (cin, cout, k, stride, l) in [(3, 4, 5, 1, 9), (2, 3, 3, 2, 8), (4, 2, 1, 1, 5)] {
+            let g = ConvGeom {
+                cin,
+                cout,
+                k,
+                stride,
+                pad: (k - 1) / 2,
+            };
+            let x: Vec<f64> = (0..l * cin).map(|i| ((i * 37) % 11) as f64 - 5.0).collect();
+            let w: Vec<f64> = (0..k * cin * cout)
+                .map(|i| ((i * 13) % 7) as f64 - 3.0)
+                .collect();
+            let b: Vec<f64> = (0..cout).map(|i| i as f64).collect();
+            let lo = g.out_len(l);
+            let (mut o1, mut o2) = (vec![0.0; lo * cout], vec![0.0; lo * cout]);
+            let mut cols = vec![0.0; lo * g.kc()];
+            forward(&x, 1, l, &g, &w, &b, &mut o1, &mut cols, Par::Seq);
+            let mut pad = vec![0.0; (l + 2 * g.pad) * cin];
+            forward_view(&x, l, &g, &w, &b, &mut o2, &mut pad, Par::Seq);
+            assert_eq!(o1, o2);
+            // hand check of one interior output: y[1, 0] = b0 + Σ_κ,ci x[1·s + κ − pad, ci] W[κ·cin + ci, 0]
+            let mut y = b[0];
+            for kk in 0..k {
+                let li = (stride + kk) as isize - g.pad as isize;
+                if li >= 0 && (li as usize) < l {
+                    for ci in 0..cin {
+                        y += x[li as usize * cin + ci] * w[(kk * cin + ci) * cout];
+                    }
+                }
+            }
+            assert_eq!(o1[cout], y);
         }
     }
 }

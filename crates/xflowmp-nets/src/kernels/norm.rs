@@ -13,18 +13,30 @@ use crate::{Activation, Real};
 /// `ε` of the group norm.
 pub const GN_EPS: f64 = 1e-5;
 
+/// Above this `z`, `tanh(softplus(z)) = 1` to f64 precision and Mish is the identity.
+const MISH_LINEAR: f64 = 40.0;
+
 /// `(act(z), act'(z))`.
+///
+/// Mish uses one exponential: with `n = eᶻ(eᶻ + 2)`, `tanh(ln(1 + eᶻ)) = n/(n + 2)`, so
+/// `mish(z) = z n/(n + 2)` and `mish'(z) = n/(n + 2) + 4 z eᶻ(eᶻ + 1)/(n + 2)²` (libm's
+/// `tanh`/`log1p` made the fused norm three times slower than the convolutions).
 #[inline]
 pub fn act_and_grad<E: Real>(act: Activation, z: E) -> (E, E) {
-    let sig = E::ONE / (E::ONE + (-z).exp());
     match act {
-        Activation::Silu => (z * sig, sig * (E::ONE + z * (E::ONE - sig))),
+        Activation::Silu => {
+            let sig = E::ONE / (E::ONE + (-z).exp());
+            (z * sig, sig * (E::ONE + z * (E::ONE - sig)))
+        }
         Activation::Mish => {
-            let zero = E::ZERO;
-            let relu = if z > zero { z } else { zero };
-            let sp = relu + (-z.abs()).exp().ln_1p();
-            let t = sp.tanh();
-            (z * t, t + z * (E::ONE - t * t) * sig)
+            if z > E::of(MISH_LINEAR) {
+                return (z, E::ONE);
+            }
+            let e = z.exp();
+            let n = e * (e + E::of(2.0));
+            let d = n + E::of(2.0);
+            let t = n / d;
+            (z * t, t + E::of(4.0) * z * e * (e + E::ONE) / (d * d))
         }
     }
 }
@@ -35,8 +47,35 @@ pub fn act<E: Real>(a: Activation, z: E) -> E {
     match a {
         Activation::Silu => z / (E::ONE + (-z).exp()),
         Activation::Mish => {
-            let relu = if z > E::ZERO { z } else { E::ZERO };
-            z * (relu + (-z.abs()).exp().ln_1p()).tanh()
+            if z > E::of(MISH_LINEAR) {
+                return z;
+            }
+            let e = z.exp();
+            let n = e * (e + E::of(2.0));
+            z * n / (n + E::of(2.0))
+        }
+    }
+}
+
+#[cfg(test)]
+mod act_tests {
+    use super::*;
+
+    #[test]
+    fn mish_matches_its_definition_and_derivative() {
+        for i in -400..=500 {
+            let z = i as f64 * 0.1;
+            let sp = if z > 30.0 { z } else { z.exp().ln_1p() };
+            let want = z * sp.tanh();
+            let (a, da) = act_and_grad(Activation::Mish, z);
+            assert!((a - want).abs() <= 1e-12 * (1.0 + want.abs()), "mish({z})");
+            assert!((act(Activation::Mish, z) - want).abs() <= 1e-12 * (1.0 + want.abs()));
+            let h = 1e-6;
+            let fd = (act(Activation::Mish, z + h) - act(Activation::Mish, z - h)) / (2.0 * h);
+            assert!((da - fd).abs() <= 1e-6, "mish'({z}) = {da} vs {fd}");
+            // f32 stays finite for large |z|
+            let (a32, d32) = act_and_grad(Activation::Mish, z as f32 * 3.0);
+            assert!(a32.is_finite() && d32.is_finite());
         }
     }
 }
@@ -54,7 +93,7 @@ pub struct NormGeom {
     pub act: Activation,
 }
 
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 fn forward_one<E: Real>(
     g: &NormGeom,
     x: &[E],
@@ -68,37 +107,57 @@ fn forward_one<E: Real>(
     let (l, c) = (g.l, g.c);
     let cg = c / g.groups;
     let n = E::of((l * cg) as f64);
+    // per-channel sums over the horizon (rows are contiguous, so this vectorises), then groups
+    let mut acc = vec![E::ZERO; c];
+    for row in x.chunks_exact(c) {
+        for (a, &v) in acc.iter_mut().zip(row) {
+            *a += v;
+        }
+    }
+    let mut mu = vec![E::ZERO; g.groups];
     for grp in 0..g.groups {
-        let c0 = grp * cg;
-        let mut s = E::ZERO;
-        for li in 0..l {
-            for &v in &x[li * c + c0..li * c + c0 + cg] {
-                s += v;
-            }
+        mu[grp] = acc[grp * cg..(grp + 1) * cg]
+            .iter()
+            .fold(E::ZERO, |s, &v| s + v)
+            / n;
+    }
+    let mu_c: Vec<E> = (0..c).map(|ci| mu[ci / cg]).collect();
+    // two-pass variance: stable for activations with a large mean
+    acc.fill(E::ZERO);
+    for row in x.chunks_exact(c) {
+        for ((a, &v), &m) in acc.iter_mut().zip(row).zip(&mu_c) {
+            let d = v - m;
+            *a += d * d;
         }
-        let mu = s / n;
-        // two-pass variance: stable for activations with a large mean
-        let mut q = E::ZERO;
-        for li in 0..l {
-            for &v in &x[li * c + c0..li * c + c0 + cg] {
-                let d = v - mu;
-                q += d * d;
-            }
+    }
+    for grp in 0..g.groups {
+        let q = acc[grp * cg..(grp + 1) * cg]
+            .iter()
+            .fold(E::ZERO, |s, &v| s + v);
+        rstd[grp] = E::ONE / (q / n + E::of(GN_EPS)).sqrt();
+    }
+    // fold norm, affine and FiLM into z = x·A_c + B_c
+    let mut am = vec![E::ZERO; c];
+    let mut bm = vec![E::ZERO; c];
+    for ci in 0..c {
+        let r = rstd[ci / cg];
+        let (sc, sh) = match film {
+            Some(f) => (E::ONE + f[ci], f[c + ci]),
+            None => (E::ONE, E::ZERO),
+        };
+        am[ci] = r * gamma[ci] * sc;
+        bm[ci] = (beta[ci] - mu_c[ci] * r * gamma[ci]) * sc + sh;
+    }
+    for (row, orow) in x.chunks_exact(c).zip(out.chunks_exact_mut(c)) {
+        for ci in 0..c {
+            orow[ci] = act(g.act, row[ci] * am[ci] + bm[ci]);
         }
-        let r = E::ONE / (q / n + E::of(GN_EPS)).sqrt();
-        rstd[grp] = r;
-        for li in 0..l {
-            for ci in c0..c0 + cg {
-                let i = li * c + ci;
-                let xh = (x[i] - mu) * r;
-                if let Some(xs) = xhat.as_deref_mut() {
-                    xs[i] = xh;
-                }
-                let (sc, sh) = match film {
-                    Some(f) => (E::ONE + f[ci], f[c + ci]),
-                    None => (E::ONE, E::ZERO),
-                };
-                out[i] = act(g.act, (xh * gamma[ci] + beta[ci]) * sc + sh);
+    }
+    if let Some(xs) = xhat.as_deref_mut() {
+        let r_c: Vec<E> = (0..c).map(|ci| rstd[ci / cg]).collect();
+        for (row, xrow) in x.chunks_exact(c).zip(xs.chunks_exact_mut(c)) {
+            for ci in 0..c {
+                xrow[ci] = (row[ci] - mu_c[ci]) * r_c[ci];
             }
         }
     }
@@ -171,8 +230,8 @@ pub fn forward<E: Real>(
 }
 
 /// Per-sample backward; writes this sample's `∂γ, ∂β` partials into `dgb` (`2C`), adds into
-/// `dx` and `dfilm`.
-#[allow(clippy::too_many_arguments)]
+/// `dx` and `dfilm`. Loops run along contiguous rows with per-channel accumulators.
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 fn backward_one<E: Real>(
     g: &NormGeom,
     xhat: &[E],
@@ -186,51 +245,80 @@ fn backward_one<E: Real>(
     dgb: &mut [E],
     dxhat: &mut [E],
 ) {
-    let (l, c) = (g.l, g.c);
+    let c = g.c;
     let cg = c / g.groups;
     dgb.fill(E::ZERO);
-    let mut dfl = dfilm;
-    // pass 1: ∂z, then ∂y, FiLM, γ, β gradients and ∂x̂ = ∂y·γ
-    for li in 0..l {
-        for ci in 0..c {
-            let i = li * c + ci;
-            let xh = xhat[i];
-            let y = xh * gamma[ci] + beta[ci];
-            let (sc, sh) = match film {
-                Some(f) => (E::ONE + f[ci], f[c + ci]),
-                None => (E::ONE, E::ZERO),
-            };
-            let z = y * sc + sh;
-            let (_, da) = act_and_grad(g.act, z);
-            let dz = dout[i] * da;
-            if let Some(df) = dfl.as_deref_mut() {
-                df[ci] += dz * y;
-                df[c + ci] += dz;
+    let (sc, sh): (Vec<E>, Vec<E>) = match film {
+        Some(f) => (
+            (0..c).map(|ci| E::ONE + f[ci]).collect(),
+            f[c..2 * c].to_vec(),
+        ),
+        None => (vec![E::ONE; c], vec![E::ZERO; c]),
+    };
+    let mut dsc = vec![E::ZERO; c];
+    let mut dsh = vec![E::ZERO; c];
+    // pass 1: ∂z, then FiLM, γ, β gradients and ∂x̂ = ∂y·γ
+    {
+        let (dg, db) = dgb.split_at_mut(c);
+        for ((xr, dr), dxr) in xhat
+            .chunks_exact(c)
+            .zip(dout.chunks_exact(c))
+            .zip(dxhat.chunks_exact_mut(c))
+        {
+            for ci in 0..c {
+                let xh = xr[ci];
+                let y = xh * gamma[ci] + beta[ci];
+                let (_, da) = act_and_grad(g.act, y * sc[ci] + sh[ci]);
+                let dz = dr[ci] * da;
+                dsc[ci] += dz * y;
+                dsh[ci] += dz;
+                let dy = dz * sc[ci];
+                dg[ci] += dy * xh;
+                db[ci] += dy;
+                dxr[ci] = dy * gamma[ci];
             }
-            let dy = dz * sc;
-            dgb[ci] += dy * xh;
-            dgb[c + ci] += dy;
-            dxhat[i] = dy * gamma[ci];
+        }
+    }
+    if let Some(df) = dfilm {
+        for ci in 0..c {
+            df[ci] += dsc[ci];
+            df[c + ci] += dsh[ci];
         }
     }
     // pass 2: ∂x = r (∂x̂ − mean ∂x̂ − x̂ mean(∂x̂ x̂)) per group
-    let n = E::of((l * cg) as f64);
-    for grp in 0..g.groups {
-        let c0 = grp * cg;
-        let (mut s1, mut s2) = (E::ZERO, E::ZERO);
-        for li in 0..l {
-            for ci in c0..c0 + cg {
-                let i = li * c + ci;
-                s1 += dxhat[i];
-                s2 += dxhat[i] * xhat[i];
-            }
+    let n = E::of((g.l * cg) as f64);
+    let (mut s1, mut s2) = (vec![E::ZERO; c], vec![E::ZERO; c]);
+    for (xr, dxr) in xhat.chunks_exact(c).zip(dxhat.chunks_exact(c)) {
+        for ci in 0..c {
+            s1[ci] += dxr[ci];
+            s2[ci] += dxr[ci] * xr[ci];
         }
-        let (m1, m2, r) = (s1 / n, s2 / n, rstd[grp]);
-        for li in 0..l {
-            for ci in c0..c0 + cg {
-                let i = li * c + ci;
-                dx[i] += r * (dxhat[i] - m1 - xhat[i] * m2);
-            }
+    }
+    let mut m1 = vec![E::ZERO; c];
+    let mut m2 = vec![E::ZERO; c];
+    let mut r = vec![E::ZERO; c];
+    for grp in 0..g.groups {
+        let a = s1[grp * cg..(grp + 1) * cg]
+            .iter()
+            .fold(E::ZERO, |s, &v| s + v)
+            / n;
+        let b = s2[grp * cg..(grp + 1) * cg]
+            .iter()
+            .fold(E::ZERO, |s, &v| s + v)
+            / n;
+        for ci in grp * cg..(grp + 1) * cg {
+            m1[ci] = a;
+            m2[ci] = b;
+            r[ci] = rstd[grp];
+        }
+    }
+    for ((xr, dxr), gr) in xhat
+        .chunks_exact(c)
+        .zip(dxhat.chunks_exact(c))
+        .zip(dx.chunks_exact_mut(c))
+    {
+        for ci in 0..c {
+            gr[ci] += r[ci] * (dxr[ci] - m1[ci] - xr[ci] * m2[ci]);
         }
     }
 }
