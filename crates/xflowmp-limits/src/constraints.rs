@@ -94,6 +94,20 @@ impl Inequalities {
                 Err(e) => row.ends.push((e, c)),
             }
         }
+        // Scale the row to unit largest coefficient: the same half-space, but acceleration
+        // rows (coefficients ~1/h²) and position rows (~1) become comparable, which keeps the
+        // KKT system well conditioned.
+        let scale = row
+            .free
+            .iter()
+            .chain(&row.ends)
+            .fold(0.0f64, |m, &(_, c)| m.max(c.abs()));
+        if scale > 0.0 {
+            for (_, c) in row.free.iter_mut().chain(row.ends.iter_mut()) {
+                *c /= scale;
+            }
+            row.bound /= scale;
+        }
         if row.free.is_empty() {
             self.constant.push(row);
         } else {
@@ -141,6 +155,15 @@ impl Inequalities {
             let d3 = DiffOperator::jerk(len, h);
             self.push_two_sided(idx, j, &d3, jm[j], LimitKind::Jerk);
         }
+    }
+
+    /// Slacks `b_r − a_r·x` of the solver rows (`≥ 0` where a row holds).
+    pub fn slacks(&self, x: &[f64], b: &[f64]) -> Vec<f64> {
+        self.rows
+            .iter()
+            .zip(b)
+            .map(|(row, &br)| br - row.free.iter().map(|&(k, c)| c * x[k]).sum::<f64>())
+            .collect()
     }
 
     /// The matrix `A` (`rows × n`) of the solver rows.

@@ -5,6 +5,14 @@
 //!
 //! * [`Limits`]: per-coordinate position bounds, `v_max`, `a_max`, optional `j_max`, with
 //!   [`Limits::normalised`] the one conversion from physical to normalised units (SPEC §2).
+//! * [`Projector`]: the post-hoc projection of generated motions (normalised units, step
+//!   `Δu`): `q = argmin ‖q − q̂‖²` subject to `q_0 = start`, `q_{L−1} = goal`, the position
+//!   bounds and `|D₁q| ≤ v_max`, `|D₂q| ≤ a_max` (optionally `|D₃q| ≤ j_max`), each coordinate a
+//!   separate QP solved in parallel; `q̇, q̈` of the result are recomputed with
+//!   [`xflowmp_motion::diff`]. [`Projector::project`] works on one flat motion,
+//!   [`Projector::project_batch`] on a [`MotionBatch`](xflowmp_motion::MotionBatch), and each
+//!   returns a [`ProjectionReport`] (status, iterations, [`Violations`] before and after,
+//!   distance moved).
 //! * [`SmoothingProblem`]: `min Σ‖Δ²q‖² + w‖q − q_ref‖²` with fixed endpoints, optional limits
 //!   and linear half-spaces `n·q_l ≥ β` that couple coordinates (linearised obstacles). A
 //!   collision-aware smoother is a short sequence of these solves (SQP): linearise the
@@ -13,6 +21,39 @@
 //! All QPs are sparse and solved with [clarabel](https://docs.rs/clarabel) (interior point).
 //! The endpoints are eliminated from the variables, so they hold exactly; each two-sided bound
 //! `|a·q| ≤ b` becomes two nonnegative-cone rows, as clarabel has no box cone.
+//!
+//! Infeasible problems are typed errors that say which limit binds: an endpoint outside the
+//! bounds, `|goal − start| > v_max·T` ([`LimitsError::GoalUnreachable`], checked before any
+//! solve), or clarabel's infeasibility certificate mapped to limit families
+//! ([`LimitsError::Infeasible`]). NaN input is an error; nothing panics on user input.
+//!
+//! ## Example: projecting a generated motion
+//!
+//! ```
+//! use xflowmp_limits::prelude::*;
+//! use xflowmp_motion::{diff, Channel, MotionLayout, Normaliser, Task};
+//!
+//! // A planar robot in a 2 m × 2 m workspace, motions of L = 64 samples over T = 4 s.
+//! let layout = MotionLayout::new(64, 2)?;
+//! let normaliser = Normaliser::from_bounds(&[-1.0, -1.0], &[1.0, 1.0], 4.0)?;
+//! let physical = Limits::uniform(2, -1.0, 1.0, 0.8, 2.0)?; // m, m/s, m/s²
+//! let projector = Projector::from_physical(layout, &physical, &normaliser)?;
+//!
+//! // A "generated" motion: a wobbly line that misses its endpoints slightly.
+//! let mut motion = vec![0.0f32; layout.width()];
+//! for l in 0..64 {
+//!     let u = l as f32 / 63.0;
+//!     motion[layout.index(l, Channel::Position, 0)] = -0.5 + u + 0.05 * (40.0 * u).sin();
+//!     motion[layout.index(l, Channel::Position, 1)] = 0.02;
+//! }
+//! diff::fill_derivatives(&layout, &mut motion)?;
+//! let task = Task::new(vec![-0.5, 0.0], vec![0.5, 0.0])?;
+//! let (projected, report) = projector.project(&motion, &task)?;
+//! assert!(report.before.max() > 0.0);
+//! assert_eq!(report.after.max(), 0.0);
+//! assert_eq!(projected[layout.index(0, Channel::Position, 0)], -0.5);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 //!
 //! ## Example: one SQP step around an obstacle
 //!
@@ -58,19 +99,23 @@ mod constraints;
 mod error;
 mod limits;
 pub mod operators;
+mod project;
 mod qp;
 mod smoothing;
+mod violation;
 
 pub use error::{LimitKind, LimitsError};
 pub use limits::Limits;
 pub use operators::DiffOperator;
+pub use project::{BatchProjection, ProjectionReport, Projector};
 pub use qp::SolveStatus;
 pub use smoothing::{Endpoints, HalfSpace, SmoothingProblem, SmoothingSolution};
+pub use violation::Violations;
 
 /// Everything a typical user of the limits layer needs.
 pub mod prelude {
     pub use crate::{
-        DiffOperator, Endpoints, HalfSpace, LimitKind, Limits, LimitsError, SmoothingProblem,
-        SmoothingSolution, SolveStatus,
+        BatchProjection, DiffOperator, Endpoints, HalfSpace, LimitKind, Limits, LimitsError,
+        ProjectionReport, Projector, SmoothingProblem, SmoothingSolution, SolveStatus, Violations,
     };
 }

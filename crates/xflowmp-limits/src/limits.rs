@@ -80,6 +80,17 @@ impl Limits {
         Ok(self)
     }
 
+    /// The limits of coordinate `j` alone (a one-coordinate `Limits`).
+    pub(crate) fn coordinate(&self, j: usize) -> Self {
+        Self {
+            lower: vec![self.lower[j]],
+            upper: vec![self.upper[j]],
+            v_max: vec![self.v_max[j]],
+            a_max: vec![self.a_max[j]],
+            j_max: self.j_max.as_ref().map(|v| vec![v[j]]),
+        }
+    }
+
     /// Number of coordinates `d`.
     pub fn dof(&self) -> usize {
         self.lower.len()
@@ -151,8 +162,7 @@ impl Limits {
             ];
             for (what, v) in maxima {
                 if let Some(v) = v {
-                    // `!(v > 0)` also rejects NaN.
-                    if !(v > 0.0) {
+                    if v.is_nan() || v <= 0.0 {
                         return Err(LimitsError::InvalidLimit {
                             what,
                             coordinate: c,

@@ -1,8 +1,12 @@
-//! A thin wrapper over clarabel: `min ½xᵀPx + qᵀx  s.t.  Ax ≤ b` with typed outcomes.
+//! A thin wrapper over clarabel: `min ½xᵀPx + qᵀx  s.t.  Ax ≤ b` with typed outcomes, and a
+//! prepared form that keeps solvers for a fixed `(P, A)` and only swaps `q` and `b`.
+
+use std::sync::Mutex;
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT,
+    SolverStatus,
 };
 
 use crate::{LimitKind, LimitsError};
@@ -10,7 +14,7 @@ use crate::{LimitKind, LimitsError};
 /// How a QP ended when it produced a solution.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum SolveStatus {
-    /// Nothing to solve: no free variable (L = 2) or no constraint (closed form).
+    /// Nothing to solve: no free variable (L = 2), or the input already satisfied every limit.
     Trivial,
     /// clarabel converged to full accuracy.
     Solved,
@@ -38,37 +42,49 @@ pub(crate) struct QpSolution {
     pub iterations: u32,
 }
 
-/// Solves `min ½xᵀPx + qᵀx  s.t.  Ax + s = b, s ≥ 0` with clarabel (`P` upper triangle or
-/// full, symmetric positive semidefinite). `kinds[r]` names row `r`'s limit family so that an
-/// infeasibility certificate can say which limits bind.
-pub(crate) fn solve(
-    p: &CscMatrix<f64>,
-    q: &[f64],
-    a: &CscMatrix<f64>,
-    b: &[f64],
-    kinds: &[LimitKind],
-    coordinate: Option<usize>,
-) -> Result<QpSolution, LimitsError> {
-    let settings = DefaultSettingsBuilder::default()
+/// Settings shared by every solve. Presolve stays off so that `q` and `b` can be updated in
+/// a kept solver; clarabel's default tolerances (1e-8) suffice because callers that need
+/// exact feasibility polish the result (see `Projector`).
+fn settings(coordinate: Option<usize>, refine: bool) -> Result<DefaultSettings<f64>, LimitsError> {
+    DefaultSettingsBuilder::default()
         .verbose(false)
-        // Tight tolerances: limits must hold to ~1e-9 after the solve, and the objective is a
-        // plain distance, so the extra iterations are cheap.
-        .tol_gap_abs(1e-10)
-        .tol_gap_rel(1e-10)
-        .tol_feas(1e-10)
         .max_iter(200)
         .presolve_enable(false)
+        // For the projection (P = I, rows scaled to unit coefficients) the KKT system is well
+        // conditioned: there iterative refinement (half the solve time) is off, and turned on
+        // only for a retry when a solve fails numerically.
+        .iterative_refinement_enable(refine)
         .build()
         .map_err(|e| LimitsError::Solver {
             coordinate,
             status: format!("settings: {e}"),
-        })?;
+        })
+}
+
+fn new_solver(
+    p: &CscMatrix<f64>,
+    q: &[f64],
+    a: &CscMatrix<f64>,
+    b: &[f64],
+    coordinate: Option<usize>,
+    refine: bool,
+) -> Result<DefaultSolver<f64>, LimitsError> {
     let cones = [NonnegativeConeT(b.len())];
-    let mut solver =
-        DefaultSolver::new(p, q, a, b, &cones, settings).map_err(|e| LimitsError::Solver {
+    DefaultSolver::new(p, q, a, b, &cones, settings(coordinate, refine)?).map_err(|e| {
+        LimitsError::Solver {
             coordinate,
             status: format!("setup: {e}"),
-        })?;
+        }
+    })
+}
+
+/// Runs a set-up solver and maps its status.
+fn run(
+    solver: &mut DefaultSolver<f64>,
+    a: &CscMatrix<f64>,
+    kinds: &[LimitKind],
+    coordinate: Option<usize>,
+) -> Result<QpSolution, LimitsError> {
     solver.solve();
     let sol = &solver.solution;
     let status = match sol.status {
@@ -100,6 +116,114 @@ pub(crate) fn solve(
     })
 }
 
+/// Solves `min ½xᵀPx + qᵀx  s.t.  Ax + s = b, s ≥ 0` once with clarabel (`P` upper triangle
+/// or full, symmetric positive semidefinite), with iterative refinement: the smoothing
+/// objective `ΔᵀΔ` has condition number ~L⁴, and one-off solves are not the hot path.
+/// `kinds[r]` names row `r`'s limit family so that an infeasibility certificate can say which
+/// limits bind.
+pub(crate) fn solve(
+    p: &CscMatrix<f64>,
+    q: &[f64],
+    a: &CscMatrix<f64>,
+    b: &[f64],
+    kinds: &[LimitKind],
+    coordinate: Option<usize>,
+) -> Result<QpSolution, LimitsError> {
+    let mut solver = new_solver(p, q, a, b, coordinate, true)?;
+    run(&mut solver, a, kinds, coordinate)
+}
+
+/// A numerical failure (not infeasibility) is retried once with iterative refinement on.
+fn retry_on_failure(
+    first: Result<QpSolution, LimitsError>,
+    again: impl FnOnce() -> Result<QpSolution, LimitsError>,
+) -> Result<QpSolution, LimitsError> {
+    match first {
+        Err(LimitsError::Solver { .. }) => again(),
+        other => other,
+    }
+}
+
+/// `min ½xᵀPx + qᵀx` without constraints (`P` positive definite), still through clarabel
+/// (with an empty constraint set) so that one factorisation code path serves every case.
+pub(crate) fn solve_unconstrained(
+    p: &CscMatrix<f64>,
+    q: &[f64],
+) -> Result<QpSolution, LimitsError> {
+    let a = CscMatrix::zeros((0, q.len()));
+    solve(p, q, &a, &[], &[], None)
+}
+
+/// A QP with fixed `P` and `A` whose `q` and `b` change per solve.
+///
+/// clarabel's set-up (equilibration, KKT assembly, AMD ordering, symbolic factorisation) costs
+/// about a sixth of a whole projection here, so solvers are kept in a small pool (one per
+/// thread that has used it) and reused with `update_q`/`update_b`; `solve` restarts from
+/// clarabel's default point every time, so reuse does not change the result.
+pub(crate) struct PreparedQp {
+    p: CscMatrix<f64>,
+    a: CscMatrix<f64>,
+    kinds: Vec<LimitKind>,
+    pool: Mutex<Vec<DefaultSolver<f64>>>,
+}
+
+impl std::fmt::Debug for PreparedQp {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PreparedQp")
+            .field("n", &self.a.n)
+            .field("rows", &self.a.m)
+            .finish()
+    }
+}
+
+impl Clone for PreparedQp {
+    fn clone(&self) -> Self {
+        Self::new(self.p.clone(), self.a.clone(), self.kinds.clone())
+    }
+}
+
+impl PreparedQp {
+    /// Keeps `P`, `A` and the row families; no solver is built until the first solve.
+    pub fn new(p: CscMatrix<f64>, a: CscMatrix<f64>, kinds: Vec<LimitKind>) -> Self {
+        Self {
+            p,
+            a,
+            kinds,
+            pool: Mutex::new(Vec::new()),
+        }
+    }
+
+    /// Solves with linear term `q` and right-hand side `b`.
+    pub fn solve(
+        &self,
+        q: &[f64],
+        b: &[f64],
+        coordinate: Option<usize>,
+    ) -> Result<QpSolution, LimitsError> {
+        // A poisoned lock only means another thread panicked mid-push; the pool is still a
+        // valid Vec of solvers.
+        let kept = self.pool.lock().unwrap_or_else(|e| e.into_inner()).pop();
+        let reused = kept.and_then(|mut s| {
+            // The update traits are implemented for sized data only, hence the copies.
+            let ok = s.update_q(&q.to_vec()).is_ok() && s.update_b(&b.to_vec()).is_ok();
+            ok.then_some(s)
+        });
+        let mut solver = match reused {
+            Some(s) => s,
+            None => new_solver(&self.p, q, &self.a, b, coordinate, false)?,
+        };
+        let out = retry_on_failure(run(&mut solver, &self.a, &self.kinds, coordinate), || {
+            let mut refined = new_solver(&self.p, q, &self.a, b, coordinate, true)?;
+            run(&mut refined, &self.a, &self.kinds, coordinate)
+        });
+        self.pool
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(solver);
+        out
+    }
+}
+
 /// Families of the rows that carry the primal-infeasibility certificate `z ≥ 0`
 /// (`Aᵀz = 0`, `bᵀz < 0`): rows whose weight `z_r·‖a_r‖` is at least 1e-6 of the largest,
 /// scale-free because every row's weight is measured against its own norm.
@@ -124,14 +248,4 @@ fn certificate_families(z: &[f64], a: &CscMatrix<f64>, kinds: &[LimitKind]) -> V
     }
     out.sort_by_key(|k| *k as u8);
     out
-}
-
-/// `min ½xᵀPx + qᵀx` without constraints (`P` positive definite), still through clarabel
-/// (with an empty constraint set) so that one factorisation code path serves every case.
-pub(crate) fn solve_unconstrained(
-    p: &CscMatrix<f64>,
-    q: &[f64],
-) -> Result<QpSolution, LimitsError> {
-    let a = CscMatrix::zeros((0, q.len()));
-    solve(p, q, &a, &[], &[], None)
 }

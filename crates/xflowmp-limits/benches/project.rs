@@ -1,0 +1,64 @@
+//! Projection cost per motion and for a batch of 25 (SPEC §7 targets: L = 256, d = 2 < 10 ms;
+//! d = 7 < 30 ms; L = 1000, d = 2 < 60 ms).
+//!
+//! The motions are noisy curves in normalised units (a straight line plus a slow wiggle plus
+//! white noise of 0.02), the kind a partly converged generator emits: many rows are active.
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use xflowmp_limits::prelude::*;
+use xflowmp_motion::{Channel, MotionBatch, MotionLayout, Task};
+
+fn motion(lay: MotionLayout, rng: &mut ChaCha8Rng) -> (Vec<f32>, Task) {
+    let d = lay.dof;
+    let start: Vec<f32> = (0..d).map(|_| rng.gen_range(-0.8..0.8)).collect();
+    let goal: Vec<f32> = (0..d).map(|_| rng.gen_range(-0.8..0.8)).collect();
+    let mut m = vec![0.0f32; lay.width()];
+    for j in 0..d {
+        let phase = rng.gen_range(0.0..std::f32::consts::TAU);
+        for l in 0..lay.len {
+            let u = l as f32 / (lay.len - 1) as f32;
+            let q = start[j]
+                + (goal[j] - start[j]) * u
+                + 0.1 * (3.0 * std::f32::consts::TAU * u + phase).sin()
+                + rng.gen_range(-0.02..0.02);
+            m[lay.index(l, Channel::Position, j)] = q;
+        }
+    }
+    (m, Task::new(start, goal).unwrap())
+}
+
+fn projector(lay: MotionLayout) -> Projector {
+    // Per-joint limits: v_max 4…5.2, a_max 50…68 (normalised units).
+    let d = lay.dof;
+    let v: Vec<f64> = (0..d).map(|j| 4.0 + 0.2 * j as f64).collect();
+    let a: Vec<f64> = (0..d).map(|j| 50.0 + 3.0 * j as f64).collect();
+    let limits = Limits::new(vec![-1.0; d], vec![1.0; d], v, a).unwrap();
+    Projector::new(lay, limits).unwrap()
+}
+
+fn bench(c: &mut Criterion) {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut g = c.benchmark_group("project");
+    g.sample_size(20);
+    for (len, dof) in [(256, 2), (256, 7), (1000, 2)] {
+        let lay = MotionLayout::new(len, dof).unwrap();
+        let p = projector(lay);
+        let (m, t) = motion(lay, &mut rng);
+        g.bench_function(format!("L{len}_d{dof}"), |b| {
+            b.iter(|| p.project(black_box(&m), &t).unwrap())
+        });
+    }
+    let lay = MotionLayout::new(256, 2).unwrap();
+    let p = projector(lay);
+    let (rows, tasks): (Vec<_>, Vec<_>) = (0..25).map(|_| motion(lay, &mut rng)).unzip();
+    let batch = MotionBatch::from_rows(lay, &rows).unwrap();
+    g.bench_function("batch25_L256_d2", |b| {
+        b.iter(|| p.project_batch(black_box(&batch), &tasks).unwrap())
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

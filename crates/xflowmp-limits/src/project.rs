@@ -1,0 +1,361 @@
+//! The post-hoc projection of generated motions onto the endpoints and dynamic limits.
+
+use clarabel::algebra::CscMatrix;
+use rayon::prelude::*;
+use xflowmp_motion::{diff, Channel, MotionBatch, MotionLayout, Normaliser, Task};
+
+use crate::constraints::{check_endpoints, check_finite, Indexer, Inequalities};
+use crate::qp::PreparedQp;
+use crate::{Limits, LimitsError, SolveStatus, Violations};
+
+/// What one projection did.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ProjectionReport {
+    /// Worst solver status over the coordinates ([`SolveStatus::Trivial`] when every
+    /// coordinate was already feasible and no QP was solved).
+    pub status: SolveStatus,
+    /// Interior-point iterations, summed over the coordinates.
+    pub iterations: u32,
+    /// Violations of the input positions (endpoints taken from the task).
+    pub before: Violations,
+    /// Violations of the projected positions (f64, before storage as f32).
+    pub after: Violations,
+    /// Distance moved `‖q − q̂‖₂` over all `L·d` positions (normalised units).
+    pub distance: f64,
+}
+
+/// The projections of a batch: motions (failed rows keep their input) and one outcome each.
+#[derive(Debug, Clone)]
+pub struct BatchProjection {
+    /// The projected batch.
+    pub motions: MotionBatch,
+    /// Per motion, its report or why it could not be projected.
+    pub reports: Vec<Result<ProjectionReport, LimitsError>>,
+}
+
+/// The QP data of one coordinate, built once.
+#[derive(Debug, Clone)]
+struct CoordinateQp {
+    ineq: Inequalities,
+    qp: PreparedQp,
+}
+
+/// A prepared projector for motions of one layout `(L, d)` in normalised units (SPEC §2,
+/// step `Δu = 1/(L−1)`):
+///
+/// ```text
+/// q = argmin ‖q − q̂‖²  s.t.  q_0 = start, q_{L−1} = goal, lower ≤ q ≤ upper,
+///                            |D₁q| ≤ v_max, |D₂q| ≤ a_max [, |D₃q| ≤ j_max]
+/// ```
+///
+/// The finite-difference operators are built once, as sparse CSC matrices, per coordinate (the
+/// rows differ only where a coordinate has an infinite limit); each projection only rebuilds
+/// the right-hand side from the endpoints. Coordinates are independent and solved in
+/// parallel (rayon); a coordinate that already satisfies its limits is returned unchanged
+/// without a solve (it is its own projection).
+#[derive(Debug, Clone)]
+pub struct Projector {
+    layout: MotionLayout,
+    limits: Limits,
+    coords: Vec<CoordinateQp>,
+}
+
+impl Projector {
+    /// A projector for `layout` with `limits` already in normalised units.
+    pub fn new(layout: MotionLayout, limits: Limits) -> Result<Self, LimitsError> {
+        let layout = MotionLayout::new(layout.len, layout.dof)?;
+        limits.validate()?;
+        if limits.dof() != layout.dof {
+            return Err(LimitsError::ShapeMismatch {
+                what: "limits coordinates",
+                expected: layout.dof,
+                got: limits.dof(),
+            });
+        }
+        let nf = layout.len - 2;
+        let idx = Indexer {
+            len: layout.len,
+            dof: 1,
+            stride: nf,
+        };
+        let coords = (0..layout.dof)
+            .map(|j| {
+                let mut ineq = Inequalities::new(nf);
+                ineq.push_limits(&idx, 0, &limits.coordinate(j), layout.du());
+                CoordinateQp {
+                    qp: PreparedQp::new(CscMatrix::identity(nf), ineq.matrix(), ineq.kinds()),
+                    ineq,
+                }
+            })
+            .collect();
+        Ok(Self {
+            layout,
+            limits,
+            coords,
+        })
+    }
+
+    /// A projector from physical limits and the normaliser of the data set (the conversion is
+    /// [`Limits::normalised`]).
+    pub fn from_physical(
+        layout: MotionLayout,
+        physical: &Limits,
+        normaliser: &Normaliser,
+    ) -> Result<Self, LimitsError> {
+        Self::new(layout, physical.normalised(normaliser)?)
+    }
+
+    /// The layout this projector serves.
+    pub fn layout(&self) -> MotionLayout {
+        self.layout
+    }
+
+    /// The limits, in normalised units.
+    pub fn limits(&self) -> &Limits {
+        &self.limits
+    }
+
+    /// Violations of positions `q` (`L·d`, sample-major) for the given endpoints.
+    pub fn violations(
+        &self,
+        q: &[f64],
+        start: &[f64],
+        goal: &[f64],
+    ) -> Result<Violations, LimitsError> {
+        self.check_positions(q, start, goal)?;
+        Ok(self.measure(q, start, goal))
+    }
+
+    fn measure(&self, q: &[f64], start: &[f64], goal: &[f64]) -> Violations {
+        let h = self.layout.du();
+        Violations::measure(&self.limits, h, self.layout.len, q, start, goal)
+    }
+
+    fn check_positions(&self, q: &[f64], start: &[f64], goal: &[f64]) -> Result<(), LimitsError> {
+        let (len, d) = (self.layout.len, self.layout.dof);
+        for (what, v, n) in [
+            ("positions (L·d)", q, len * d),
+            ("start", start, d),
+            ("goal", goal, d),
+        ] {
+            if v.len() != n {
+                return Err(LimitsError::ShapeMismatch {
+                    what,
+                    expected: n,
+                    got: v.len(),
+                });
+            }
+            check_finite(what, v)?;
+        }
+        Ok(())
+    }
+
+    /// Projects positions `q̂` (`L·d`, sample-major, f64) onto the endpoints and limits.
+    ///
+    /// Errors: shapes, NaN/∞ input, endpoints outside the bounds, `|goal − start| > v_max·T`
+    /// (a pre-check; the straight line is feasible whenever it passes), and solver failures.
+    pub fn project_positions(
+        &self,
+        q_hat: &[f64],
+        start: &[f64],
+        goal: &[f64],
+    ) -> Result<(Vec<f64>, ProjectionReport), LimitsError> {
+        self.check_positions(q_hat, start, goal)?;
+        let (len, d) = (self.layout.len, self.layout.dof);
+        check_endpoints(&self.limits, start, goal, len, self.layout.du())?;
+        let before = self.measure(q_hat, start, goal);
+
+        let solved: Vec<(Vec<f64>, SolveStatus, u32)> = (0..d)
+            .into_par_iter()
+            .map(|j| {
+                let x_hat: Vec<f64> = (1..len - 1).map(|l| q_hat[l * d + j]).collect();
+                self.solve_coordinate(j, x_hat, start[j], goal[j])
+            })
+            .collect::<Result<_, _>>()?;
+
+        let mut q = vec![0.0; len * d];
+        let (mut status, mut iterations) = (SolveStatus::Trivial, 0);
+        for (j, (x, s, it)) in solved.into_iter().enumerate() {
+            q[j] = start[j];
+            q[(len - 1) * d + j] = goal[j];
+            for (k, v) in x.into_iter().enumerate() {
+                q[(k + 1) * d + j] = v;
+            }
+            status = status.worst(s);
+            iterations += it;
+        }
+        let distance = q
+            .iter()
+            .zip(q_hat)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f64>()
+            .sqrt();
+        let after = self.measure(&q, start, goal);
+        Ok((
+            q,
+            ProjectionReport {
+                status,
+                iterations,
+                before,
+                after,
+                distance,
+            },
+        ))
+    }
+
+    /// One coordinate: `min ½‖x − x̂‖²  s.t.  Ax ≤ b(start, goal)` over the free samples.
+    fn solve_coordinate(
+        &self,
+        j: usize,
+        x_hat: Vec<f64>,
+        start: f64,
+        goal: f64,
+    ) -> Result<(Vec<f64>, SolveStatus, u32), LimitsError> {
+        let c = &self.coords[j];
+        let b = c.ineq.rhs(&[start, goal], Some(j))?;
+        if x_hat.is_empty() || c.ineq.slacks(&x_hat, &b).iter().all(|&s| s >= 0.0) {
+            return Ok((x_hat, SolveStatus::Trivial, 0));
+        }
+        let lin: Vec<f64> = x_hat.iter().map(|v| -v).collect();
+        let sol = c.qp.solve(&lin, &b, Some(j))?;
+        let x = polish(&c.ineq, sol.x, &b, start, goal);
+        Ok((x, sol.status, sol.iterations))
+    }
+
+    /// Projects one flat motion `[q, q̇, q̈]` (`L·3d`, normalised units) for `task`: the
+    /// positions are projected, and `q̇, q̈` are recomputed from the projected f64 positions
+    /// with [`xflowmp_motion::diff`] (step `Δu`), so the channels are consistent and satisfy
+    /// the limits up to f32 rounding. The input's own velocity and acceleration channels are
+    /// ignored.
+    pub fn project(
+        &self,
+        motion: &[f32],
+        task: &Task,
+    ) -> Result<(Vec<f32>, ProjectionReport), LimitsError> {
+        let lay = self.layout;
+        lay.check_width("motion", motion.len())?;
+        if let Some(index) = motion.iter().position(|v| !v.is_finite()) {
+            return Err(LimitsError::NonFinite {
+                what: "motion",
+                index,
+            });
+        }
+        if task.dof() != lay.dof || task.goal.len() != lay.dof {
+            return Err(LimitsError::ShapeMismatch {
+                what: "task dof",
+                expected: lay.dof,
+                got: task.dof(),
+            });
+        }
+        let (len, d) = (lay.len, lay.dof);
+        let mut q_hat = vec![0.0; len * d];
+        for l in 0..len {
+            for j in 0..d {
+                q_hat[l * d + j] = motion[lay.index(l, Channel::Position, j)] as f64;
+            }
+        }
+        let start: Vec<f64> = task.start.iter().map(|&v| v as f64).collect();
+        let goal: Vec<f64> = task.goal.iter().map(|&v| v as f64).collect();
+        let (q, report) = self.project_positions(&q_hat, &start, &goal)?;
+        let mut out = vec![0.0f32; lay.width()];
+        let h = lay.du();
+        for j in 0..d {
+            let qj: Vec<f64> = (0..len).map(|l| q[l * d + j]).collect();
+            let to32 = |v: Vec<f64>| v.into_iter().map(|x| x as f32).collect::<Vec<f32>>();
+            lay.insert(
+                &mut out,
+                Channel::Velocity,
+                j,
+                &to32(diff::first_derivative(&qj, h)),
+            );
+            lay.insert(
+                &mut out,
+                Channel::Acceleration,
+                j,
+                &to32(diff::second_derivative(&qj, h)),
+            );
+            lay.insert(&mut out, Channel::Position, j, &to32(qj));
+        }
+        Ok((out, report))
+    }
+
+    /// Projects every motion of a batch for its task, motions in parallel (rayon, nested with
+    /// the per-coordinate parallelism). Fails only on a layout or task-count mismatch; a
+    /// motion that cannot be projected keeps its input row and reports its error.
+    pub fn project_batch(
+        &self,
+        batch: &MotionBatch,
+        tasks: &[Task],
+    ) -> Result<BatchProjection, LimitsError> {
+        if batch.layout() != self.layout {
+            return Err(LimitsError::ShapeMismatch {
+                what: "batch width L·3d",
+                expected: self.layout.width(),
+                got: batch.layout().width(),
+            });
+        }
+        if tasks.len() != batch.batch() {
+            return Err(LimitsError::ShapeMismatch {
+                what: "tasks (one per motion)",
+                expected: batch.batch(),
+                got: tasks.len(),
+            });
+        }
+        let results: Vec<(Vec<f32>, Result<ProjectionReport, LimitsError>)> = (0..batch.batch())
+            .into_par_iter()
+            .map(|i| {
+                let row = batch.row_vec(i);
+                match self.project(&row, &tasks[i]) {
+                    Ok((m, r)) => (m, Ok(r)),
+                    Err(e) => (row, Err(e)),
+                }
+            })
+            .collect();
+        let mut motions = batch.clone();
+        let mut reports = Vec::with_capacity(results.len());
+        for (i, (m, r)) in results.into_iter().enumerate() {
+            motions.set_row(i, &m)?;
+            reports.push(r);
+        }
+        Ok(BatchProjection { motions, reports })
+    }
+}
+
+/// Makes an interior-point solution exactly feasible.
+///
+/// clarabel stops when rows hold to ~1e-8, so a row may be exceeded by that much. The straight
+/// line `x_line` from start to goal satisfies every row with slack `σ_r ≥ 0` (constant
+/// velocity, zero acceleration and jerk, inside the box). Moving to `(1 − θ)x + θ·x_line`
+/// makes a violated row `r` (slack `s_r < 0`) hold once `θ ≥ −s_r/(σ_r − s_r)`; the largest such
+/// `θ` is ~1e-9, so the move changes the optimum by a negligible `θ·‖x − x_line‖`. If some
+/// violated row is also tight on the line, or `θ` would exceed 1e-4, `x` is returned as is
+/// (the report's `after` violations show it).
+fn polish(ineq: &Inequalities, x: Vec<f64>, b: &[f64], start: f64, goal: f64) -> Vec<f64> {
+    let s = ineq.slacks(&x, b);
+    if s.iter().all(|&v| v >= 0.0) {
+        return x;
+    }
+    let n = x.len();
+    let line: Vec<f64> = (1..=n)
+        .map(|l| start + (goal - start) * l as f64 / (n + 1) as f64)
+        .collect();
+    let sigma = ineq.slacks(&line, b);
+    let mut theta = 0.0f64;
+    for (&sr, &gr) in s.iter().zip(&sigma) {
+        if sr < 0.0 {
+            if gr <= 0.0 {
+                return x;
+            }
+            theta = theta.max(-sr / (gr - sr));
+        }
+    }
+    // Margin for the rounding of the blend itself.
+    let theta = theta * 1.01 + 1e-15;
+    if theta > 1e-4 {
+        return x;
+    }
+    x.iter()
+        .zip(&line)
+        .map(|(a, l)| (1.0 - theta) * a + theta * l)
+        .collect()
+}
