@@ -26,7 +26,9 @@ impl Chain {
     /// A chain from its links (root first) and the `links.len() − 1` joints between them.
     pub fn new(name: impl Into<String>, links: Vec<Link>, joints: Vec<Joint>) -> Result<Self> {
         if links.is_empty() {
-            return Err(KinError::Structure("a chain needs at least one link".into()));
+            return Err(KinError::Structure(
+                "a chain needs at least one link".into(),
+            ));
         }
         if joints.len() + 1 != links.len() {
             return Err(KinError::Structure(format!(
@@ -159,7 +161,10 @@ impl Chain {
     /// `true` when `q` is a valid configuration inside every joint range.
     pub fn within_limits(&self, q: &[f64]) -> bool {
         self.check_configuration(q).is_ok()
-            && self.movable_joints().zip(q).all(|(j, &v)| j.range.is_some_and(|r| r.contains(v)))
+            && self
+                .movable_joints()
+                .zip(q)
+                .all(|(j, &v)| j.range.is_some_and(|r| r.contains(v)))
     }
 
     /// Clamps each entry of `q` into its joint range (entries beyond `n` are left alone).
@@ -282,6 +287,9 @@ impl Chain {
     /// Number of movable joints strictly between links `a` and `b` on the chain.
     pub fn movable_joints_between(&self, a: usize, b: usize) -> usize {
         let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
-        self.joint_dof[lo..hi].iter().filter(|d| d.is_some()).count()
+        self.joint_dof[lo..hi]
+            .iter()
+            .filter(|d| d.is_some())
+            .count()
     }
 }

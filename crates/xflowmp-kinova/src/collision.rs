@@ -28,21 +28,28 @@ pub struct SphereModel {
     spheres: Vec<BodySphere>,
     /// Spheres on links that move (checked against obstacles; the fixed base is not).
     moving: Vec<usize>,
-    /// Sphere pairs on links separated by at least two movable joints (self-collision).
+    /// Sphere pairs on links separated by enough movable joints (self-collision).
     self_pairs: Vec<(usize, usize)>,
 }
 
 impl SphereModel {
     /// The model of the link spheres of `chain` (from its URDF collision geometry). Links that
-    /// do not move are checked only for self-collision; with `self_collision`, sphere pairs on
-    /// links with at least two movable joints between them are checked against each other
-    /// (adjacent links touch at their shared joint by construction).
-    pub fn from_chain(chain: &Chain, self_collision: bool) -> Result<Self> {
+    /// do not move are checked only for self-collision. With `self_collision = Some(k)`, sphere
+    /// pairs on links with at least `k ≥ 2` movable joints between them are checked against
+    /// each other: adjacent links overlap at their shared joint by construction, and links two
+    /// joints apart (e.g. forearm and second wrist link) are kept apart by the actuator design
+    /// and joint limits, where coarse spheres would report false contacts, so the Gen3 uses
+    /// `k = 3`.
+    pub fn from_chain(chain: &Chain, self_collision: Option<usize>) -> Result<Self> {
         let spheres: Vec<BodySphere> = chain
             .links()
             .iter()
             .enumerate()
-            .flat_map(|(link, l)| l.spheres.iter().map(move |&sphere| BodySphere { link, sphere }))
+            .flat_map(|(link, l)| {
+                l.spheres
+                    .iter()
+                    .map(move |&sphere| BodySphere { link, sphere })
+            })
             .collect();
         if spheres.is_empty() {
             return Err(KinError::Collision(format!(
@@ -50,12 +57,21 @@ impl SphereModel {
                 chain.name()
             )));
         }
-        let moving = (0..spheres.len()).filter(|&i| chain.link_moves(spheres[i].link)).collect();
+        let moving = (0..spheres.len())
+            .filter(|&i| chain.link_moves(spheres[i].link))
+            .collect();
         let mut self_pairs = Vec::new();
-        if self_collision {
+        if let Some(gap) = self_collision {
+            if gap < 2 {
+                return Err(KinError::InvalidParameter {
+                    what: "self-collision joint gap",
+                    value: gap as f64,
+                    reason: "must be ≥ 2: links one joint apart always touch at that joint",
+                });
+            }
             for a in 0..spheres.len() {
                 for b in a + 1..spheres.len() {
-                    if chain.movable_joints_between(spheres[a].link, spheres[b].link) >= 2 {
+                    if chain.movable_joints_between(spheres[a].link, spheres[b].link) >= gap {
                         self_pairs.push((a, b));
                     }
                 }
@@ -130,8 +146,13 @@ struct Frames {
 }
 
 impl CollisionChecker {
-    /// A checker of `chain` (its URDF spheres) against `obstacles`.
-    pub fn new(chain: Chain, obstacles: Vec<OrientedBox>, self_collision: bool) -> Result<Self> {
+    /// A checker of `chain` (its URDF spheres) against `obstacles`; `self_collision` as in
+    /// [`SphereModel::from_chain`].
+    pub fn new(
+        chain: Chain,
+        obstacles: Vec<OrientedBox>,
+        self_collision: Option<usize>,
+    ) -> Result<Self> {
         let model = SphereModel::from_chain(&chain, self_collision)?;
         Ok(Self {
             chain,
@@ -209,7 +230,14 @@ impl CollisionChecker {
                 let d = sd - bs.sphere.radius;
                 if d < within {
                     let mut gradient = vec![0.0; n];
-                    self.chain.accumulate_point_gradient(&f.poses, bs.link, c, &g, 1.0, &mut gradient);
+                    self.chain.accumulate_point_gradient(
+                        &f.poses,
+                        bs.link,
+                        c,
+                        &g,
+                        1.0,
+                        &mut gradient,
+                    );
                     out.push(Contact {
                         kind: ContactKind::Obstacle {
                             sphere: i,
@@ -242,8 +270,22 @@ impl CollisionChecker {
         if len > 0.0 {
             let nrm: Vector3<f64> = diff / len;
             let s = &self.model.spheres;
-            self.chain.accumulate_point_gradient(&f.poses, s[a].link, &f.centers[a], &nrm, 1.0, &mut g);
-            self.chain.accumulate_point_gradient(&f.poses, s[b].link, &f.centers[b], &nrm, -1.0, &mut g);
+            self.chain.accumulate_point_gradient(
+                &f.poses,
+                s[a].link,
+                &f.centers[a],
+                &nrm,
+                1.0,
+                &mut g,
+            );
+            self.chain.accumulate_point_gradient(
+                &f.poses,
+                s[b].link,
+                &f.centers[b],
+                &nrm,
+                -1.0,
+                &mut g,
+            );
         }
         g
     }

@@ -38,7 +38,14 @@ impl OrientedBox {
     pub fn aabb(min: [f64; 3], max: [f64; 3]) -> Result<Self> {
         let lo = Vector3::from(min);
         let hi = Vector3::from(max);
-        Self::new(Isometry3::translation(0.5 * (lo.x + hi.x), 0.5 * (lo.y + hi.y), 0.5 * (lo.z + hi.z)), 0.5 * (hi - lo))
+        Self::new(
+            Isometry3::translation(
+                0.5 * (lo.x + hi.x),
+                0.5 * (lo.y + hi.y),
+                0.5 * (lo.z + hi.z),
+            ),
+            0.5 * (hi - lo),
+        )
     }
 
     /// Signed distance from `p` to the box surface (negative inside):
@@ -130,7 +137,11 @@ mod tests {
         assert_relative_eq!(b.sphere_distance(&Point3::new(0.0, 0.0, 3.0), 0.5), 1.5);
         // Sphere touching at a distance of 0 and penetrating by 0.1.
         assert_relative_eq!(b.sphere_distance(&Point3::new(0.0, 1.5, 0.0), 0.5), 0.0);
-        assert_relative_eq!(b.sphere_distance(&Point3::new(0.0, 1.4, 0.0), 0.5), -0.1, epsilon = 1e-12);
+        assert_relative_eq!(
+            b.sphere_distance(&Point3::new(0.0, 1.4, 0.0), 0.5),
+            -0.1,
+            epsilon = 1e-12
+        );
     }
 
     #[test]
@@ -142,8 +153,16 @@ mod tests {
         );
         let b = OrientedBox::new(pose, Vector3::new(1.0, 0.5, 0.5)).unwrap();
         // Along world y the box reaches 1 from its centre; along world x only 0.5.
-        assert_relative_eq!(b.signed_distance(&Point3::new(1.0, 3.0, 0.0)), 2.0, epsilon = 1e-12);
-        assert_relative_eq!(b.signed_distance(&Point3::new(3.0, 0.0, 0.0)), 1.5, epsilon = 1e-12);
+        assert_relative_eq!(
+            b.signed_distance(&Point3::new(1.0, 3.0, 0.0)),
+            2.0,
+            epsilon = 1e-12
+        );
+        assert_relative_eq!(
+            b.signed_distance(&Point3::new(3.0, 0.0, 0.0)),
+            1.5,
+            epsilon = 1e-12
+        );
         let (_, g) = b.signed_distance_with_gradient(&Point3::new(3.0, 0.0, 0.0));
         assert_relative_eq!(g, Vector3::new(1.0, 0.0, 0.0), epsilon = 1e-12);
     }

@@ -198,7 +198,6 @@ impl Chain {
         config: &IkConfig,
         ws: &mut Workspace,
     ) -> Attempt {
-        let n = self.dof();
         let tip = self.tip();
         let w = config.rotation_weight;
         ws.q.copy_from_slice(&seed);
@@ -253,16 +252,20 @@ impl Chain {
                     converged: false,
                 };
             };
-            for i in 0..n {
-                ws.z[i] = config.null_space_gain * (rest[i] - ws.q[i]);
+            for ((z, r), q) in ws.z.iter_mut().zip(rest).zip(&ws.q) {
+                *z = config.null_space_gain * (r - q);
             }
             let rhs = e - &ws.jac * &ws.z;
             let y = chol.solve(&rhs);
             let dq = &ws.z + ws.jac.transpose() * y;
             let inf = dq.amax();
-            let scale = if inf > config.max_step { config.max_step / inf } else { 1.0 };
-            for i in 0..n {
-                ws.q[i] += scale * dq[i];
+            let scale = if inf > config.max_step {
+                config.max_step / inf
+            } else {
+                1.0
+            };
+            for (q, d) in ws.q.iter_mut().zip(dq.iter()) {
+                *q += scale * d;
             }
             self.clamp(&mut ws.q);
         }

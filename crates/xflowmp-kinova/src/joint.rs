@@ -95,9 +95,10 @@ impl Joint {
     pub fn motion(&self, q: f64) -> Isometry3<f64> {
         match self.kind {
             JointKind::Fixed => Isometry3::identity(),
-            JointKind::Revolute { axis } | JointKind::Continuous { axis } => {
-                Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&axis, q))
-            }
+            JointKind::Revolute { axis } | JointKind::Continuous { axis } => Isometry3::from_parts(
+                Translation3::identity(),
+                UnitQuaternion::from_axis_angle(&axis, q),
+            ),
             JointKind::Prismatic { axis } => Isometry3::from_parts(
                 Translation3::from(axis.into_inner() * q),
                 UnitQuaternion::identity(),
@@ -121,9 +122,14 @@ mod tests {
     fn revolute_motion_rotates_about_axis() {
         let j = Joint {
             name: "j".into(),
-            kind: JointKind::Revolute { axis: Vector3::z_axis() },
+            kind: JointKind::Revolute {
+                axis: Vector3::z_axis(),
+            },
             origin: Isometry3::translation(0.0, 0.0, 1.0),
-            range: Some(Range { lower: -1.0, upper: 1.0 }),
+            range: Some(Range {
+                lower: -1.0,
+                upper: 1.0,
+            }),
             velocity_limit: Some(1.0),
             effort_limit: None,
         };
@@ -137,12 +143,20 @@ mod tests {
     fn prismatic_motion_translates_along_axis() {
         let j = Joint {
             name: "p".into(),
-            kind: JointKind::Prismatic { axis: Vector3::x_axis() },
+            kind: JointKind::Prismatic {
+                axis: Vector3::x_axis(),
+            },
             origin: Isometry3::identity(),
-            range: Some(Range { lower: 0.0, upper: 1.0 }),
+            range: Some(Range {
+                lower: 0.0,
+                upper: 1.0,
+            }),
             velocity_limit: None,
             effort_limit: None,
         };
-        assert_relative_eq!(j.motion(0.3).translation.vector, Vector3::new(0.3, 0.0, 0.0));
+        assert_relative_eq!(
+            j.motion(0.3).translation.vector,
+            Vector3::new(0.3, 0.0, 0.0)
+        );
     }
 }

@@ -33,25 +33,28 @@ pub mod trajectory;
 pub mod urdf;
 
 pub use chain::Chain;
-pub use collision::{Contact, ContactKind, SphereModel};
+pub use collision::{BodySphere, CollisionChecker, Contact, ContactKind, SphereModel};
 pub use errors::{KinError, Result};
 pub use geometry::OrientedBox;
 pub use ik::{IkConfig, IkSolution};
 pub use joint::{Joint, JointKind, Range, CONTINUOUS_RANGE};
 pub use link::{Link, LinkSphere};
 pub use ros::{JointTrajectory, JointTrajectoryPoint, RosDuration};
-pub use scene::{Scene, ShelfCell, ShelfConfig};
+pub use scene::{Scene, ShelfCell, ShelfConfig, GEN3_HOME};
 pub use trajectory::JointMotion;
 pub use urdf::GEN3_URDF;
 
 /// Re-export of the linear-algebra crate the public API speaks (`nalgebra` 0.35).
 pub use nalgebra;
+/// Re-export of the URDF reader, for [`Chain::from_urdf_robot`].
+pub use urdf_rs;
 
 /// Everything a typical user needs.
 pub mod prelude {
     pub use crate::{
-        Chain, Contact, IkConfig, IkSolution, JointMotion, JointTrajectory, KinError,
-        OrientedBox, Scene, ShelfConfig, SphereModel, GEN3_URDF,
+        Chain, CollisionChecker, Contact, ContactKind, IkConfig, IkSolution, JointMotion,
+        JointTrajectory, KinError, OrientedBox, Scene, ShelfConfig, SphereModel, GEN3_HOME,
+        GEN3_URDF,
     };
     pub use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 }

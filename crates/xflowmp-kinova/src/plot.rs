@@ -1,6 +1,7 @@
 //! An SVG picture of a planned motion: the end-effector path through the scene in two
-//! orthographic projections (top x–y, side x–z) and every joint profile `q_j(t)` against its
-//! limits (dashed).
+//! orthographic projections (top x–y, side x–z), with the arm skeleton (link frame origins) at
+//! the first (green) and last (red) sample, and every joint profile `q_j(t)` against its limits
+//! (dashed).
 
 use std::path::Path;
 
@@ -36,6 +37,17 @@ pub fn motion_svg(scene: &Scene, motion: &JointMotion) -> Result<String> {
         .iter()
         .map(|q| chain.end_pose(q).map(|p| p.translation.vector.into()))
         .collect::<Result<_>>()?;
+    let skeleton = |q: &[f64]| -> Result<Vec<[f64; 3]>> {
+        Ok(chain
+            .forward_kinematics(q)?
+            .iter()
+            .map(|p| p.translation.vector.into())
+            .collect())
+    };
+    let arms = [
+        skeleton(&motion.positions[0])?,
+        skeleton(&motion.positions[motion.len() - 1])?,
+    ];
     let rows = motion.dof().div_ceil(JOINT_COLUMNS);
     let height = VIEW_HEIGHT + rows as u32 * JOINT_ROW_HEIGHT;
     let mut svg = String::new();
@@ -44,8 +56,11 @@ pub fn motion_svg(scene: &Scene, motion: &JointMotion) -> Result<String> {
         root.fill(&WHITE).map_err(plot_err)?;
         let (upper, lower) = root.split_vertically(VIEW_HEIGHT);
         let views = upper.split_evenly((1, 2));
-        draw_projection(&views[0], scene, &path, (0, 1), "top view (x–y)", "y (m)")?;
-        draw_projection(&views[1], scene, &path, (0, 2), "side view (x–z)", "z (m)")?;
+        let view = |k: usize, axes, caption, y_desc| {
+            draw_projection(&views[k], scene, &path, &arms, axes, caption, y_desc)
+        };
+        view(0, (0, 1), "top view (x–y)", "y (m)")?;
+        view(1, (0, 2), "side view (x–z)", "z (m)")?;
         let panels = lower.split_evenly((rows, JOINT_COLUMNS));
         let (lo, hi) = scene.joint_limits();
         let names = chain.joint_names();
@@ -64,7 +79,9 @@ pub fn write_motion_svg(scene: &Scene, motion: &JointMotion, path: impl AsRef<Pa
 
 /// Range `[min − pad, max + pad]` of some values.
 fn span(values: impl Iterator<Item = f64>, pad: f64) -> (f64, f64) {
-    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    });
     (lo - pad, hi + pad)
 }
 
@@ -72,6 +89,7 @@ fn draw_projection(
     area: &DrawingArea<SVGBackend<'_>, Shift>,
     scene: &Scene,
     path: &[[f64; 3]],
+    arms: &[Vec<[f64; 3]>; 2],
     (a, b): (usize, usize),
     caption: &str,
     y_desc: &str,
@@ -82,7 +100,7 @@ fn draw_projection(
         .iter()
         .flat_map(|c| [c.min, c.max])
         .chain(path.iter().copied())
-        .chain([[0.0, 0.0, 0.0]])
+        .chain(arms.iter().flatten().copied())
         .collect();
     let (x0, x1) = span(shelf.iter().map(|p| p[a]), 0.12);
     let (y0, y1) = span(shelf.iter().map(|p| p[b]), 0.12);
@@ -112,25 +130,48 @@ fn draw_projection(
         let c = o.corners();
         chart
             .draw_series(crate::geometry::OrientedBox::edges().iter().map(|&(i, j)| {
-                PathElement::new(vec![(c[i][a], c[i][b]), (c[j][a], c[j][b])], colour.stroke_width(1))
+                PathElement::new(
+                    vec![(c[i][a], c[i][b]), (c[j][a], c[j][b])],
+                    colour.stroke_width(1),
+                )
             }))
             .map_err(plot_err)?;
     }
+    let green = RGBColor(40, 160, 60);
+    for (arm, colour, label) in [
+        (&arms[0], green, "arm at start"),
+        (&arms[1], RED, "arm at end"),
+    ] {
+        chart
+            .draw_series(LineSeries::new(
+                arm.iter().map(|p| (p[a], p[b])),
+                colour.stroke_width(1),
+            ))
+            .map_err(plot_err)?
+            .label(label)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(1))
+            });
+    }
     chart
-        .draw_series(LineSeries::new(path.iter().map(|p| (p[a], p[b])), BLUE.stroke_width(2)))
+        .draw_series(LineSeries::new(
+            path.iter().map(|p| (p[a], p[b])),
+            BLUE.stroke_width(2),
+        ))
         .map_err(plot_err)?
         .label("end effector")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLUE.stroke_width(2)));
     if let (Some(s), Some(e)) = (path.first(), path.last()) {
         chart
             .draw_series([
-                Circle::new((s[a], s[b]), 4, GREEN.filled()),
+                Circle::new((s[a], s[b]), 4, green.filled()),
                 Circle::new((e[a], e[b]), 4, RED.filled()),
             ])
             .map_err(plot_err)?;
     }
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()
@@ -148,11 +189,14 @@ fn draw_joint(
 ) -> Result<()> {
     let t_end = motion.times[motion.len() - 1];
     let t_start = motion.times[0];
-    let (q0, q1) = span(motion.positions.iter().map(|q| q[j]).chain([lower, upper]), 0.1);
+    let (q0, q1) = span(
+        motion.positions.iter().map(|q| q[j]).chain([lower, upper]),
+        0.1,
+    );
     let mut chart = ChartBuilder::on(area)
         .caption(name, ("sans-serif", 14))
         .margin(8)
-        .x_label_area_size(26)
+        .x_label_area_size(36)
         .y_label_area_size(40)
         .build_cartesian_2d(t_start..t_end.max(t_start + 1e-9), q0..q1)
         .map_err(plot_err)?;
@@ -175,7 +219,11 @@ fn draw_joint(
     }
     chart
         .draw_series(LineSeries::new(
-            motion.times.iter().zip(&motion.positions).map(|(&t, q)| (t, q[j])),
+            motion
+                .times
+                .iter()
+                .zip(&motion.positions)
+                .map(|(&t, q)| (t, q[j])),
             BLUE.stroke_width(2),
         ))
         .map_err(plot_err)?;

@@ -85,7 +85,11 @@ pub struct JointTrajectory {
 impl JointTrajectory {
     /// The trajectory of `motion` for joints `joint_names` (one per degree of freedom), times
     /// measured from the motion's first sample.
-    pub fn from_motion(joint_names: &[String], motion: &JointMotion, frame_id: &str) -> Result<Self> {
+    pub fn from_motion(
+        joint_names: &[String],
+        motion: &JointMotion,
+        frame_id: &str,
+    ) -> Result<Self> {
         if joint_names.len() != motion.dof() {
             return Err(KinError::Dimension {
                 what: "joint names",
@@ -137,15 +141,26 @@ mod tests {
 
     #[test]
     fn durations_split_into_sec_and_nanosec() {
-        assert_eq!(RosDuration::from_secs_f64(2.25).unwrap(), RosDuration { sec: 2, nanosec: 250_000_000 });
-        assert_eq!(RosDuration::from_secs_f64(0.9999999999).unwrap(), RosDuration { sec: 1, nanosec: 0 });
+        assert_eq!(
+            RosDuration::from_secs_f64(2.25).unwrap(),
+            RosDuration {
+                sec: 2,
+                nanosec: 250_000_000
+            }
+        );
+        assert_eq!(
+            RosDuration::from_secs_f64(0.9999999999).unwrap(),
+            RosDuration { sec: 1, nanosec: 0 }
+        );
         assert!(RosDuration::from_secs_f64(-1.0).is_err());
         assert!(RosDuration::from_secs_f64(f64::NAN).is_err());
     }
 
     #[test]
     fn json_has_the_ros_layout() {
-        let m = JointMotion::from_positions(vec![vec![0.0, 1.0], vec![0.5, 1.0], vec![1.0, 1.0]], 1.0).unwrap();
+        let m =
+            JointMotion::from_positions(vec![vec![0.0, 1.0], vec![0.5, 1.0], vec![1.0, 1.0]], 1.0)
+                .unwrap();
         let names = vec!["joint_1".to_string(), "joint_2".to_string()];
         let t = JointTrajectory::from_motion(&names, &m, "base_link").unwrap();
         let v: serde_json::Value = serde_json::from_str(&t.to_json().unwrap()).unwrap();
@@ -157,7 +172,10 @@ mod tests {
         assert_eq!(v["points"][1]["positions"][0], 0.5);
         assert_eq!(v["points"][1]["velocities"][0], 1.0);
         assert_eq!(v["points"][2]["time_from_start"]["sec"], 1);
-        assert_eq!(JointTrajectory::from_json(&t.to_json().unwrap()).unwrap(), t);
+        assert_eq!(
+            JointTrajectory::from_json(&t.to_json().unwrap()).unwrap(),
+            t
+        );
         assert!(JointTrajectory::from_motion(&names[..1], &m, "base_link").is_err());
     }
 

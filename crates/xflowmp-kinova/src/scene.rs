@@ -20,7 +20,8 @@ use crate::geometry::OrientedBox;
 use crate::ik::IkConfig;
 
 /// Kinova's "Home" configuration of the Gen3 (rad), the tool at about (0.456, 0.002, 0.434) m
-/// pointing forward.
+/// pointing forward. Joint 3 is Kinova's literal 3.14, not π.
+#[allow(clippy::approx_constant)]
 pub const GEN3_HOME: [f64; 7] = [0.0, 0.26, 3.14, -2.27, 0.0, 0.96, 1.57];
 
 /// Geometry of the shelf and the planning margins (all in metres).
@@ -50,8 +51,9 @@ pub struct ShelfConfig {
     pub floor: bool,
     /// A configuration is collision free when its clearance exceeds this margin.
     pub margin: f64,
-    /// Check self-collision between links two or more movable joints apart.
-    pub self_collision: bool,
+    /// Check self-collision between links at least this many movable joints apart (≥ 2);
+    /// `None` disables it. See [`crate::SphereModel::from_chain`].
+    pub self_collision: Option<usize>,
 }
 
 impl Default for ShelfConfig {
@@ -69,7 +71,7 @@ impl Default for ShelfConfig {
             lift: 0.04,
             floor: true,
             margin: 0.01,
-            self_collision: true,
+            self_collision: Some(3),
         }
     }
 }
@@ -213,7 +215,11 @@ impl Scene {
     pub fn goal_configuration(&self, mode: usize, seed: u64) -> Result<Vec<f64>> {
         let target = self.pre_grasp_pose(mode)?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15);
-        let mut initial: Vec<f64> = self.home.iter().map(|h| h + rng.gen_range(-0.3..=0.3)).collect();
+        let mut initial: Vec<f64> = self
+            .home
+            .iter()
+            .map(|h| h + rng.gen_range(-0.3..=0.3))
+            .collect();
         self.chain().clamp(&mut initial);
         let config = IkConfig {
             rest: Some(self.home.clone()),
@@ -279,19 +285,34 @@ fn build_shelf(c: &ShelfConfig) -> Result<(Vec<OrientedBox>, Vec<ShelfCell>)> {
         return Err(bad("shelf columns", 0.0, "need at least one column"));
     }
     if c.board_tops.len() < 2 {
-        return Err(bad("shelf boards", c.board_tops.len() as f64, "need at least two boards (one level)"));
+        return Err(bad(
+            "shelf boards",
+            c.board_tops.len() as f64,
+            "need at least two boards (one level)",
+        ));
     }
     if c.board_tops.iter().any(|z| !z.is_finite())
-        || c.board_tops.windows(2).any(|w| w[1] - w[0] <= c.thickness + c.block_size)
+        || c.board_tops
+            .windows(2)
+            .any(|w| w[1] - w[0] <= c.thickness + c.block_size)
     {
         return Err(bad(
             "shelf board spacing",
-            c.board_tops.windows(2).map(|w| w[1] - w[0]).fold(f64::INFINITY, f64::min),
+            c.board_tops
+                .windows(2)
+                .map(|w| w[1] - w[0])
+                .fold(f64::INFINITY, f64::min),
             "boards must ascend with gaps larger than thickness + block size",
         ));
     }
-    if c.block_inset - 0.5 * c.block_size <= 0.0 || c.block_inset + 0.5 * c.block_size >= c.depth - c.thickness {
-        return Err(bad("block inset", c.block_inset, "the block must stand inside the shelf depth"));
+    if c.block_inset - 0.5 * c.block_size <= 0.0
+        || c.block_inset + 0.5 * c.block_size >= c.depth - c.thickness
+    {
+        return Err(bad(
+            "block inset",
+            c.block_inset,
+            "the block must stand inside the shelf depth",
+        ));
     }
     let (x0, x1) = (c.front, c.front + c.depth);
     let (y0, y1) = (-0.5 * c.width, 0.5 * c.width);
@@ -311,7 +332,11 @@ fn build_shelf(c: &ShelfConfig) -> Result<(Vec<OrientedBox>, Vec<ShelfCell>)> {
     boxes.push(OrientedBox::aabb([x1 - t, y0, 0.0], [x1, y1, top])?);
     let inner = (y1 - y0 - 2.0 * t - (c.columns - 1) as f64 * t) / c.columns as f64;
     if inner <= c.block_size {
-        return Err(bad("shelf width", c.width, "columns are narrower than the block"));
+        return Err(bad(
+            "shelf width",
+            c.width,
+            "columns are narrower than the block",
+        ));
     }
     let col_y0 = |k: usize| y0 + t + k as f64 * (inner + t);
     for k in 1..c.columns {
@@ -332,7 +357,10 @@ fn build_shelf(c: &ShelfConfig) -> Result<(Vec<OrientedBox>, Vec<ShelfCell>)> {
             let floor_z = w[0];
             let h = 0.5 * c.block_size;
             let centre = Vector3::new(x0 + c.block_inset, 0.5 * (cy0 + cy1), floor_z + h);
-            let block = OrientedBox::new(Isometry3::translation(centre.x, centre.y, centre.z), Vector3::new(h, h, h))?;
+            let block = OrientedBox::new(
+                Isometry3::translation(centre.x, centre.y, centre.z),
+                Vector3::new(h, h, h),
+            )?;
             let tool = centre + Vector3::new(-c.standoff, 0.0, c.lift);
             cells.push(ShelfCell {
                 level,

@@ -70,7 +70,10 @@ impl JointMotion {
         if times.windows(2).any(|w| w[1] <= w[0]) {
             return Err(KinError::InvalidParameter {
                 what: "motion times",
-                value: times.windows(2).map(|w| w[1] - w[0]).fold(f64::INFINITY, f64::min),
+                value: times
+                    .windows(2)
+                    .map(|w| w[1] - w[0])
+                    .fold(f64::INFINITY, f64::min),
                 reason: "times must increase strictly",
             });
         }
@@ -94,20 +97,28 @@ impl JointMotion {
             });
         }
         let row = |l: usize, c: Channel| -> Vec<f64> {
-            (0..layout.dof).map(|j| motion[layout.index(l, c, j)] as f64).collect()
+            (0..layout.dof)
+                .map(|j| motion[layout.index(l, c, j)] as f64)
+                .collect()
         };
         let dt = duration / (layout.len - 1) as f64;
         Self::new(
             (0..layout.len).map(|l| l as f64 * dt).collect(),
             (0..layout.len).map(|l| row(l, Channel::Position)).collect(),
             (0..layout.len).map(|l| row(l, Channel::Velocity)).collect(),
-            (0..layout.len).map(|l| row(l, Channel::Acceleration)).collect(),
+            (0..layout.len)
+                .map(|l| row(l, Channel::Acceleration))
+                .collect(),
         )
     }
 
     /// From a flat motion in normalised units (SPEC §2): denormalised with `normaliser`, whose
     /// duration `T` gives the time axis.
-    pub fn from_normalised(normaliser: &Normaliser, layout: &MotionLayout, motion: &[f32]) -> Result<Self> {
+    pub fn from_normalised(
+        normaliser: &Normaliser,
+        layout: &MotionLayout,
+        motion: &[f32],
+    ) -> Result<Self> {
         let mut m = motion.to_vec();
         normaliser.denormalise_motion(layout, &mut m)?;
         Self::from_physical(layout, &m, normaliser.duration)
@@ -153,7 +164,12 @@ impl JointMotion {
                 acc[l][j] = a;
             }
         }
-        Self::new((0..len).map(|l| l as f64 * h).collect(), positions, vel, acc)
+        Self::new(
+            (0..len).map(|l| l as f64 * h).collect(),
+            positions,
+            vel,
+            acc,
+        )
     }
 
     /// Number of samples `L`.
@@ -221,7 +237,15 @@ mod tests {
         let lay = MotionLayout::new(2, 1).unwrap();
         assert!(JointMotion::from_physical(&lay, &[0.0; 5], 1.0).is_err());
         assert!(JointMotion::from_physical(&lay, &[0.0; 6], 0.0).is_err());
-        assert!(JointMotion::from_physical(&lay, &[f32::NAN, 0.0, 0.0, 0.0, 0.0, 0.0], 1.0).is_err());
-        assert!(JointMotion::new(vec![0.0, 0.0], vec![vec![0.0]; 2], vec![vec![0.0]; 2], vec![vec![0.0]; 2]).is_err());
+        assert!(
+            JointMotion::from_physical(&lay, &[f32::NAN, 0.0, 0.0, 0.0, 0.0, 0.0], 1.0).is_err()
+        );
+        assert!(JointMotion::new(
+            vec![0.0, 0.0],
+            vec![vec![0.0]; 2],
+            vec![vec![0.0]; 2],
+            vec![vec![0.0]; 2]
+        )
+        .is_err());
     }
 }

@@ -32,7 +32,8 @@ impl Chain {
 
     /// Parses URDF text; the chain runs from the root link to the unique leaf.
     pub fn from_urdf_str(text: &str) -> Result<Self> {
-        let robot = urdf_rs::read_from_string(text).map_err(|e| KinError::UrdfParse(e.to_string()))?;
+        let robot =
+            urdf_rs::read_from_string(text).map_err(|e| KinError::UrdfParse(e.to_string()))?;
         Self::from_urdf_robot(&robot, None)
     }
 
@@ -42,7 +43,10 @@ impl Chain {
         let mut link_names = HashSet::new();
         for l in &robot.links {
             if !link_names.insert(l.name.as_str()) {
-                return Err(KinError::Structure(format!("link `{}` is defined twice", l.name)));
+                return Err(KinError::Structure(format!(
+                    "link `{}` is defined twice",
+                    l.name
+                )));
             }
         }
         // child link → joint that moves it
@@ -113,7 +117,9 @@ impl Chain {
         while let Some(j) = parent_joint.get(cur) {
             cur = j.parent.link.as_str();
             if !seen.insert(cur) {
-                return Err(KinError::Structure(format!("the joints form a cycle through `{cur}`")));
+                return Err(KinError::Structure(format!(
+                    "the joints form a cycle through `{cur}`"
+                )));
             }
             path_joints.push(*j);
             path_links.push(cur);
@@ -127,7 +133,10 @@ impl Chain {
             .iter()
             .map(|n| convert_link(by_name[n]))
             .collect::<Result<Vec<_>>>()?;
-        let joints = path_joints.iter().map(|j| convert_joint(j)).collect::<Result<Vec<_>>>()?;
+        let joints = path_joints
+            .iter()
+            .map(|j| convert_joint(j))
+            .collect::<Result<Vec<_>>>()?;
         Chain::new(robot.name.clone(), links, joints)
     }
 }
@@ -151,7 +160,9 @@ fn convert_joint(j: &urdf_rs::Joint) -> Result<Joint> {
     };
     let origin = pose_to_isometry(&j.origin).ok_or_else(|| field("non-finite <origin>".into()))?;
     if j.mimic.is_some() {
-        return Err(field("mimic joints are not supported in a serial chain".into()));
+        return Err(field(
+            "mimic joints are not supported in a serial chain".into(),
+        ));
     }
     let axis = || -> Result<Unit<Vector3<f64>>> {
         let a = Vector3::from(j.axis.xyz.0);
@@ -168,7 +179,10 @@ fn convert_joint(j: &urdf_rs::Joint) -> Result<Joint> {
                 j.joint_type
             )));
         }
-        Ok(Range { lower: lo, upper: hi })
+        Ok(Range {
+            lower: lo,
+            upper: hi,
+        })
     };
     let (kind, range) = match j.joint_type {
         urdf_rs::JointType::Fixed => (JointKind::Fixed, None),
@@ -184,7 +198,9 @@ fn convert_joint(j: &urdf_rs::Joint) -> Result<Joint> {
             }),
         ),
         ref other => {
-            return Err(field(format!("joint type {other:?} is not supported in a serial chain")))
+            return Err(field(format!(
+                "joint type {other:?} is not supported in a serial chain"
+            )))
         }
     };
     let positive = |v: f64| (v.is_finite() && v > 0.0).then_some(v);
@@ -193,8 +209,16 @@ fn convert_joint(j: &urdf_rs::Joint) -> Result<Joint> {
         kind,
         origin,
         range,
-        velocity_limit: if kind == JointKind::Fixed { None } else { positive(j.limit.velocity) },
-        effort_limit: if kind == JointKind::Fixed { None } else { positive(j.limit.effort) },
+        velocity_limit: if kind == JointKind::Fixed {
+            None
+        } else {
+            positive(j.limit.velocity)
+        },
+        effort_limit: if kind == JointKind::Fixed {
+            None
+        } else {
+            positive(j.limit.effort)
+        },
     })
 }
 
@@ -206,7 +230,8 @@ fn convert_link(l: &urdf_rs::Link) -> Result<Link> {
     let mut spheres = Vec::new();
     for c in &l.collision {
         let bad = |what: &str| KinError::Structure(format!("link `{}`: {what}", l.name));
-        let pose = pose_to_isometry(&c.origin).ok_or_else(|| bad("non-finite collision <origin>"))?;
+        let pose =
+            pose_to_isometry(&c.origin).ok_or_else(|| bad("non-finite collision <origin>"))?;
         match c.geometry {
             urdf_rs::Geometry::Sphere { radius } => {
                 if !(radius.is_finite() && radius > 0.0) {
@@ -220,7 +245,9 @@ fn convert_link(l: &urdf_rs::Link) -> Result<Link> {
             urdf_rs::Geometry::Cylinder { radius, length }
             | urdf_rs::Geometry::Capsule { radius, length } => {
                 if !(radius.is_finite() && radius > 0.0 && length.is_finite() && length >= 0.0) {
-                    return Err(bad("collision cylinder/capsule needs radius > 0 and length ≥ 0"));
+                    return Err(bad(
+                        "collision cylinder/capsule needs radius > 0 and length ≥ 0",
+                    ));
                 }
                 let count = (length / radius).ceil().max(1.0) as usize + 1;
                 let step = length / (count - 1) as f64;
