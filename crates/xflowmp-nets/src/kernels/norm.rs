@@ -101,7 +101,7 @@ fn forward_one<E: Real>(
     beta: &[E],
     film: Option<&[E]>,
     out: &mut [E],
-    mut xhat: Option<&mut [E]>,
+    xhat: Option<&mut [E]>,
     rstd: &mut [E],
 ) {
     let (l, c) = (g.l, g.c);
@@ -153,7 +153,7 @@ fn forward_one<E: Real>(
             orow[ci] = act(g.act, row[ci] * am[ci] + bm[ci]);
         }
     }
-    if let Some(xs) = xhat.as_deref_mut() {
+    if let Some(xs) = xhat {
         let r_c: Vec<E> = (0..c).map(|ci| rstd[ci / cg]).collect();
         for (row, xrow) in x.chunks_exact(c).zip(xs.chunks_exact_mut(c)) {
             for ci in 0..c {
