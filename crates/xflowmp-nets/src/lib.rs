@@ -11,6 +11,8 @@
 //! * sampling path: the same kernels ([`kernels`]) without a tape, weights packed once,
 //!   buffers reused, threads across the batch ([`fast`]).
 
+#![warn(missing_docs)]
+
 pub mod config;
 mod error;
 pub mod fast;

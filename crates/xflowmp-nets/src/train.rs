@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::rc::Rc;
 use std::time::Instant;
 
-use dfdx::prelude::Cpu;
+use dfdx::prelude::{Cache, Cpu};
 use faer::Mat;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -100,6 +100,13 @@ pub struct Trainer {
     scratch: Rc<RefCell<Scratch<f32>>>,
 }
 
+/// A dfdx device that recycles tensor buffers across steps (fewer page faults).
+fn cached_device() -> Cpu {
+    let dev = Cpu::default();
+    dev.enable_cache();
+    dev
+}
+
 fn rows(m: &Mat<f32>) -> Vec<f32> {
     let (b, w) = (m.nrows(), m.ncols());
     let mut v = vec![0.0; b * w];
@@ -149,6 +156,7 @@ impl Trainer {
             None
         };
         Ok(Self {
+            dev: cached_device(),
             ema_field: field.params().to_vec(),
             ema_score: score.as_ref().map(|s| s.params().to_vec()),
             adam_field: Adam::new(cfg.adam, field.params()),
@@ -162,7 +170,6 @@ impl Trainer {
             cfg,
             step: 0,
             log: Vec::new(),
-            dev: Cpu::default(),
             scratch: Rc::new(RefCell::new(Scratch::default())),
         })
     }
@@ -477,7 +484,7 @@ impl Trainer {
             rng,
             step: state.step,
             log,
-            dev: Cpu::default(),
+            dev: cached_device(),
             scratch: Rc::new(RefCell::new(Scratch::default())),
         })
     }
