@@ -1,4 +1,4 @@
-//! Projection cost per motion and for a batch of 25 (SPEC §7 targets: L = 256, d = 2 < 10 ms;
+//! Projection cost per motion and for a batch of 25, and one smoothing (SQP) solve (SPEC §7 targets: L = 256, d = 2 < 10 ms;
 //! d = 7 < 30 ms; L = 1000, d = 2 < 60 ms).
 //!
 //! The motions are noisy curves in normalised units (a straight line plus a slow wiggle plus
@@ -56,6 +56,42 @@ fn bench(c: &mut Criterion) {
     let batch = MotionBatch::from_rows(lay, &rows).unwrap();
     g.bench_function("batch25_L256_d2", |b| {
         b.iter(|| p.project_batch(black_box(&batch), &tasks).unwrap())
+    });
+    g.finish();
+
+    // One SQP step of the expert smoother: L = 256, d = 2, limits and 40 half-spaces.
+    let len = 256;
+    let dt = 1.0 / (len as f64 - 1.0);
+    let q_ref: Vec<f64> = (0..len)
+        .flat_map(|l| {
+            let u = l as f64 * dt;
+            [-0.8 + 1.6 * u, 0.05 * (9.0 * u).sin()]
+        })
+        .collect();
+    let halfspaces = (108..148)
+        .map(|l| HalfSpace {
+            sample: l,
+            normal: vec![0.0, 1.0],
+            offset: 0.2,
+        })
+        .collect();
+    let problem = SmoothingProblem {
+        len,
+        dof: 2,
+        dt,
+        q_ref,
+        weight: 1e-3,
+        endpoints: Endpoints {
+            start: vec![-0.8, 0.0],
+            goal: vec![0.8, 0.0],
+        },
+        limits: Some(Limits::uniform(2, -1.0, 1.0, 4.0, 60.0).unwrap()),
+        halfspaces,
+    };
+    let mut g = c.benchmark_group("smoothing");
+    g.sample_size(20);
+    g.bench_function("L256_d2_40halfspaces", |b| {
+        b.iter(|| black_box(&problem).solve().unwrap())
     });
     g.finish();
 }

@@ -135,11 +135,23 @@ impl Inequalities {
         }
     }
 
-    /// Adds every limit of coordinate `j` (positions on free samples only; the endpoints are
-    /// checked by [`check_endpoints`]), with difference step `h`.
-    pub fn push_limits(&mut self, idx: &Indexer, j: usize, limits: &Limits, h: f64) {
+    /// Adds every limit of coordinate `j` (positions on free samples only, and only when
+    /// `positions`; the endpoints are checked by [`check_endpoints`]), with difference step `h`.
+    pub fn push_limits(
+        &mut self,
+        idx: &Indexer,
+        j: usize,
+        limits: &Limits,
+        h: f64,
+        positions: bool,
+    ) {
         let len = idx.len;
-        for l in 1..len.saturating_sub(1) {
+        let free = if positions {
+            1..len.saturating_sub(1)
+        } else {
+            0..0
+        };
+        for l in free {
             if limits.upper[j] < f64::INFINITY {
                 self.push(idx, [(l, j, 1.0)], limits.upper[j], LimitKind::Position);
             }
@@ -203,7 +215,9 @@ impl Inequalities {
 /// Why this is the right pre-check: the straight line from start to goal has constant
 /// velocity `(goal − start)/T` and zero acceleration and jerk under every operator of
 /// [`DiffOperator`], and stays inside the (convex) position box, so it is feasible whenever the
-/// check passes; conversely central differences telescope to `|goal − start| ≤ v_max·T`.
+/// check passes. Conversely, for odd `L` the central differences at the odd samples telescope
+/// to `|goal − start| ≤ v_max·T`, so there the check is exact; for even `L` the one-sided end
+/// stencils enter, and any remaining infeasibility is caught by clarabel's certificate.
 pub(crate) fn check_endpoints(
     limits: &Limits,
     start: &[f64],

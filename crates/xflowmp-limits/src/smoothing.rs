@@ -43,7 +43,8 @@ pub struct HalfSpace {
 /// `Δ²` is the second-difference operator of [`xflowmp_motion::diff::second_derivative`] with
 /// unit step, i.e. `Δ²q = dt²·q̈`: the smoothness term is in position units², like the tracking
 /// term, so `w` does not depend on `dt`. `D₁, D₂, D₃` are the operators of [`DiffOperator`]
-/// with step `dt`, so `limits` are in position units per time unit of `dt`.
+/// with step `dt`, so `limits` are in position units per time unit of `dt`. Inequalities hold
+/// to clarabel's tolerance (~1e-8 relative); the endpoints hold exactly.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SmoothingProblem {
     /// Horizon `L ≥ 2`.
@@ -203,7 +204,7 @@ impl SmoothingProblem {
         let mut ineq = Inequalities::new(n);
         if let Some(l) = &self.limits {
             for j in 0..d {
-                ineq.push_limits(&idx, j, l, self.dt);
+                ineq.push_limits(&idx, j, l, self.dt, true);
             }
         }
         for h in &self.halfspaces {

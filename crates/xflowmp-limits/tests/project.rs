@@ -193,17 +193,26 @@ fn optimal_against_a_dense_reference() {
     let h = 1.0 / 8.0;
     for case in 0..6 {
         let (s, g): (f64, f64) = (rng.gen_range(-0.8..0.8), rng.gen_range(-0.8..0.8));
-        let mut limits = Limits::new(
-            vec![-0.9],
-            vec![0.9],
-            vec![(g - s).abs() * 1.3 + 0.2],
-            vec![rng.gen_range(2.0..20.0)],
-        )
-        .unwrap();
+        // Cases 3…5 have loose derivative limits and a bulge through the upper bound, so that
+        // the position rows bind; cases 0…2 mostly exercise velocity and acceleration.
+        let bulge = case >= 3;
+        let v_max = (g - s).abs() * 1.3 + if bulge { 6.0 } else { 0.2 };
+        let a_max = if bulge {
+            rng.gen_range(40.0..60.0)
+        } else {
+            rng.gen_range(2.0..20.0)
+        };
+        let mut limits = Limits::new(vec![-0.9], vec![0.9], vec![v_max], vec![a_max]).unwrap();
         if case % 2 == 1 {
-            limits = limits.with_jerk(vec![rng.gen_range(50.0..400.0)]).unwrap();
+            limits = limits.with_jerk(vec![rng.gen_range(300.0..600.0)]).unwrap();
         }
-        let q_hat = noisy_line(len, 1, &[s], &[g], 0.4, &mut rng);
+        let mut q_hat = noisy_line(len, 1, &[s], &[g], 0.4, &mut rng);
+        if bulge {
+            // A bulge through the upper bound 0.9: the position rows must bind.
+            for (l, q) in q_hat.iter_mut().enumerate() {
+                *q += 1.2 * (std::f64::consts::PI * l as f64 / (len - 1) as f64).sin();
+            }
+        }
         // Dense rows over all L samples, endpoints as two inequalities each.
         let mut rows: Vec<Vec<f64>> = Vec::new();
         let mut rhs = Vec::new();
@@ -255,6 +264,13 @@ fn optimal_against_a_dense_reference() {
         let (x, _) = p.project_positions(&q_hat, &[s], &[g]).unwrap();
         for (a, b) in x.iter().zip(&reference) {
             assert!((a - b).abs() < 1e-6, "case {case}: {x:?} vs {reference:?}");
+        }
+        if bulge {
+            let top = x.iter().cloned().fold(f64::MIN, f64::max);
+            assert!(
+                (top - 0.9).abs() < 1e-7,
+                "case {case}: bound not active, max {top}"
+            );
         }
     }
 }
