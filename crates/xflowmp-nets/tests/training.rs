@@ -271,3 +271,54 @@ fn bad_files_are_typed_errors() {
         matches!(Trainer::resume(&p), Err(NetError::Metadata { field, .. }) if field == "xflowmp.train")
     );
 }
+
+#[test]
+fn score_term_only_where_the_method_has_one() {
+    let layout = MotionLayout::new(8, 2).unwrap();
+    let arch = UNetConfig::preset(ArchPreset::Tiny, layout, 0);
+    for method in [Method::Fm, Method::OtCfm, Method::Si, Method::XFlowMp] {
+        let bridge = Bridge::preset(method);
+        let mut tr = Trainer::new(&arch, bridge, layout, None, quiet(2, 4, 1e-3)).unwrap();
+        let st = tr.step(&mut dataset(layout, 3, 1.0)).unwrap();
+        assert_eq!(tr.model().score.is_some(), bridge.has_score(), "{method:?}");
+        if bridge.has_score() {
+            // ‖σ ŝ + ε‖² ≈ E‖ε‖² = 1 per element for an untrained score net and small σ
+            assert!(
+                st.score_loss > 0.1,
+                "{method:?}: score loss {}",
+                st.score_loss
+            );
+        } else {
+            assert_eq!(st.score_loss, 0.0, "{method:?}");
+        }
+        assert!((st.loss - st.field_loss - st.score_loss).abs() < 1e-12);
+        assert!(st.field_loss > 0.0 && st.grad_norm > 0.0);
+    }
+    // a source with another layout is refused
+    let other = MotionLayout::new(16, 2).unwrap();
+    let mut tr = Trainer::new(
+        &arch,
+        Bridge::preset(Method::Fm),
+        layout,
+        None,
+        quiet(2, 4, 1e-3),
+    )
+    .unwrap();
+    assert!(matches!(
+        tr.step(&mut dataset(other, 3, 1.0)),
+        Err(NetError::Source(_))
+    ));
+    // a horizon the U-Net cannot halve is refused up front
+    let odd = MotionLayout::new(9, 2).unwrap();
+    let arch9 = UNetConfig::preset(ArchPreset::Tiny, odd, 0);
+    assert!(matches!(
+        Trainer::new(
+            &arch9,
+            Bridge::preset(Method::Fm),
+            odd,
+            None,
+            quiet(2, 4, 1e-3)
+        ),
+        Err(NetError::Horizon { len: 9, factor: 2 })
+    ));
+}
