@@ -128,7 +128,7 @@ pub fn solve_tsit45<T: Real, F: VectorField<T> + ?Sized>(
     solver.config_mut().maximum_number_timesteps = settings.max_steps.saturating_add(1);
     solver.set_stop_time(T::of(span.s1)).map_err(diffsol_err)?;
 
-    let ctx = problem.context().clone();
+    let ctx = *problem.context();
     let mut dense = V::<T>::zeros(n, ctx);
     let mut hook_stats = SolveStats::default();
     rec.take_linear(span.s0, x0, span.s0, x0);

@@ -299,7 +299,7 @@ fn hook_constrains_every_step() {
         st.field_evals,
         2 + 6 * (st.accepted_steps + st.rejected_steps) + (st.accepted_steps - 1)
     );
-    drop(hook);
+
     assert_eq!(count, st.accepted_steps);
 }
 

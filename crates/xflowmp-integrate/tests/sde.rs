@@ -346,6 +346,6 @@ fn sde_hook_and_snapshots() {
         assert_eq!(snap.s, t);
         assert_eq!(snap.state[0], 2.0);
     }
-    drop(hook);
+
     assert_eq!(calls, st.accepted_steps);
 }
