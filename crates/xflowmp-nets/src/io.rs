@@ -38,6 +38,15 @@ pub struct Model {
 }
 
 impl Model {
+    /// Tape-free evaluators of the motion field and (when present) the score network, weights
+    /// packed once: what the sampler calls at every solver step.
+    pub fn fast(&self) -> (crate::FastNet, Option<crate::FastNet>) {
+        (
+            crate::FastNet::new(&self.field),
+            self.score.as_ref().map(crate::FastNet::new),
+        )
+    }
+
     /// Writes the model to `path` atomically (see the module docs for the format).
     pub fn save(&self, path: &Path) -> Result<(), NetError> {
         let mut t = Vec::new();
@@ -254,6 +263,16 @@ impl<'a> Parsed<'a> {
                 ),
             });
         }
+        if arch.task_dim != 2 * layout.dof {
+            return Err(NetError::Metadata {
+                field: "xflowmp.arch".into(),
+                problem: format!("task_dim {} ≠ 2d = {}", arch.task_dim, 2 * layout.dof),
+            });
+        }
+        arch.check_len(layout.len).map_err(|e| NetError::Metadata {
+            field: "xflowmp.layout".into(),
+            problem: e.to_string(),
+        })?;
         let unet = UNet::new(&arch)?;
         let field = Network::from_params(unet.clone(), self.net_params("field.", &unet)?)?;
         let score = if bridge.has_score() {

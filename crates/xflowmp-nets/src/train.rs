@@ -252,6 +252,13 @@ impl Trainer {
             )));
         }
         let (x1, tasks) = source.batch(self.cfg.batch_size, &mut self.rng)?;
+        if x1.layout() != self.layout {
+            return Err(NetError::Source(format!(
+                "batch layout {:?} differs from the trainer's {:?}",
+                x1.layout(),
+                self.layout
+            )));
+        }
         if tasks.len() != x1.batch() {
             return Err(NetError::shape(
                 "tasks from the batch source",
