@@ -135,23 +135,11 @@ impl Inequalities {
         }
     }
 
-    /// Adds every limit of coordinate `j` (positions on free samples only, and only when
-    /// `positions`; the endpoints are checked by [`check_endpoints`]), with difference step `h`.
-    pub fn push_limits(
-        &mut self,
-        idx: &Indexer,
-        j: usize,
-        limits: &Limits,
-        h: f64,
-        positions: bool,
-    ) {
+    /// Adds every limit of coordinate `j` (positions on free samples only; the endpoints are
+    /// checked by [`check_endpoints`]), with difference step `h`.
+    pub fn push_limits(&mut self, idx: &Indexer, j: usize, limits: &Limits, h: f64) {
         let len = idx.len;
-        let free = if positions {
-            1..len.saturating_sub(1)
-        } else {
-            0..0
-        };
-        for l in free {
+        for l in 1..len.saturating_sub(1) {
             if limits.upper[j] < f64::INFINITY {
                 self.push(idx, [(l, j, 1.0)], limits.upper[j], LimitKind::Position);
             }

@@ -33,13 +33,11 @@ pub struct BatchProjection {
     pub reports: Vec<Result<ProjectionReport, LimitsError>>,
 }
 
-/// The QP data of one coordinate, built once: the full problem and, when the coordinate has
-/// finite position bounds, its relaxation without them.
+/// The QP data of one coordinate, built once.
 #[derive(Debug, Clone)]
 struct CoordinateQp {
     ineq: Inequalities,
     qp: PreparedQp,
-    relaxed: Option<(Inequalities, PreparedQp)>,
 }
 
 /// A prepared projector for motions of one layout `(L, d)` in normalised units (SPEC §2,
@@ -82,18 +80,11 @@ impl Projector {
         };
         let coords = (0..layout.dof)
             .map(|j| {
-                let build = |positions: bool| {
-                    let mut ineq = Inequalities::new(nf);
-                    ineq.push_limits(&idx, 0, &limits.coordinate(j), layout.du(), positions);
-                    let qp = PreparedQp::new(CscMatrix::identity(nf), ineq.matrix(), ineq.kinds());
-                    (ineq, qp)
-                };
-                let (ineq, qp) = build(true);
-                let bounded = limits.lower[j].is_finite() || limits.upper[j].is_finite();
+                let mut ineq = Inequalities::new(nf);
+                ineq.push_limits(&idx, 0, &limits.coordinate(j), layout.du());
                 CoordinateQp {
+                    qp: PreparedQp::new(CscMatrix::identity(nf), ineq.matrix(), ineq.kinds()),
                     ineq,
-                    qp,
-                    relaxed: bounded.then(|| build(false)),
                 }
             })
             .collect();
@@ -226,22 +217,9 @@ impl Projector {
             return Ok((x_hat, SolveStatus::Trivial, 0));
         }
         let lin: Vec<f64> = x_hat.iter().map(|v| -v).collect();
-        // Position bounds rarely bind on normalised motions, and they are a third of the rows:
-        // solve without them first. If that optimum lies inside the bounds it is feasible for,
-        // hence optimal in, the full problem (the relaxation's optimum is a lower bound).
-        let mut iterations = 0;
-        if let Some((ineq, qp)) = &c.relaxed {
-            let br = ineq.rhs(&[start, goal], Some(j))?;
-            let sol = qp.solve(&lin, &br, Some(j))?;
-            let x = polish(ineq, sol.x, &br, start, goal);
-            if c.ineq.slacks(&x, &b).iter().all(|&s| s >= 0.0) {
-                return Ok((x, sol.status, sol.iterations));
-            }
-            iterations = sol.iterations;
-        }
         let sol = c.qp.solve(&lin, &b, Some(j))?;
         let x = polish(&c.ineq, sol.x, &b, start, goal);
-        Ok((x, sol.status, iterations + sol.iterations))
+        Ok((x, sol.status, sol.iterations))
     }
 
     /// Projects one flat motion `[q, q̇, q̈]` (`L·3d`, normalised units) for `task`: the

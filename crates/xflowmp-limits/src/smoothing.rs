@@ -204,7 +204,7 @@ impl SmoothingProblem {
         let mut ineq = Inequalities::new(n);
         if let Some(l) = &self.limits {
             for j in 0..d {
-                ineq.push_limits(&idx, j, l, self.dt, true);
+                ineq.push_limits(&idx, j, l, self.dt);
             }
         }
         for h in &self.halfspaces {
