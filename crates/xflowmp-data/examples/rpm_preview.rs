@@ -15,10 +15,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let tasks: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(6);
     let n: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(10);
-    let out = std::path::PathBuf::from(args.get(3).cloned().unwrap_or_else(|| {
-        cache_dir().join("preview").display().to_string()
-    }));
-    let kind = std::env::var("ENV").map(|e| EnvKind::from_name(&e)).unwrap_or(Ok(EnvKind::Dense))?;
+    let out = std::path::PathBuf::from(
+        args.get(3)
+            .cloned()
+            .unwrap_or_else(|| cache_dir().join("preview").display().to_string()),
+    );
+    let kind = std::env::var("ENV")
+        .map(|e| EnvKind::from_name(&e))
+        .unwrap_or(Ok(EnvKind::Dense))?;
     let env = kind.build();
     let cfg = ExpertConfig::default();
     let norm = Normaliser::from_bounds(&[-1.0, -1.0], &[1.0, 1.0], 5.0)?;
@@ -62,7 +66,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             s.iter().map(|&v| v as f32).collect(),
             g.iter().map(|&v| v as f32).collect(),
         )?;
-        let layer = Layer { motions: &batch, rgb: [30, 90, 200], opacity: 0.8 };
+        let layer = Layer {
+            motions: &batch,
+            rgb: [30, 90, 200],
+            opacity: 0.8,
+        };
         save_motions_svg(
             &out.join(format!("task{k}.svg")),
             &env,

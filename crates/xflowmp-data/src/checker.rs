@@ -91,7 +91,7 @@ pub fn first_collision<C: CollisionChecker + ?Sized>(
     positions: &[f64],
 ) -> Result<Option<usize>, DataError> {
     let d = checker.dof();
-    if d == 0 || positions.len() % d != 0 || positions.is_empty() {
+    if d == 0 || !positions.len().is_multiple_of(d) || positions.is_empty() {
         return Err(DataError::InvalidConfig(format!(
             "trajectory of {} numbers is not a whole number of {d}-dimensional waypoints",
             positions.len()

@@ -108,7 +108,10 @@ impl Split {
         if let Some(t) = tasks.iter().find(|t| t.dof() != d) {
             return Err(DataError::malformed(
                 "split",
-                format!("task of dimension {} in a dataset of dimension {d}", t.dof()),
+                format!(
+                    "task of dimension {} in a dataset of dimension {d}",
+                    t.dof()
+                ),
             ));
         }
         Ok(Self {
@@ -121,7 +124,10 @@ impl Split {
 
     /// The task of every motion, in motion order (what a trainer conditions on).
     pub fn motion_tasks(&self) -> Vec<Task> {
-        self.task_of.iter().map(|&k| self.tasks[k].clone()).collect()
+        self.task_of
+            .iter()
+            .map(|&k| self.tasks[k].clone())
+            .collect()
     }
 
     /// Experts grouped by task, in task order.
@@ -242,7 +248,10 @@ impl Dataset {
             .collect::<Result<Vec<_>, _>>()?;
         let meta_json = serde_json::to_string(&self.meta)
             .map_err(|e| DataError::malformed("dataset metadata", e.to_string()))?;
-        let info = Some(std::collections::HashMap::from([(META_KEY.to_string(), meta_json)]));
+        let info = Some(std::collections::HashMap::from([(
+            META_KEY.to_string(),
+            meta_json,
+        )]));
         safetensors::serialize(views, &info)
             .map_err(|e| DataError::malformed("dataset", e.to_string()))
     }
@@ -276,7 +285,10 @@ impl Dataset {
                     .tensor(&key)
                     .map_err(|_| bad(format!("tensor {key} missing")))?;
                 if v.dtype() != dtype {
-                    return Err(bad(format!("tensor {key} is {:?}, need {dtype:?}", v.dtype())));
+                    return Err(bad(format!(
+                        "tensor {key} is {:?}, need {dtype:?}",
+                        v.dtype()
+                    )));
                 }
                 Ok((v.shape().to_vec(), v.data().to_vec()))
             };

@@ -251,11 +251,23 @@ mod tests {
     fn signed_distances_at_hand_picked_points() {
         let env = EnvKind::Dense.build();
         // Centre of circle (0.33135, 0.62881): minus the radius.
-        assert_relative_eq!(env.signed_distance(&[0.33135, 0.62881]), -0.125, epsilon = 1e-12);
+        assert_relative_eq!(
+            env.signed_distance(&[0.33135, 0.62881]),
+            -0.125,
+            epsilon = 1e-12
+        );
         // Centre of box (0.60778, 0.19512): minus the half side.
-        assert_relative_eq!(env.signed_distance(&[0.60778, 0.19512]), -0.1, epsilon = 1e-12);
+        assert_relative_eq!(
+            env.signed_distance(&[0.60778, 0.19512]),
+            -0.1,
+            epsilon = 1e-12
+        );
         // Just right of that box's face, nearer to it than anything else.
-        assert_relative_eq!(env.signed_distance(&[0.72778, 0.19512]), 0.02, epsilon = 1e-9);
+        assert_relative_eq!(
+            env.signed_distance(&[0.72778, 0.19512]),
+            0.02,
+            epsilon = 1e-9
+        );
         // The corner (−1, −1): nearest is box (−0.82222, −0.64486), corner (−0.92222, −0.74486).
         let e = (0.07778f64.powi(2) + 0.25514f64.powi(2)).sqrt();
         assert_relative_eq!(env.signed_distance(&[-1.0, -1.0]), e, epsilon = 1e-9);
@@ -276,7 +288,12 @@ mod tests {
         let corner = [0.40510, -0.26620];
         let a = [corner[0] - 0.05 - 0.005, corner[1] + 0.05 - 0.005];
         let b = [corner[0] + 0.05 - 0.005, corner[1] - 0.05 - 0.005];
-        assert!(env.is_free(&a) && env.is_free(&b), "{} {}", env.clearance(&a), env.clearance(&b));
+        assert!(
+            env.is_free(&a) && env.is_free(&b),
+            "{} {}",
+            env.clearance(&a),
+            env.clearance(&b)
+        );
         let traj = [a[0], a[1], b[0], b[1]];
         assert_eq!(first_collision(&env, &traj).unwrap(), Some(0));
         // Shifted outward by 0.03 it passes.
@@ -288,11 +305,21 @@ mod tests {
     fn exact_gradient_matches_default_finite_differences() {
         struct Fd(Env2D);
         impl CollisionChecker for Fd {
-            fn dof(&self) -> usize { 2 }
-            fn lower(&self) -> &[f64] { &self.0.lower }
-            fn upper(&self) -> &[f64] { &self.0.upper }
-            fn margin(&self) -> f64 { self.0.margin }
-            fn clearance(&self, q: &[f64]) -> f64 { self.0.clearance(q) }
+            fn dof(&self) -> usize {
+                2
+            }
+            fn lower(&self) -> &[f64] {
+                &self.0.lower
+            }
+            fn upper(&self) -> &[f64] {
+                &self.0.upper
+            }
+            fn margin(&self) -> f64 {
+                self.0.margin
+            }
+            fn clearance(&self, q: &[f64]) -> f64 {
+                self.0.clearance(q)
+            }
         }
         let env = EnvKind::Dense.build();
         let fd = Fd(env.clone());

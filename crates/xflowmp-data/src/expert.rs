@@ -5,7 +5,9 @@
 //! 1. RRT-Connect with fresh seeds ([`rrt_connect`]); every other attempt (after the first)
 //!    goes through a random via point of the informed ellipse of routes up to
 //!    `via_stretch` × the shortest so far, so that routes around other obstacles turn up; then
-//!    greedy and random shortcutting ([`shortcut_greedy`], [`shortcut`]);
+//!    greedy and random shortcutting ([`shortcut_greedy`], [`shortcut`]); routes longer than
+//!    the stretch × the shortest are dropped; when the budget finds only one route class it
+//!    is extended up to three times with a 1.5× larger informed set;
 //! 2. routes are grouped into classes by [`route_distance`] (Hausdorff `< route_separation`:
 //!    the same way around the obstacles); a route of a new class is taken at once, repeats are
 //!    kept aside and used only when the attempt budget finds no further class;
@@ -139,9 +141,11 @@ pub fn smooth_sqp<C: CollisionChecker + ?Sized>(
             start: q_ref[..d].to_vec(),
             goal: q_ref[(len - 1) * d..].to_vec(),
         },
-        limits: Some(limits),
+        // Bounds cost two rows per variable; they are added only once an iterate leaves them.
+        limits: None,
         halfspaces: Vec::new(),
     };
+    let mut bounds_added = false;
     let mut grad = vec![0.0; d];
     let mut q = q_ref.to_vec();
     let mut last = String::from("no round ran");
@@ -149,7 +153,11 @@ pub fn smooth_sqp<C: CollisionChecker + ?Sized>(
         let before = problem.halfspaces.len();
         // Round 1 linearises at the (free) reference every sample near an obstacle; later
         // rounds only the samples the last solve left too close.
-        let reach = if round == 1 { want + cfg.influence } else { want };
+        let reach = if round == 1 {
+            want + cfg.influence
+        } else {
+            want
+        };
         for l in 1..len - 1 {
             let p = &q[l * d..(l + 1) * d];
             if checker.clearance(p) >= reach {
@@ -172,9 +180,13 @@ pub fn smooth_sqp<C: CollisionChecker + ?Sized>(
                 });
             }
         }
-        if round > 1 && problem.halfspaces.len() == before {
-            // Nothing new to linearise: the iterate keeps its distance from every obstacle
-            // but failed the check on the bounds, which the QP already enforces.
+        let out = q.chunks_exact(d).any(|p| !checker.in_bounds(p));
+        if out && !bounds_added {
+            problem.limits = Some(limits.clone());
+            bounds_added = true;
+        } else if round > 1 && problem.halfspaces.len() == before {
+            // Nothing new to linearise and the bounds are in force: the check failed on
+            // points between samples that no half-space of a sample catches.
             break;
         }
         q = problem
@@ -249,7 +261,12 @@ fn informed_via<C: CollisionChecker + ?Sized, R: rand::Rng>(
 /// The point of the segment `a → b` where the clearance first drops below `want`, walking
 /// from `a` (found by bisection after a coarse scan); `a` itself when it is already that close,
 /// `b` when the whole segment keeps `want`.
-fn entry_point<C: CollisionChecker + ?Sized>(checker: &C, a: &[f64], b: &[f64], want: f64) -> Vec<f64> {
+fn entry_point<C: CollisionChecker + ?Sized>(
+    checker: &C,
+    a: &[f64],
+    b: &[f64],
+    want: f64,
+) -> Vec<f64> {
     let at = |t: f64| -> Vec<f64> { a.iter().zip(b).map(|(x, y)| x + t * (y - x)).collect() };
     if checker.clearance(a) < want {
         return a.to_vec();
@@ -291,7 +308,12 @@ pub fn plan_experts<C: CollisionChecker + ?Sized>(
     check_endpoint(checker, "start", start)?;
     check_endpoint(checker, "goal", goal)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let max_attempts = cfg.attempt_factor * n + 4;
+    let mut max_attempts = cfg.attempt_factor * n + 4;
+    // When the budget finds a single route class, it is extended (at most 3 times) with
+    // via points from an informed set 1.5× larger each time: a second way around the
+    // obstacles is worth a longer search whenever one exists.
+    let mut stretch = cfg.via_stretch;
+    let mut escalations = 0;
     let mut classes: Vec<Vec<Vec<f64>>> = Vec::new();
     let mut repeats: std::collections::VecDeque<(Vec<Vec<f64>>, usize)> = Default::default();
     let mut experts = Vec::with_capacity(n);
@@ -308,14 +330,19 @@ pub fn plan_experts<C: CollisionChecker + ?Sized>(
         })
     };
     while experts.len() < n {
+        if attempts == max_attempts && classes.len() == 1 && n > 1 && escalations < 3 {
+            escalations += 1;
+            stretch *= 1.5;
+            max_attempts += cfg.attempt_factor * n / 2 + 4;
+        }
         if attempts < max_attempts {
             attempts += 1;
             // One sub-seed per attempt keeps attempts independent of each other's draws.
             let mut sub = ChaCha8Rng::seed_from_u64(rng.next_u64());
             // Every other attempt after the first plans through a random via point of the
             // informed ellipse, so that routes around other obstacles turn up.
-            let via = if attempts % 2 == 0 && best_len.is_finite() {
-                informed_via(checker, start, goal, cfg.via_stretch * best_len, &mut sub)
+            let via = if (attempts % 2 == 0 || escalations > 0) && best_len.is_finite() {
+                informed_via(checker, start, goal, stretch * best_len, &mut sub)
             } else {
                 None
             };
@@ -335,9 +362,15 @@ pub fn plan_experts<C: CollisionChecker + ?Sized>(
                 }
             };
             let route = shortcut_greedy(checker, &raw, cfg.rrt.resolution);
-            let route = shortcut(checker, &route, cfg.shortcut_rounds, cfg.rrt.resolution, &mut sub);
+            let route = shortcut(
+                checker,
+                &route,
+                cfg.shortcut_rounds,
+                cfg.rrt.resolution,
+                &mut sub,
+            );
             let len = path_length(&route);
-            if len > cfg.via_stretch * best_len {
+            if len > stretch * best_len {
                 // A detour outside the informed set: not a route an expert would take.
                 last_err = format!("route of length {len:.3} ≫ shortest {best_len:.3}");
                 continue;

@@ -144,7 +144,11 @@ mod tests {
     fn circle_hand_values() {
         let c = Obstacle::sphere(&[0.5, -0.5], 0.125);
         assert_relative_eq!(c.signed_distance(&[0.5, -0.5]), -0.125);
-        assert_relative_eq!(c.signed_distance(&[0.8, -0.9]), 0.5 - 0.125, epsilon = 1e-12);
+        assert_relative_eq!(
+            c.signed_distance(&[0.8, -0.9]),
+            0.5 - 0.125,
+            epsilon = 1e-12
+        );
         assert_relative_eq!(c.signed_distance(&[0.5, -0.375]), 0.0, epsilon = 1e-12);
     }
 
@@ -170,7 +174,12 @@ mod tests {
         prop_oneof![
             ((-1.0f64..1.0), (-1.0f64..1.0), (0.05f64..0.5))
                 .prop_map(|(x, y, r)| Obstacle::sphere(&[x, y], r)),
-            ((-1.0f64..1.0), (-1.0f64..1.0), (0.05f64..0.5), (0.05f64..0.5))
+            (
+                (-1.0f64..1.0),
+                (-1.0f64..1.0),
+                (0.05f64..0.5),
+                (0.05f64..0.5)
+            )
                 .prop_map(|(x, y, w, h)| Obstacle::cuboid(&[x, y], &[w, h])),
         ]
     }

@@ -61,7 +61,8 @@ pub struct LasaShape {
 /// step of `demos{i}.t` when `dt` is missing).
 pub fn parse_mat(name: &str, bytes: &[u8]) -> Result<LasaShape, DataError> {
     let bad = |r: String| DataError::malformed(format!("LASA file {name}"), r);
-    let mat = matrw::load_matfile_from_u8(bytes).map_err(|e| bad(format!("not a MAT file: {e:?}")))?;
+    let mat =
+        matrw::load_matfile_from_u8(bytes).map_err(|e| bad(format!("not a MAT file: {e:?}")))?;
     let demos = &mat["demos"];
     if matches!(demos, MatVariable::Null) {
         return Err(bad("no variable `demos`".into()));
@@ -78,7 +79,9 @@ pub fn parse_mat(name: &str, bytes: &[u8]) -> Result<LasaShape, DataError> {
         };
         let vals = vals.ok_or_else(|| bad(format!("demos{{{i}}}.pos is not real double data")))?;
         if dim.len() != 2 || dim[0] != 2 || dim[1] < 2 || vals.len() != 2 * dim[1] {
-            return Err(bad(format!("demos{{{i}}}.pos has shape {dim:?}, need [2, N ≥ 2]")));
+            return Err(bad(format!(
+                "demos{{{i}}}.pos has shape {dim:?}, need [2, N ≥ 2]"
+            )));
         }
         // Column-major 2 × N: sample k is (vals[2k], vals[2k+1]).
         let pos: Vec<[f64; 2]> = vals.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
@@ -305,7 +308,11 @@ pub fn lasa_dataset(shapes: &[LasaShape], cfg: &LasaConfig) -> Result<Dataset, D
                 vec![q[2 * len - 2] as f32, q[2 * len - 1] as f32],
                 Some(id),
             )?;
-            let target = if k == cfg.test_demo { &mut test } else { &mut train };
+            let target = if k == cfg.test_demo {
+                &mut test
+            } else {
+                &mut train
+            };
             target.0.push(m);
             target.1.push(task);
         }

@@ -19,6 +19,8 @@
 //! derivatives with respect to normalised time `u = t/T`, computed as finite differences of the
 //! position channel (step `Δu = 1/(L−1)`), so `q̇` and `q̈` are consistent with `q`.
 
+#![warn(missing_docs)]
+
 pub mod checker;
 pub mod dataset;
 mod env2d;
@@ -37,15 +39,14 @@ pub use env2d::{Env2D, EnvKind, BOX_SIDE, CIRCLE_RADIUS, MARGIN};
 pub use error::DataError;
 pub use expert::{plan_experts, Expert, ExpertConfig, PLANNER_VERSION};
 pub use geometry::Obstacle;
-pub use pointmass::PointMassConfig;
 pub use plot::{plot_motions_svg, save_motions_svg, Layer};
+pub use pointmass::PointMassConfig;
 
 /// Everything a typical user of the data layer needs.
 pub mod prelude {
     pub use crate::checker::{trajectory_is_free, CollisionChecker};
     pub use crate::lasa::{load_lasa, LasaConfig, LasaShape};
     pub use crate::plot::{plot_motions_svg, save_motions_svg, Layer};
-
 
     pub use crate::pointmass::PointMassConfig;
     pub use crate::{

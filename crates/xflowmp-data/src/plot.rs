@@ -61,11 +61,7 @@ pub fn plot_motions_svg(
             .y_label_area_size(36)
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(perr)?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .draw()
-            .map_err(perr)?;
+        chart.configure_mesh().disable_mesh().draw().map_err(perr)?;
         let grey = RGBColor(150, 150, 150).filled();
         for o in &env.obstacles {
             match o {
@@ -105,9 +101,7 @@ pub fn plot_motions_svg(
                             row[lay.index(l, Channel::Position, 0)],
                             row[lay.index(l, Channel::Position, 1)],
                         ];
-                        normaliser
-                            .denormalise_position(&q)
-                            .map(|p| (p[0], p[1]))
+                        normaliser.denormalise_position(&q).map(|p| (p[0], p[1]))
                     })
                     .collect::<Result<Vec<_>, _>>()?;
                 chart

@@ -93,13 +93,21 @@ pub fn sample_task<C: CollisionChecker + ?Sized, R: Rng>(
 ) -> Result<(Vec<f64>, Vec<f64>), DataError> {
     let (lo, hi) = (checker.lower(), checker.upper());
     let draw = |rng: &mut R| -> Vec<f64> {
-        lo.iter().zip(hi).map(|(l, h)| rng.gen_range(*l..=*h)).collect()
+        lo.iter()
+            .zip(hi)
+            .map(|(l, h)| rng.gen_range(*l..=*h))
+            .collect()
     };
     let free = |q: &[f64]| checker.in_bounds(q) && checker.clearance(q) > checker.margin() + extra;
     for _ in 0..10_000 {
         let s = draw(rng);
         let g = draw(rng);
-        let dist: f64 = s.iter().zip(&g).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
+        let dist: f64 = s
+            .iter()
+            .zip(&g)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f64>()
+            .sqrt();
         if dist > min_distance && free(&s) && free(&g) {
             return Ok((s, g));
         }
@@ -109,6 +117,9 @@ pub fn sample_task<C: CollisionChecker + ?Sized, R: Rng>(
     )))
 }
 
+/// Start, goal and experts of one task slot.
+type SlotResult = (Vec<f64>, Vec<f64>, Vec<Expert>);
+
 /// The experts of one task slot, from that slot's own stream; retries with a new task when a
 /// task yields fewer than `n` experts.
 fn plan_slot<C: CollisionChecker + ?Sized>(
@@ -116,13 +127,20 @@ fn plan_slot<C: CollisionChecker + ?Sized>(
     cfg: &PointMassConfig,
     stream: u64,
     slot: u64,
-) -> Result<(Vec<f64>, Vec<f64>, Vec<Expert>), DataError> {
+) -> Result<SlotResult, DataError> {
     let mut rng = ChaCha8Rng::seed_from_u64(mix_seed(cfg.seed, stream, slot));
     let mut last = String::new();
     for _ in 0..20 {
         let (s, g) = sample_task(checker, cfg.min_distance, cfg.endpoint_clearance, &mut rng)?;
         let plan_seed = rng.gen::<u64>();
-        match plan_experts(checker, &s, &g, cfg.experts_per_task, plan_seed, &cfg.planner) {
+        match plan_experts(
+            checker,
+            &s,
+            &g,
+            cfg.experts_per_task,
+            plan_seed,
+            &cfg.planner,
+        ) {
             Ok(e) if e.len() == cfg.experts_per_task => return Ok((s, g, e)),
             Ok(e) => last = format!("only {} of {} experts", e.len(), cfg.experts_per_task),
             Err(e) => last = e.to_string(),
@@ -144,10 +162,12 @@ impl PointMassConfig {
                 self.train_tasks, self.test_tasks, self.experts_per_task
             )));
         }
-        if !(self.duration.is_finite() && self.duration > 0.0)
-            || !(self.min_distance.is_finite() && self.min_distance >= 0.0)
-            || !(self.endpoint_clearance.is_finite() && self.endpoint_clearance >= 0.0)
-        {
+        let non_negative = |v: f64| v.is_finite() && v >= 0.0;
+        let ok = self.duration.is_finite()
+            && self.duration > 0.0
+            && non_negative(self.min_distance)
+            && non_negative(self.endpoint_clearance);
+        if !ok {
             return Err(DataError::InvalidConfig(format!(
                 "duration {} must be > 0, min distance {} and endpoint clearance {} ≥ 0",
                 self.duration, self.min_distance, self.endpoint_clearance
@@ -245,7 +265,11 @@ impl PointMassConfig {
         let test = run(1, self.test_tasks)?;
         bar.finish_and_clear();
         for t in &test.tasks {
-            if train.tasks.iter().any(|u| u.start == t.start && u.goal == t.goal) {
+            if train
+                .tasks
+                .iter()
+                .any(|u| u.start == t.start && u.goal == t.goal)
+            {
                 return Err(DataError::TaskSampling(
                     "a test task equals a train task; choose another seed".into(),
                 ));

@@ -47,7 +47,11 @@ fn sample_at_fractions(path: &[Vec<f64>], fractions: &[f64]) -> Vec<f64> {
             seg += 1;
         }
         let (a, b) = (&path[seg], &path[(seg + 1).min(path.len() - 1)]);
-        let span = if cum.len() > 1 { cum[seg + 1] - cum[seg] } else { 0.0 };
+        let span = if cum.len() > 1 {
+            cum[seg + 1] - cum[seg]
+        } else {
+            0.0
+        };
         let t = if span > 0.0 {
             ((s - cum[seg]) / span).clamp(0.0, 1.0)
         } else {

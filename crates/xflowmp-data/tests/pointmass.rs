@@ -39,7 +39,10 @@ fn twenty_random_tasks_give_valid_diverse_experts() {
         for e in experts {
             assert_eq!(e.positions.len(), cfg.len * 2);
             // SPEC §8 check, independently of the planner's own verdict.
-            assert!(trajectory_is_free(&env, &e.positions).unwrap(), "task {k} collides");
+            assert!(
+                trajectory_is_free(&env, &e.positions).unwrap(),
+                "task {k} collides"
+            );
             // Exact endpoints (bit for bit).
             assert_eq!(&e.positions[..2], &s[..]);
             assert_eq!(&e.positions[2 * cfg.len - 2..], &g[..]);
@@ -52,10 +55,13 @@ fn twenty_random_tasks_give_valid_diverse_experts() {
                 let a = lay.extract(&m, Channel::Acceleration, j);
                 for l in 1..cfg.len - 1 {
                     let fd_v = (q[l + 1] as f64 - q[l - 1] as f64) / (2.0 * du);
-                    let fd_a =
-                        (q[l + 1] as f64 - 2.0 * q[l] as f64 + q[l - 1] as f64) / (du * du);
+                    let fd_a = (q[l + 1] as f64 - 2.0 * q[l] as f64 + q[l - 1] as f64) / (du * du);
                     assert!((v[l] as f64 - fd_v).abs() < 1e-3 * (1.0 + fd_v.abs()), "v");
-                    assert!((a[l] as f64 - fd_a).abs() < 0.5 + 1e-3 * fd_a.abs(), "a {} {fd_a}", a[l]);
+                    assert!(
+                        (a[l] as f64 - fd_a).abs() < 0.5 + 1e-3 * fd_a.abs(),
+                        "a {} {fd_a}",
+                        a[l]
+                    );
                 }
             }
         }
@@ -81,12 +87,21 @@ fn same_seed_gives_identical_bytes_at_any_thread_count() {
         progress: false,
         ..PointMassConfig::default()
     };
-    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-    let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let two = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
     let a = one.install(|| cfg.generate()).unwrap().to_bytes().unwrap();
     let b = two.install(|| cfg.generate()).unwrap().to_bytes().unwrap();
     assert_eq!(a, b);
-    let other = PointMassConfig { seed: 8, ..cfg.clone() };
+    let other = PointMassConfig {
+        seed: 8,
+        ..cfg.clone()
+    };
     let c = other.generate().unwrap().to_bytes().unwrap();
     assert_ne!(a, c);
 }
@@ -119,9 +134,15 @@ fn dataset_round_trip_and_views() {
     let lay = batch.layout();
     for (i, t) in tasks.iter().enumerate() {
         let row = batch.row_vec(i);
-        let q0 = [row[lay.index(0, Channel::Position, 0)], row[lay.index(0, Channel::Position, 1)]];
+        let q0 = [
+            row[lay.index(0, Channel::Position, 0)],
+            row[lay.index(0, Channel::Position, 1)],
+        ];
         let l = lay.len - 1;
-        let q1 = [row[lay.index(l, Channel::Position, 0)], row[lay.index(l, Channel::Position, 1)]];
+        let q1 = [
+            row[lay.index(l, Channel::Position, 0)],
+            row[lay.index(l, Channel::Position, 1)],
+        ];
         assert_eq!(q0.to_vec(), t.start);
         assert_eq!(q1.to_vec(), t.goal);
     }
@@ -137,7 +158,10 @@ fn dataset_round_trip_and_views() {
         Dataset::from_bytes(&bytes[..bytes.len() / 2]),
         Err(DataError::Malformed { .. })
     ));
-    assert!(matches!(Dataset::from_bytes(b"hello"), Err(DataError::Malformed { .. })));
+    assert!(matches!(
+        Dataset::from_bytes(b"hello"),
+        Err(DataError::Malformed { .. })
+    ));
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -148,19 +172,37 @@ fn invalid_endpoints_are_typed_errors() {
     let free = [-0.9, -0.9];
     // Start inside the circle at (0.33135, 0.62881).
     let r = plan_experts(&env, &[0.33135, 0.62881], &free, 2, 0, &cfg);
-    assert!(matches!(r, Err(DataError::InCollision { what: "start", .. })), "{r:?}");
+    assert!(
+        matches!(r, Err(DataError::InCollision { what: "start", .. })),
+        "{r:?}"
+    );
     // Goal inside the margin of a box face (clearance 0.005 < 0.01).
     let r = plan_experts(&env, &free, &[0.71278, 0.19512], 2, 0, &cfg);
-    assert!(matches!(r, Err(DataError::InCollision { what: "goal", .. })), "{r:?}");
+    assert!(
+        matches!(r, Err(DataError::InCollision { what: "goal", .. })),
+        "{r:?}"
+    );
     let r = plan_experts(&env, &[1.2, 0.0], &free, 2, 0, &cfg);
-    assert!(matches!(r, Err(DataError::OutOfBounds { what: "start", .. })), "{r:?}");
+    assert!(
+        matches!(r, Err(DataError::OutOfBounds { what: "start", .. })),
+        "{r:?}"
+    );
     let r = plan_experts(&env, &free, &[0.0, -1.0001], 2, 0, &cfg);
-    assert!(matches!(r, Err(DataError::OutOfBounds { what: "goal", .. })), "{r:?}");
+    assert!(
+        matches!(r, Err(DataError::OutOfBounds { what: "goal", .. })),
+        "{r:?}"
+    );
     let r = plan_experts(&env, &free, &[0.0, 0.0, 0.0], 2, 0, &cfg);
-    assert!(matches!(r, Err(DataError::DimensionMismatch { .. })), "{r:?}");
+    assert!(
+        matches!(r, Err(DataError::DimensionMismatch { .. })),
+        "{r:?}"
+    );
     let r = plan_experts(&env, &[f64::NAN, 0.0], &free, 2, 0, &cfg);
     assert!(matches!(r, Err(DataError::NonFinite(_))), "{r:?}");
-    let bad = PointMassConfig { test_tasks: 0, ..PointMassConfig::default() };
+    let bad = PointMassConfig {
+        test_tasks: 0,
+        ..PointMassConfig::default()
+    };
     assert!(matches!(bad.generate(), Err(DataError::InvalidConfig(_))));
 }
 
@@ -171,12 +213,18 @@ fn svg_plot_draws_environment_and_motions() {
     let lay = MotionLayout::new(cfg.len, 2).unwrap();
     let (s, g) = ([-0.8, 0.0], [0.8, 0.1]);
     let experts = plan_experts(&env, &s, &g, 2, 1, &cfg).unwrap();
-    let rows: Vec<Vec<f32>> =
-        experts.iter().map(|e| motion_from_positions(&lay, &e.positions).unwrap()).collect();
+    let rows: Vec<Vec<f32>> = experts
+        .iter()
+        .map(|e| motion_from_positions(&lay, &e.positions).unwrap())
+        .collect();
     let batch = xflowmp_motion::MotionBatch::from_rows(lay, &rows).unwrap();
     let norm = xflowmp_motion::Normaliser::from_bounds(&[-1.0, -1.0], &[1.0, 1.0], 5.0).unwrap();
     let task = xflowmp_motion::Task::new(vec![-0.8, 0.0], vec![0.8, 0.1]).unwrap();
-    let layer = Layer { motions: &batch, rgb: [0, 0, 255], opacity: 0.7 };
+    let layer = Layer {
+        motions: &batch,
+        rgb: [0, 0, 255],
+        opacity: 0.7,
+    };
     let svg = plot_motions_svg(&env, &norm, &[layer], &[task], "narrow").unwrap();
     assert!(svg.starts_with("<svg"));
     // 8 circles drawn as polygons, 11 boxes as rectangles, 2 motion polylines.
