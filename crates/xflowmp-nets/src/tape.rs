@@ -17,6 +17,7 @@ use std::sync::Arc;
 
 use dfdx::prelude::{
     Backward, Cpu, Gradients, OwnedTape, PutTape, ReshapeTo, Tape, Tensor, TensorFromVec,
+    ZerosTensor,
 };
 
 use crate::kernels::{conv, elementwise as ew, linear, norm, Par};
@@ -121,7 +122,9 @@ where
         F: 'static + FnOnce(&[E], &mut [Vec<E>]),
     {
         let n = out.len();
-        let t = self.dev.try_tensor_from_vec(out.clone(), (n,))?;
+        // a cached dfdx buffer (recycled across steps) rather than a fresh clone: no page faults
+        let mut t: T1<E> = self.dev.try_zeros_like(&(n,))?;
+        t.copy_from(&out);
         let out_t = t.clone();
         self.tape
             .add_backward_op(move |grads: &mut Gradients<E, Cpu>| {
