@@ -59,6 +59,12 @@ fn kinematics(cr: &mut Criterion) {
             black_box(scene.clearance(black_box(&qs[k])));
         })
     });
+    cr.bench_function("shelf scene is_collision_free", |b| {
+        b.iter(|| {
+            k = (k + 1) % qs.len();
+            black_box(scene.is_collision_free(black_box(&qs[k])));
+        })
+    });
     cr.bench_function("shelf scene contacts within 0.05 m", |b| {
         b.iter(|| {
             k = (k + 1) % qs.len();

@@ -209,6 +209,30 @@ impl CollisionChecker {
         Ok(best)
     }
 
+    /// `clearance(q) > threshold`, stopping at the first pair at or below the threshold (the
+    /// fast test a sampling planner wants). Invalid `q` is an error.
+    pub fn clearance_exceeds(&self, q: &[f64], threshold: f64) -> Result<bool> {
+        if threshold.is_nan() {
+            return Err(KinError::NonFinite("clearance threshold"));
+        }
+        let f = self.frames(q)?;
+        for &i in &self.model.moving {
+            let (c, r) = (&f.centers[i], self.model.spheres[i].sphere.radius);
+            if self
+                .obstacles
+                .iter()
+                .any(|b| b.sphere_distance(c, r) <= threshold)
+            {
+                return Ok(false);
+            }
+        }
+        Ok(!self
+            .model
+            .self_pairs
+            .iter()
+            .any(|&(a, b)| self.self_distance(&f, a, b) <= threshold))
+    }
+
     fn self_distance(&self, f: &Frames, a: usize, b: usize) -> f64 {
         let s = &self.model.spheres;
         (f.centers[a] - f.centers[b]).norm() - s[a].sphere.radius - s[b].sphere.radius

@@ -50,15 +50,29 @@ impl OrientedBox {
 
     /// Signed distance from `p` to the box surface (negative inside):
     /// with `d = |p_local| − h`, `sd = ‖max(d, 0)‖ + min(max_i d_i, 0)`.
+    #[inline]
     pub fn signed_distance(&self, p: &Point3<f64>) -> f64 {
-        self.signed_distance_with_gradient(p).0
+        let d = self.local(p).abs() - self.half_extents;
+        let outside = Vector3::new(d.x.max(0.0), d.y.max(0.0), d.z.max(0.0)).norm();
+        outside + d.x.max(d.y).max(d.z).min(0.0)
+    }
+
+    /// `p` in the box frame; axis-aligned boxes (the common case: shelves) skip the rotation.
+    #[inline]
+    fn local(&self, p: &Point3<f64>) -> Vector3<f64> {
+        let t = &self.pose.translation.vector;
+        if self.pose.rotation.quaternion().w == 1.0 {
+            p.coords - t
+        } else {
+            self.pose.inverse_transform_point(p).coords
+        }
     }
 
     /// Signed distance and its world-frame gradient `∇_p sd` (a unit vector): outside,
     /// `sign(p_local) ∘ max(d, 0) / ‖max(d, 0)‖`; inside, `sign(p_local,i) e_i` for the axis `i`
     /// of the nearest face. Both rotated back to the world frame.
     pub fn signed_distance_with_gradient(&self, p: &Point3<f64>) -> (f64, Vector3<f64>) {
-        let local = self.pose.inverse_transform_point(p).coords;
+        let local = self.local(p);
         let d = local.abs() - self.half_extents;
         let outside = d.map(|v| v.max(0.0));
         let norm = outside.norm();

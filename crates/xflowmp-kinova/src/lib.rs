@@ -18,6 +18,8 @@
 //! Units are SI (m, rad, s) everywhere in this crate; motions enter in the shared
 //! [`xflowmp_motion`] layout.
 
+#![warn(missing_docs)]
+
 pub mod chain;
 pub mod collision;
 pub mod errors;

@@ -193,7 +193,9 @@ impl Scene {
 
     /// `clearance(q) > margin`. Says nothing about joint limits (see [`Scene::is_valid`]).
     pub fn is_collision_free(&self, q: &[f64]) -> bool {
-        self.clearance(q) > self.config.margin
+        self.checker
+            .clearance_exceeds(q, self.config.margin)
+            .unwrap_or(false)
     }
 
     /// Inside the joint limits and collision free.

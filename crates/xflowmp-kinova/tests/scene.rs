@@ -159,6 +159,35 @@ fn clearance_gradients_match_finite_differences() {
 }
 
 #[test]
+fn early_exit_test_agrees_with_the_clearance() {
+    let s = scene();
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let (mut free, mut hit) = (0, 0);
+    for _ in 0..300 {
+        let q: Vec<f64> = s
+            .home()
+            .iter()
+            .map(|h| h + rng.gen_range(-1.2..1.2))
+            .collect();
+        let d = s.clearance(&q);
+        for t in [-0.02, 0.0, 0.01, 0.05] {
+            assert_eq!(
+                s.checker().clearance_exceeds(&q, t).unwrap(),
+                d > t,
+                "q = {q:?}, t = {t}"
+            );
+        }
+        if s.is_collision_free(&q) {
+            free += 1;
+        } else {
+            hit += 1;
+        }
+    }
+    // The sample covers both outcomes, so the comparison above means something.
+    assert!(free > 20 && hit > 20, "free {free}, colliding {hit}");
+}
+
+#[test]
 fn gradient_step_repairs_a_collision() {
     // One step along the clearance gradient increases the clearance: the repair the planner
     // uses on colliding samples.
@@ -199,4 +228,12 @@ fn bad_shelves_are_errors() {
         ..ShelfConfig::default()
     }));
     assert!(Scene::new(c.clone(), ShelfConfig::default(), vec![0.0; 6]).is_err());
+}
+
+#[test]
+fn scene_can_be_shared_across_threads() {
+    // Expert generation checks collisions from rayon workers.
+    fn assert_send_sync<T: Send + Sync>() {}
+    assert_send_sync::<Scene>();
+    assert_send_sync::<Chain>();
 }
