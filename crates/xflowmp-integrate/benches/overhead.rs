@@ -211,7 +211,31 @@ fn own_cost(reps: usize) {
     }
 }
 
+/// What the SDE solvers pay per step whatever the field: one Brownian increment (`B·L·3d`
+/// Gaussian draws from ChaCha8 through the bridge bookkeeping).
+fn brownian_cost(reps: usize) {
+    let n = B * W;
+    let mut out = vec![0.0f32; n];
+    let mut best = f64::INFINITY;
+    for r in 0..reps {
+        let mut p = BrownianPath::<f32>::new(n, 0.0, r as u64);
+        let t = Instant::now();
+        for k in 0..10 {
+            p.increment(k as f64 * 0.1, (k + 1) as f64 * 0.1, &mut out)
+                .unwrap();
+            p.forget_before((k + 1) as f64 * 0.1);
+        }
+        best = best.min(t.elapsed().as_secs_f64() / 10.0);
+    }
+    println!(
+        "brownian increment, {n} f32 components: {:.0} µs ({:.1} ns a draw, best of {reps})",
+        best * 1e6,
+        best * 1e9 / n as f64
+    );
+}
+
 fn report() {
+    brownian_cost(9);
     own_cost(9);
     let mut dense = DenseField::new();
     let mut field = Timed {

@@ -23,6 +23,8 @@
 //! every solver here evaluates `f` at both ends of the range: pass a range clamped away from the
 //! ends (e.g. `(1e-5, 1 − 1e-5)`) or clamp `s` in the field.
 
+#![warn(missing_docs)]
+
 mod brownian;
 mod common;
 mod config;
