@@ -42,11 +42,23 @@ impl Chain {
         let mut joint_dof = Vec::with_capacity(joints.len());
         for (k, j) in joints.iter().enumerate() {
             if j.is_movable() {
-                if j.range.is_none() {
-                    return Err(KinError::JointField {
-                        joint: j.name.clone(),
-                        problem: "movable joint without a position range".into(),
-                    });
+                match j.range {
+                    Some(r) if r.lower.is_finite() && r.upper.is_finite() && r.lower < r.upper => {}
+                    Some(r) => {
+                        return Err(KinError::JointField {
+                            joint: j.name.clone(),
+                            problem: format!(
+                                "position range [{}, {}] needs finite lower < upper",
+                                r.lower, r.upper
+                            ),
+                        })
+                    }
+                    None => {
+                        return Err(KinError::JointField {
+                            joint: j.name.clone(),
+                            problem: "movable joint without a position range".into(),
+                        })
+                    }
                 }
                 joint_dof.push(Some(dof_joint.len()));
                 dof_joint.push(k);

@@ -108,9 +108,21 @@ impl Scene {
         Self::new(Chain::gen3()?, ShelfConfig::default(), GEN3_HOME.to_vec())
     }
 
-    /// Any serial robot in front of a shelf; `home` is the start and IK rest configuration.
+    /// Any serial robot in front of a shelf; `home` (inside the joint limits) is the start and
+    /// IK rest configuration.
     pub fn new(chain: Chain, config: ShelfConfig, home: Vec<f64>) -> Result<Self> {
         chain.check_configuration(&home)?;
+        if let Some((v, _)) = home
+            .iter()
+            .zip(chain.ranges())
+            .find(|(v, r)| !r.contains(**v))
+        {
+            return Err(KinError::InvalidParameter {
+                what: "home configuration entry",
+                value: *v,
+                reason: "every joint of the home configuration must lie inside its limits",
+            });
+        }
         let (boxes, cells) = build_shelf(&config)?;
         let checker = CollisionChecker::new(chain, boxes, config.self_collision)?;
         Ok(Self {

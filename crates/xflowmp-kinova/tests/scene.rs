@@ -228,6 +228,8 @@ fn bad_shelves_are_errors() {
         ..ShelfConfig::default()
     }));
     assert!(Scene::new(c.clone(), ShelfConfig::default(), vec![0.0; 6]).is_err());
+    let outside = vec![0.0, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    assert!(Scene::new(c.clone(), ShelfConfig::default(), outside).is_err());
 }
 
 #[test]
