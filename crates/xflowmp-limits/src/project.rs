@@ -52,7 +52,11 @@ struct CoordinateQp {
 /// rows differ only where a coordinate has an infinite limit); each projection only rebuilds
 /// the right-hand side from the endpoints. Coordinates are independent and solved in
 /// parallel (rayon); a coordinate that already satisfies its limits is returned unchanged
-/// without a solve (it is its own projection).
+/// without a solve (it is its own projection). clarabel solvers are kept per coordinate and
+/// reused with new `q` and `b`, which skips their set-up.
+///
+/// The interior-point result is made exactly feasible by a tiny step towards the straight
+/// line (see `polish`), so [`ProjectionReport::after`] is zero in practice.
 #[derive(Debug, Clone)]
 pub struct Projector {
     layout: MotionLayout,
