@@ -1,6 +1,11 @@
 //! `cargo xtask <command>`: the project's automation (the rust-analyzer pattern). Each
 //! subcommand is a thin driver over the library crates; nothing here is needed to use them.
 
+mod bench;
+mod sample;
+mod train;
+mod verify;
+
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use xflowmp_bridge::{Bridge, Method};
@@ -22,11 +27,41 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Generate (RobotPointMass) or fetch (LASA) a benchmark's dataset into the cache.
+    Data {
+        /// Benchmark.
+        #[arg(long, value_enum, default_value = "rpm")]
+        bench: bench::Bench,
+        /// The small smoke-test dataset.
+        #[arg(long)]
+        quick: bool,
+    },
+    /// Train one method on one benchmark.
+    Train(train::TrainArgs),
+    /// Plan one task and write the plan (JSON) and a picture (SVG).
+    Sample(sample::SampleArgs),
+    /// Evaluate every method with weights on the held-out test tasks (SPEC §9).
+    Verify(verify::VerifyArgs),
 }
 
 fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
         Command::Presets { json } => presets(json),
+        Command::Data { bench, quick } => {
+            let d = bench.dataset(quick)?;
+            eprintln!(
+                "{}: {} train / {} test motions, L = {}, d = {}",
+                bench.key(),
+                d.train.motions.batch(),
+                d.test.motions.batch(),
+                d.train.motions.layout().len,
+                d.train.motions.layout().dof
+            );
+            Ok(())
+        }
+        Command::Train(args) => train::run(args),
+        Command::Sample(args) => sample::run(args),
+        Command::Verify(args) => verify::run(args),
     }
 }
 

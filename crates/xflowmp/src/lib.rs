@@ -1,0 +1,33 @@
+//! # xflowmp
+//!
+//! The XFlowMP planner: a learned motion field (and, for XFlowMP, a score network) integrated
+//! from Gaussian noise to whole motions `[q, q̇, q̈]` for a task `(start, goal[, class])`, then
+//! made to hit the task exactly and respect the robot's limits by the dynamic-limit projection,
+//! checked against the environment, and repaired by SQP where a sample still collides.
+//!
+//! ```text
+//! noise x0 ~ N(0, I) ──integrate v_θ (ODE) or v_θ + ½g²s_θ (SDE)──► x1
+//!   ──endpoints──► raw ──projection (clarabel QP)──► ──checks──► repair (SQP) ──► Plan
+//! ```
+//!
+//! Everything the planner needs comes from the self-describing weights file
+//! ([`Planner::load`]); the environment ([`Environment`]) and the physical limits are the
+//! caller's. Every sample drawn is reported, failures included.
+
+mod environment;
+mod error;
+mod planner;
+mod settings;
+
+pub use environment::{CheckerEnvironment, Environment, Judge};
+pub use error::PlanError;
+pub use planner::{Plan, PlanTiming, Planner};
+pub use settings::{DriftForm, SamplerSettings};
+
+/// The types most users need.
+pub mod prelude {
+    pub use crate::{
+        CheckerEnvironment, DriftForm, Environment, Plan, PlanError, Planner, SamplerSettings,
+    };
+    pub use xflowmp_motion::Task;
+}

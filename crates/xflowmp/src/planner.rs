@@ -1,0 +1,389 @@
+use std::path::Path;
+use std::time::Instant;
+
+use faer::{MatMut, MatRef};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use xflowmp_bridge::Bridge;
+use xflowmp_eval::{judge_sample, SampleVerdict};
+use xflowmp_integrate::{integrate, FieldError, RunOptions, ScalarDiffusion, Snapshot, SolveStats};
+use xflowmp_limits::{Limits, ProjectionReport, Projector};
+use xflowmp_motion::{Channel, MotionBatch, MotionLayout, Normaliser, Task};
+use xflowmp_nets::{FastNet, Model};
+
+use crate::environment::Judge;
+use crate::{DriftForm, Environment, PlanError, SamplerSettings};
+
+/// Wall times of the stages of one [`Planner::plan`] call, in seconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PlanTiming {
+    /// Noise → motion integration (network calls included).
+    pub integrate_s: f64,
+    /// Dynamic-limit projection.
+    pub project_s: f64,
+    /// Checks and repair.
+    pub repair_s: f64,
+    /// The whole call.
+    pub total_s: f64,
+}
+
+/// The samples of one task and what became of them.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// The task, normalised units.
+    pub task: Task,
+    /// Final motions (normalised units): projected and repaired where that was needed.
+    pub motions: MotionBatch,
+    /// The motions as integration produced them, with only the endpoints set to the task.
+    pub raw: MotionBatch,
+    /// Verdicts on `raw` (empty without an environment).
+    pub raw_verdicts: Vec<SampleVerdict>,
+    /// Verdicts on `motions` (empty without an environment).
+    pub verdicts: Vec<SampleVerdict>,
+    /// Per sample: the projection report, or why projection failed (`None`: not projected).
+    pub projection: Vec<Option<Result<ProjectionReport, String>>>,
+    /// Per sample: whether the SQP repair replaced it.
+    pub repaired: Vec<bool>,
+    /// Solver counters.
+    pub solver: SolveStats,
+    /// Stage times.
+    pub timing: PlanTiming,
+    /// Intermediate states at the requested flow times (see [`Planner::plan_recording`]).
+    pub snapshots: Vec<Snapshot<f32>>,
+}
+
+impl Plan {
+    /// Number of samples whose final verdict is a success.
+    pub fn successes(&self) -> usize {
+        self.verdicts.iter().filter(|v| v.success()).count()
+    }
+
+    /// The final motions in physical units (positions, velocities and accelerations per
+    /// second), one flat `L·3d` vector each.
+    pub fn physical(&self, normaliser: &Normaliser) -> Result<Vec<Vec<f32>>, PlanError> {
+        let layout = self.motions.layout();
+        (0..self.motions.batch())
+            .map(|i| {
+                let mut m = self.motions.row_vec(i);
+                normaliser.denormalise_motion(&layout, &mut m)?;
+                Ok(m)
+            })
+            .collect()
+    }
+}
+
+/// The planner: noise → integration of the learned field → endpoints → dynamic-limit projection
+/// → checks → SQP repair of samples still in collision (SPEC §3, §4, §7).
+pub struct Planner {
+    bridge: Bridge,
+    layout: MotionLayout,
+    normaliser: Option<Normaliser>,
+    num_classes: usize,
+    field: FastNet,
+    score: Option<FastNet>,
+    projector: Projector,
+    environment: Option<Box<dyn Environment>>,
+    /// How to sample; may be changed between calls.
+    pub settings: SamplerSettings,
+}
+
+impl Planner {
+    /// A planner over a loaded model. The projection starts with positions in `[-1, 1]` and no
+    /// dynamic limit ([`Planner::with_limits`] sets real ones).
+    pub fn from_model(model: Model, settings: SamplerSettings) -> Result<Self, PlanError> {
+        let layout = model.layout;
+        let d = layout.dof;
+        let limits = Limits::new(
+            vec![-1.0; d],
+            vec![1.0; d],
+            vec![f64::INFINITY; d],
+            vec![f64::INFINITY; d],
+        )?;
+        Ok(Self {
+            bridge: model.bridge,
+            layout,
+            normaliser: model.normaliser.clone(),
+            num_classes: model.field.unet().config().num_classes,
+            field: FastNet::new(&model.field),
+            score: model.score.as_ref().map(FastNet::new),
+            projector: Projector::new(layout, limits)?,
+            environment: None,
+            settings,
+        })
+    }
+
+    /// Loads a self-describing weights file (`xflowmp-nets` format).
+    pub fn load(path: &Path, settings: SamplerSettings) -> Result<Self, PlanError> {
+        Self::from_model(Model::load(path)?, settings)
+    }
+
+    /// Sets the environment used for task checks, verdicts and repair.
+    pub fn with_environment(mut self, env: Box<dyn Environment>) -> Result<Self, PlanError> {
+        if env.dof() != self.layout.dof {
+            return Err(PlanError::Settings(format!(
+                "environment '{}' has d = {}, the model d = {}",
+                env.name(),
+                env.dof(),
+                self.layout.dof
+            )));
+        }
+        self.environment = Some(env);
+        Ok(self)
+    }
+
+    /// Sets the limits of the projection, in normalised units ([`Limits::normalised`]
+    /// converts physical ones).
+    pub fn with_limits(mut self, limits: Limits) -> Result<Self, PlanError> {
+        self.projector = Projector::new(self.layout, limits)?;
+        Ok(self)
+    }
+
+    /// The motion layout of the model.
+    pub fn layout(&self) -> MotionLayout {
+        self.layout
+    }
+
+    /// The data normaliser recorded in the model, if any.
+    pub fn normaliser(&self) -> Option<&Normaliser> {
+        self.normaliser.as_ref()
+    }
+
+    /// The bridge the model was trained with.
+    pub fn bridge(&self) -> &Bridge {
+        &self.bridge
+    }
+
+    /// The environment, if one was set.
+    pub fn environment(&self) -> Option<&dyn Environment> {
+        self.environment.as_deref()
+    }
+
+    /// Checks a task against the model and the environment.
+    pub fn validate_task(&self, task: &Task) -> Result<(), PlanError> {
+        let d = self.layout.dof;
+        if task.start.len() != d || task.goal.len() != d {
+            return Err(PlanError::InvalidTask(format!(
+                "start/goal have {}/{} coordinates, the model plans for d = {d}",
+                task.start.len(),
+                task.goal.len()
+            )));
+        }
+        if task.start.iter().chain(&task.goal).any(|v| !v.is_finite()) {
+            return Err(PlanError::InvalidTask("start or goal is not finite".into()));
+        }
+        match (self.num_classes, task.class_id) {
+            (0, Some(c)) => {
+                return Err(PlanError::InvalidTask(format!(
+                    "class id {c} given, but the model is not class-conditioned"
+                )))
+            }
+            (n, None) if n > 0 => {
+                return Err(PlanError::InvalidTask(format!(
+                    "the model needs a class id in 0..{n}"
+                )))
+            }
+            (n, Some(c)) if c >= n => {
+                return Err(PlanError::InvalidTask(format!(
+                    "class id {c} is outside 0..{n}"
+                )))
+            }
+            _ => {}
+        }
+        if let Some(env) = &self.environment {
+            env.check_endpoint("start", &task.start)?;
+            env.check_endpoint("goal", &task.goal)?;
+        }
+        Ok(())
+    }
+
+    /// Plans `n` motions for `task` (normalised units) with noise drawn from `seed`.
+    pub fn plan(&mut self, task: &Task, n: usize, seed: u64) -> Result<Plan, PlanError> {
+        self.plan_recording(task, n, seed, &[])
+    }
+
+    /// [`Planner::plan`], also keeping the integration state at the flow times `snapshots_at`
+    /// (for pictures of the evolution from noise to motion).
+    pub fn plan_recording(
+        &mut self,
+        task: &Task,
+        n: usize,
+        seed: u64,
+        snapshots_at: &[f64],
+    ) -> Result<Plan, PlanError> {
+        let t0 = Instant::now();
+        self.validate_task(task)?;
+        if n == 0 {
+            return Err(PlanError::Settings("n_samples = 0".into()));
+        }
+        let settings = self.settings.clone();
+        let stochastic = settings.solver.is_stochastic();
+        match settings.form {
+            DriftForm::Sde if !stochastic => {
+                return Err(PlanError::Settings(
+                    "the SDE form needs a stochastic solver (euler_maruyama, stochastic_heun)"
+                        .into(),
+                ))
+            }
+            DriftForm::ProbabilityFlow | DriftForm::PaperAlgorithm1 if stochastic => {
+                return Err(PlanError::Settings(
+                    "a stochastic solver needs the SDE form".into(),
+                ))
+            }
+            DriftForm::Sde | DriftForm::PaperAlgorithm1 if self.score.is_none() => {
+                return Err(PlanError::Settings(format!(
+                    "the {:?} form needs a score network; this model has none",
+                    settings.form
+                )))
+            }
+            _ => {}
+        }
+
+        let layout = self.layout;
+        let (b, w) = (n, layout.width());
+        let tasks = vec![task.clone(); b];
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let x0: Vec<f32> = (0..b * w).map(|_| rng.sample(StandardNormal)).collect();
+        let g = self.bridge.diffusion();
+        let score_sign = match settings.form {
+            DriftForm::ProbabilityFlow => 0.0,
+            DriftForm::Sde => 0.5 * g * g,
+            DriftForm::PaperAlgorithm1 => -0.5 * g * g,
+        } as f32;
+
+        let field_net = &mut self.field;
+        let mut score_net = self.score.as_mut();
+        let mut s_rows = vec![0f32; b];
+        let mut score_buf = vec![0f32; b * w];
+        let mut field = |s: f64, x: &[f32], dx: &mut [f32]| -> Result<(), FieldError> {
+            s_rows.fill(s as f32);
+            let xm = MatRef::from_row_major_slice(x, b, w);
+            field_net.forward(
+                xm,
+                &s_rows,
+                &tasks,
+                MatMut::from_row_major_slice_mut(dx, b, w),
+            )?;
+            if score_sign != 0.0 {
+                if let Some(net) = score_net.as_deref_mut() {
+                    let out = MatMut::from_row_major_slice_mut(&mut score_buf, b, w);
+                    net.forward(xm, &s_rows, &tasks, out)?;
+                    for (d, sc) in dx.iter_mut().zip(&score_buf) {
+                        *d += score_sign * sc;
+                    }
+                }
+            }
+            Ok(())
+        };
+        let mut inpaint = |_s: f64, x: &mut [f32]| -> Result<(), FieldError> {
+            set_endpoints(&layout, task, x);
+            Ok(())
+        };
+        let mut diffusion = ScalarDiffusion(move |_s: f64| g);
+        let opts = RunOptions {
+            snapshots_at,
+            hook: if settings.inpaint {
+                Some(&mut inpaint)
+            } else {
+                None
+            },
+        };
+        let solution = integrate(
+            &settings.solver,
+            &mut field,
+            if stochastic {
+                Some(&mut diffusion)
+            } else {
+                None
+            },
+            &x0,
+            settings.s_range,
+            seed,
+            opts,
+        )?;
+        let t_integrated = Instant::now();
+
+        let mut state = solution.state;
+        set_endpoints(&layout, task, &mut state);
+        let rows: Vec<Vec<f32>> = state.chunks(w).map(<[f32]>::to_vec).collect();
+        let raw = MotionBatch::from_rows(layout, &rows)?;
+        let judge = |m: &[f32]| -> Result<Option<SampleVerdict>, PlanError> {
+            match &self.environment {
+                Some(env) => Ok(Some(judge_sample(&Judge(env.as_ref()), &layout, task, m)?)),
+                None => Ok(None),
+            }
+        };
+        let raw_verdicts: Vec<SampleVerdict> = rows
+            .iter()
+            .map(|m| judge(m))
+            .collect::<Result<Vec<_>, _>>()?
+            .into_iter()
+            .flatten()
+            .collect();
+
+        let mut motions = rows.clone();
+        let mut projection = vec![None; b];
+        if settings.project {
+            let projected = self.projector.project_batch(&raw, &tasks)?;
+            for (i, report) in projected.reports.into_iter().enumerate() {
+                if report.is_ok() {
+                    motions[i] = projected.motions.row_vec(i);
+                }
+                projection[i] = Some(report.map_err(|e| e.to_string()));
+            }
+        }
+        let t_projected = Instant::now();
+
+        let mut repaired = vec![false; b];
+        let mut verdicts = Vec::with_capacity(b);
+        for (i, m) in motions.iter_mut().enumerate() {
+            let Some(mut v) = judge(m)? else { continue };
+            if settings.repair && !v.collision_free {
+                if let Some(fixed) = self
+                    .environment
+                    .as_ref()
+                    .and_then(|env| env.repair(&layout, m, settings.repair_weight))
+                {
+                    let fixed_verdict = judge(&fixed)?.expect("an environment judged the sample");
+                    if fixed_verdict.success() {
+                        *m = fixed;
+                        v = fixed_verdict;
+                        repaired[i] = true;
+                    }
+                }
+            }
+            verdicts.push(v);
+        }
+        let motions = MotionBatch::from_rows(layout, &motions)?;
+        let t_end = Instant::now();
+        Ok(Plan {
+            task: task.clone(),
+            motions,
+            raw,
+            raw_verdicts,
+            verdicts,
+            projection,
+            repaired,
+            solver: solution.stats,
+            timing: PlanTiming {
+                integrate_s: (t_integrated - t0).as_secs_f64(),
+                project_s: (t_projected - t_integrated).as_secs_f64(),
+                repair_s: (t_end - t_projected).as_secs_f64(),
+                total_s: (t_end - t0).as_secs_f64(),
+            },
+            snapshots: solution.snapshots,
+        })
+    }
+}
+
+/// Writes the task's start and goal into the first and last position samples of every motion
+/// in a row-major batch.
+fn set_endpoints(layout: &MotionLayout, task: &Task, x: &mut [f32]) {
+    let last = layout.len - 1;
+    for row in x.chunks_mut(layout.width()) {
+        for j in 0..layout.dof {
+            row[layout.index(0, Channel::Position, j)] = task.start[j];
+            row[layout.index(last, Channel::Position, j)] = task.goal[j];
+        }
+    }
+}

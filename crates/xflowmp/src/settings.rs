@@ -1,0 +1,49 @@
+use xflowmp_integrate::SolverConfig;
+
+/// Which drift the sampler integrates (SPEC §3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DriftForm {
+    /// Probability-flow ODE `dx/ds = v_θ`.
+    ProbabilityFlow,
+    /// The bridge SDE `dx = [v_θ + ½g² s_θ] ds + g dW` (needs a score net and a stochastic
+    /// solver); it keeps the bridge's marginals.
+    Sde,
+    /// The paper's Algorithm 1, `dx/ds = v_θ − ½σ² s_θ` without noise: kept only as an
+    /// ablation; `crates/xflowmp-bridge/tests/marginals.rs` shows it does not keep the marginals.
+    PaperAlgorithm1,
+}
+
+/// How the planner samples and post-processes.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SamplerSettings {
+    /// The integrator and its settings.
+    pub solver: SolverConfig,
+    /// Which drift to integrate.
+    pub form: DriftForm,
+    /// Flow-time range; XFlowMP's drift is singular at 0 and 1, so the default keeps `1e-5` away.
+    pub s_range: (f64, f64),
+    /// Reset the start and goal samples after every solver step (MPD's inpainting).
+    pub inpaint: bool,
+    /// Run the dynamic-limit projection after integration.
+    pub project: bool,
+    /// Repair samples still in collision by SQP with linearised obstacles.
+    pub repair: bool,
+    /// Weight `w` of `‖q − q̂‖²` against `Σ‖D²q‖²` in the repair QP (large: stay close to the
+    /// generated sample).
+    pub repair_weight: f64,
+}
+
+impl Default for SamplerSettings {
+    fn default() -> Self {
+        Self {
+            solver: SolverConfig::Rk4 { steps: 10 },
+            form: DriftForm::ProbabilityFlow,
+            s_range: (xflowmp_bridge::S_CLAMP, 1.0 - xflowmp_bridge::S_CLAMP),
+            inpaint: false,
+            project: true,
+            repair: true,
+            repair_weight: 1e-2,
+        }
+    }
+}

@@ -1,0 +1,148 @@
+//! `cargo xtask sample`: plans one task with the shipped (or given) weights, writes the plan as
+//! JSON and a picture.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context};
+use serde_json::json;
+use xflowmp::{Planner, SamplerSettings};
+use xflowmp_bridge::Method;
+use xflowmp_data::{save_motions_svg, Env2D, Layer};
+use xflowmp_motion::Task;
+
+use crate::bench::{parse_point, shipped_weights, Bench};
+
+/// Options of `sample`.
+#[derive(Debug, clap::Args)]
+pub struct SampleArgs {
+    /// Benchmark.
+    #[arg(long, value_enum, default_value = "rpm")]
+    pub bench: Bench,
+    /// Method whose shipped weights to use.
+    #[arg(long, default_value = "xflowmp")]
+    pub method: Method,
+    /// Weights file (default: fixtures/weights/<bench>-<method>.safetensors).
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// Start position in physical units, "x,y" (default: a fixed free task of the benchmark).
+    #[arg(long)]
+    pub start: Option<String>,
+    /// Goal position in physical units.
+    #[arg(long)]
+    pub goal: Option<String>,
+    /// LASA shape id (0..30).
+    #[arg(long)]
+    pub shape: Option<usize>,
+    /// Number of samples.
+    #[arg(long, default_value_t = 25)]
+    pub n: usize,
+    /// Noise seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Plan file (JSON).
+    #[arg(long, default_value = "plan.json")]
+    pub out: PathBuf,
+    /// Picture (SVG; RobotPointMass only).
+    #[arg(long, default_value = "plan.svg")]
+    pub plot: PathBuf,
+}
+
+/// A free RobotPointMass task across EnvDense2D, corner to corner.
+const RPM_DEFAULT_TASK: ([f64; 2], [f64; 2]) = ([-0.9, -0.9], [0.9, 0.9]);
+
+pub fn run(args: SampleArgs) -> anyhow::Result<()> {
+    let weights = args
+        .weights
+        .clone()
+        .unwrap_or_else(|| shipped_weights(args.bench, args.method));
+    let planner = Planner::load(&weights, SamplerSettings::default())
+        .with_context(|| format!("loading weights {}", weights.display()))?;
+    let normaliser = planner
+        .normaliser()
+        .cloned()
+        .context("the weights file records no normaliser")?;
+    let mut planner = planner.with_environment(args.bench.environment(&normaliser))?;
+    let (start, goal) = match (&args.start, &args.goal) {
+        (Some(s), Some(g)) => (parse_point(s)?, parse_point(g)?),
+        (None, None) if args.bench == Bench::Rpm => {
+            (RPM_DEFAULT_TASK.0.to_vec(), RPM_DEFAULT_TASK.1.to_vec())
+        }
+        (None, None) => bail!("give --start and --goal for {}", args.bench.key()),
+        _ => bail!("give both --start and --goal, or neither"),
+    };
+    let task = Task::with_class(
+        normaliser.normalise_position(&start)?,
+        normaliser.normalise_position(&goal)?,
+        args.shape,
+    )?;
+    let plan = planner.plan(&task, args.n, args.seed)?;
+    let physical = plan.physical(&normaliser)?;
+    let layout = plan.motions.layout();
+    let doc = json!({
+        "bench": args.bench.key(),
+        "method": args.method.key(),
+        "weights": weights.display().to_string(),
+        "units": "physical (positions as the data set's, time in seconds over T)",
+        "duration_s": normaliser.duration,
+        "len": layout.len,
+        "dof": layout.dof,
+        "start": start,
+        "goal": goal,
+        "seed": args.seed,
+        "samples": plan.motions.batch(),
+        "successes": plan.successes(),
+        "raw_successes": plan.raw_verdicts.iter().filter(|v| v.success()).count(),
+        "repaired": plan.repaired.iter().filter(|r| **r).count(),
+        "timing": plan.timing,
+        "field_evaluations": plan.solver.field_evals,
+        "verdicts": plan.verdicts,
+        "motions": physical,
+    });
+    write_atomic(&args.out, serde_json::to_string_pretty(&doc)?.as_bytes())?;
+    if args.bench == Bench::Rpm {
+        save_motions_svg(
+            &args.plot,
+            &Env2D::default(),
+            &normaliser,
+            &[
+                Layer {
+                    motions: &plan.raw,
+                    rgb: [150, 150, 150],
+                    opacity: 0.5,
+                },
+                Layer {
+                    motions: &plan.motions,
+                    rgb: [31, 119, 180],
+                    opacity: 0.9,
+                },
+            ],
+            std::slice::from_ref(&task),
+            &format!(
+                "{} on {}: {} of {} samples feasible",
+                args.method,
+                args.bench.key(),
+                plan.successes(),
+                args.n
+            ),
+        )?;
+        eprintln!("picture → {}", args.plot.display());
+    }
+    eprintln!(
+        "{} of {} samples feasible ({} as integrated, {} repaired) in {:.3} s; plan → {}",
+        plan.successes(),
+        args.n,
+        plan.raw_verdicts.iter().filter(|v| v.success()).count(),
+        plan.repaired.iter().filter(|r| **r).count(),
+        plan.timing.total_s,
+        args.out.display()
+    );
+    Ok(())
+}
+
+/// Writes `bytes` to `path` through a temporary file and a rename.
+pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
+    Ok(())
+}

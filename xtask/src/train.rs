@@ -1,0 +1,101 @@
+//! `cargo xtask train`: trains the field (and score) networks of one method on one benchmark.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use xflowmp_bridge::{Bridge, Method};
+use xflowmp_nets::{ArchPreset, MemorySource, TrainConfig, Trainer, UNetConfig};
+
+use crate::bench::{shipped_weights, workspace_root, Bench};
+
+/// Options of `train`.
+#[derive(Debug, clap::Args)]
+pub struct TrainArgs {
+    /// Benchmark.
+    #[arg(long, value_enum, default_value = "rpm")]
+    pub bench: Bench,
+    /// Method: fm, otcfm, si or xflowmp.
+    #[arg(long, default_value = "xflowmp")]
+    pub method: Method,
+    /// Total optimiser steps (a resumed run continues to this count).
+    #[arg(long, default_value_t = 3000)]
+    pub steps: u64,
+    /// Minibatch size.
+    #[arg(long, default_value_t = 32)]
+    pub batch: usize,
+    /// Architecture preset: tiny, default or large.
+    #[arg(long, default_value = "default")]
+    pub preset: ArchPreset,
+    /// XFlowMP's σ (ignored by the baselines).
+    #[arg(long, default_value_t = xflowmp_bridge::XFLOWMP_DEFAULT_SIGMA)]
+    pub sigma: f64,
+    /// XFlowMP's interpolant order k (ignored by the baselines).
+    #[arg(long, default_value_t = xflowmp_bridge::XFLOWMP_DEFAULT_ORDER)]
+    pub order: u8,
+    /// Seed of initialisation and batches.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Continue from the checkpoint.
+    #[arg(long)]
+    pub resume: bool,
+    /// Use the small smoke-test dataset.
+    #[arg(long)]
+    pub quick: bool,
+    /// Where to write the EMA weights (default: fixtures/weights/<bench>-<method>.safetensors).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    let data = args.bench.dataset(args.quick)?;
+    let (motions, tasks, normaliser) = data.train_batch();
+    let layout = motions.layout();
+    eprintln!(
+        "{}: {} training motions of L = {}, d = {}",
+        args.bench.key(),
+        motions.batch(),
+        layout.len,
+        layout.dof
+    );
+    let bridge = match args.method {
+        Method::XFlowMp => Bridge::xflowmp(args.sigma, args.order)?,
+        m => Bridge::preset(m),
+    };
+    let arch = UNetConfig::preset(args.preset, layout, args.bench.num_classes());
+    let cfg = TrainConfig {
+        batch_size: args.batch,
+        seed: args.seed,
+        checkpoint_every: 500,
+        ..TrainConfig::default()
+    };
+    let ckpt = workspace_root().join("target/xflowmp-train").join(format!(
+        "{}-{}.ckpt.safetensors",
+        args.bench.key(),
+        args.method.key()
+    ));
+    std::fs::create_dir_all(ckpt.parent().expect("checkpoint has a folder"))?;
+    let mut trainer = if args.resume {
+        Trainer::resume(&ckpt).with_context(|| format!("resuming from {}", ckpt.display()))?
+    } else {
+        Trainer::new(&arch, bridge, layout, Some(normaliser), cfg)?
+    };
+    let mut source = MemorySource::new(motions, tasks)?;
+    let t0 = Instant::now();
+    trainer.train_until(&mut source, args.steps, Some(&ckpt))?;
+    let out = args
+        .out
+        .unwrap_or_else(|| shipped_weights(args.bench, args.method));
+    if let Some(dir) = out.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    trainer.ema_model()?.save(&out)?;
+    let last = trainer.log().last().map(|s| s.loss).unwrap_or(f64::NAN);
+    eprintln!(
+        "trained {} steps in {:.1} s (final loss {last:.4}); weights → {}",
+        trainer.step_count(),
+        t0.elapsed().as_secs_f64(),
+        out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,264 @@
+//! `cargo xtask verify`: the evaluation protocol of SPEC §9 on the held-out test tasks, for every
+//! method whose weights exist, written to `target/verify/results.json` and `docs/results.md`.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use serde::Serialize;
+use xflowmp::{Planner, SamplerSettings};
+use xflowmp_bridge::Method;
+use xflowmp_eval::{energy, jerkiness, mmd, Stats};
+
+use crate::bench::{shipped_weights, workspace_root, Bench};
+use crate::sample::write_atomic;
+
+/// Options of `verify`.
+#[derive(Debug, clap::Args)]
+pub struct VerifyArgs {
+    /// Benchmarks (default: every benchmark with weights).
+    #[arg(long, value_enum)]
+    pub bench: Vec<Bench>,
+    /// Test tasks per benchmark.
+    #[arg(long, default_value_t = 10)]
+    pub tasks: usize,
+    /// Samples per task.
+    #[arg(long, default_value_t = 25)]
+    pub n: usize,
+    /// Fewer tasks (3) and samples (8), for a smoke run; results are not written to docs/.
+    #[arg(long)]
+    pub quick: bool,
+}
+
+/// One row of `results.json` (the schema of the planner issue).
+#[derive(Debug, Clone, Serialize)]
+pub struct MethodResult {
+    pub mmd: f64,
+    pub tj_mean: f64,
+    pub tj_std: f64,
+    pub ec_mean: f64,
+    pub ec_std: f64,
+    pub tasks_feasible: usize,
+    pub tasks_total: usize,
+    pub sample_success_rate: f64,
+    pub sample_success_rate_raw: f64,
+    pub goal_error_max: f64,
+    pub plan_time_median_s: f64,
+    pub plan_time_std_s: f64,
+    pub threads: usize,
+}
+
+pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
+    let (tasks, n) = if args.quick {
+        (3, 8)
+    } else {
+        (args.tasks, args.n)
+    };
+    let benches = if args.bench.is_empty() {
+        vec![Bench::Rpm, Bench::Lasa]
+    } else {
+        args.bench.clone()
+    };
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut results: BTreeMap<&str, BTreeMap<&str, MethodResult>> = BTreeMap::new();
+    let mut missing = Vec::new();
+    for bench in benches {
+        let methods: Vec<Method> = Method::ALL
+            .into_iter()
+            .filter(|m| {
+                let ok = shipped_weights(bench, *m).exists();
+                if !ok {
+                    missing.push(format!("{}-{}", bench.key(), m.key()));
+                }
+                ok
+            })
+            .collect();
+        if methods.is_empty() {
+            continue;
+        }
+        let data = bench.dataset(false)?;
+        let groups = data.test.by_task();
+        let groups = &groups[..tasks.min(groups.len())];
+        for method in methods {
+            let r = evaluate(bench, method, groups, n, threads)
+                .with_context(|| format!("verifying {} on {}", method, bench.key()))?;
+            eprintln!(
+                "{:5} {:8} MMD {:8.3}  TJ {:9.3}±{:<8.3} EC {:9.3}±{:<8.3} feasible {}/{}  success {:.2} (raw {:.2})  time {:.3} s",
+                bench.key(), method.key(), r.mmd, r.tj_mean, r.tj_std, r.ec_mean, r.ec_std,
+                r.tasks_feasible, r.tasks_total, r.sample_success_rate, r.sample_success_rate_raw,
+                r.plan_time_median_s
+            );
+            results
+                .entry(bench.key())
+                .or_default()
+                .insert(method.key(), r);
+        }
+    }
+    for m in &missing {
+        eprintln!("no weights for {m}: not evaluated (train them with cargo xtask train)");
+    }
+    let out = workspace_root().join("target/verify/results.json");
+    std::fs::create_dir_all(out.parent().expect("a folder"))?;
+    write_atomic(&out, serde_json::to_string_pretty(&results)?.as_bytes())?;
+    eprintln!("results → {}", out.display());
+    if !args.quick {
+        let md = workspace_root().join("docs/results.md");
+        write_atomic(
+            &md,
+            results_markdown(&results, &missing, tasks, n, threads).as_bytes(),
+        )?;
+        eprintln!("table → {}", md.display());
+    }
+    Ok(())
+}
+
+fn evaluate(
+    bench: Bench,
+    method: Method,
+    groups: &[xflowmp_data::TaskGroup],
+    n: usize,
+    threads: usize,
+) -> anyhow::Result<MethodResult> {
+    let weights: PathBuf = shipped_weights(bench, method);
+    let planner = Planner::load(&weights, SamplerSettings::default())?;
+    let normaliser = planner
+        .normaliser()
+        .cloned()
+        .context("weights without a normaliser")?;
+    let mut planner = planner.with_environment(bench.environment(&normaliser))?;
+    let layout = planner.layout();
+    // Warm-up: buffers and thread pools.
+    planner.plan(&groups[0].task, n, u64::MAX)?;
+    let (mut mmds, mut tjs, mut ecs, mut times) = (vec![], vec![], vec![], vec![]);
+    let (mut feasible, mut ok, mut ok_raw, mut total, mut goal_max) = (0, 0, 0, 0, 0.0f64);
+    for (k, g) in groups.iter().enumerate() {
+        let plan = planner.plan(&g.task, n, k as u64)?;
+        times.push(plan.timing.total_s);
+        let motions: Vec<Vec<f32>> = (0..plan.motions.batch())
+            .map(|i| plan.motions.row_vec(i))
+            .collect();
+        let experts: Vec<Vec<f32>> = (0..g.experts.batch())
+            .map(|i| g.experts.row_vec(i))
+            .collect();
+        mmds.push(mmd(&layout, &motions, &experts)?);
+        for m in &motions {
+            tjs.push(jerkiness(&layout, m)?);
+            ecs.push(energy(&layout, m)?);
+        }
+        total += motions.len();
+        let s = plan.verdicts.iter().filter(|v| v.success()).count();
+        ok += s;
+        ok_raw += plan.raw_verdicts.iter().filter(|v| v.success()).count();
+        feasible += usize::from(s > 0);
+        goal_max = plan
+            .verdicts
+            .iter()
+            .map(|v| v.goal_error)
+            .fold(goal_max, f64::max);
+    }
+    let st = |v: &[f64]| Stats::of(v).context("no values");
+    let (tj, ec, t) = (st(&tjs)?, st(&ecs)?, st(&times)?);
+    Ok(MethodResult {
+        mmd: st(&mmds)?.mean,
+        tj_mean: tj.mean,
+        tj_std: tj.std,
+        ec_mean: ec.mean,
+        ec_std: ec.std,
+        tasks_feasible: feasible,
+        tasks_total: groups.len(),
+        sample_success_rate: ok as f64 / total as f64,
+        sample_success_rate_raw: ok_raw as f64 / total as f64,
+        goal_error_max: goal_max,
+        plan_time_median_s: t.median,
+        plan_time_std_s: t.std,
+        threads,
+    })
+}
+
+/// The paper's Table (SPEC §10): MMD, TJ, EC, feasible tasks, time, per benchmark.
+const PAPER: [(&str, &str, &str, &str, &str, &str); 4] = [
+    (
+        "fm",
+        "12590.54",
+        "101.58 ± 7.55",
+        "8695.78 ± 534.74",
+        "0/10",
+        "–",
+    ),
+    (
+        "otcfm",
+        "34.63",
+        "0.17 ± 0.10",
+        "15.93 ± 8.60",
+        "5/10",
+        "0.1911",
+    ),
+    (
+        "si",
+        "31.42",
+        "0.11 ± 0.06",
+        "9.83 ± 4.65",
+        "10/10",
+        "0.2477",
+    ),
+    (
+        "xflowmp",
+        "14.52",
+        "0.07 ± 0.04",
+        "5.91 ± 3.63",
+        "10/10",
+        "0.1687",
+    ),
+];
+
+fn results_markdown(
+    results: &BTreeMap<&str, BTreeMap<&str, MethodResult>>,
+    missing: &[String],
+    tasks: usize,
+    n: usize,
+    threads: usize,
+) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# Results\n");
+    let _ = writeln!(
+        s,
+        "Written by `cargo xtask verify` ({tasks} held-out test tasks per benchmark, {n} samples each, \
+         {threads} threads, CPU). All metrics in the normalised units of SPEC §2 (positions in [-1, 1], \
+         time u ∈ [0, 1]); the paper's numbers are from an RTX 4090 with an unknown MMD scale, so \
+         compare orderings, not values.\n"
+    );
+    for (bench, rows) in results {
+        let _ = writeln!(s, "## {bench}\n");
+        let _ = writeln!(s, "| method | MMD | TJ | EC | feasible tasks | samples ok (raw) | goal err max | time median (s) |");
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+        for (m, r) in rows {
+            let _ = writeln!(
+                s,
+                "| {m} | {:.3} | {:.3} ± {:.3} | {:.3} ± {:.3} | {}/{} | {:.2} ({:.2}) | {:.2e} | {:.3} ± {:.3} |",
+                r.mmd, r.tj_mean, r.tj_std, r.ec_mean, r.ec_std, r.tasks_feasible, r.tasks_total,
+                r.sample_success_rate, r.sample_success_rate_raw, r.goal_error_max,
+                r.plan_time_median_s, r.plan_time_std_s
+            );
+        }
+        if *bench == "rpm" {
+            let _ = writeln!(s, "\nThe paper (RobotPointMass):\n");
+            let _ = writeln!(
+                s,
+                "| method | MMD | TJ | EC | feasible | time (s) |\n|---|---|---|---|---|---|"
+            );
+            for (m, a, b, c, d, e) in PAPER {
+                let _ = writeln!(s, "| {m} | {a} | {b} | {c} | {d} | {e} |");
+            }
+        }
+        let _ = writeln!(s);
+    }
+    if !missing.is_empty() {
+        let _ = writeln!(
+            s,
+            "## Not evaluated\n\nNo shipped weights yet for: {}.\n",
+            missing.join(", ")
+        );
+    }
+    s
+}
