@@ -49,7 +49,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             &env,
             ds.normaliser(),
             &[layer],
-            &[g.task.clone()],
+            std::slice::from_ref(&g.task),
             &title,
         )?;
         println!("{}", out.display());

@@ -233,3 +233,80 @@ fn svg_plot_draws_environment_and_motions() {
     assert!(svg.matches("<polyline").count() >= 2);
     assert!(svg.contains("narrow"));
 }
+
+/// The planner is generic: a 3-D checker that only provides `clearance` (finite-difference
+/// gradient by default), like the Kinova scene will, gets collision-free experts with exact
+/// endpoints.
+#[test]
+fn planner_works_in_three_dimensions_with_a_clearance_only_checker() {
+    struct Balls {
+        lower: Vec<f64>,
+        upper: Vec<f64>,
+        balls: Vec<Obstacle>,
+    }
+    impl CollisionChecker for Balls {
+        fn dof(&self) -> usize {
+            3
+        }
+        fn lower(&self) -> &[f64] {
+            &self.lower
+        }
+        fn upper(&self) -> &[f64] {
+            &self.upper
+        }
+        fn margin(&self) -> f64 {
+            0.01
+        }
+        fn clearance(&self, q: &[f64]) -> f64 {
+            self.balls
+                .iter()
+                .map(|b| b.signed_distance(q))
+                .fold(f64::INFINITY, f64::min)
+        }
+    }
+    let world = Balls {
+        lower: vec![-1.0; 3],
+        upper: vec![1.0; 3],
+        balls: vec![
+            Obstacle::sphere(&[0.0, 0.0, 0.0], 0.4),
+            Obstacle::cuboid(&[0.0, 0.6, 0.0], &[0.3, 0.3, 1.2]),
+        ],
+    };
+    let (s, g) = ([-0.8, 0.0, 0.0], [0.8, 0.1, 0.1]);
+    let cfg = ExpertConfig::default();
+    let experts = plan_experts(&world, &s, &g, 3, 5, &cfg).unwrap();
+    assert_eq!(experts.len(), 3);
+    for e in &experts {
+        assert_eq!(&e.positions[..3], &s);
+        assert_eq!(&e.positions[3 * cfg.len - 3..], &g);
+        assert!(trajectory_is_free(&world, &e.positions).unwrap());
+    }
+}
+
+#[test]
+fn shortcutting_keeps_ends_and_never_lengthens() {
+    use xflowmp_data::rrt::{path_length, rrt_connect, shortcut, shortcut_greedy, RrtConfig};
+    let env = EnvKind::Dense.build();
+    let cfg = RrtConfig::default();
+    for seed in 0..10u64 {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let (s, g) = sample_task(&env, 1.0, 0.02, &mut rng).unwrap();
+        let raw = rrt_connect(&env, &s, &g, &cfg, &mut rng).unwrap();
+        let a = shortcut_greedy(&env, &raw, cfg.resolution);
+        let b = shortcut(&env, &a, 100, cfg.resolution, &mut rng);
+        for p in [&raw, &a, &b] {
+            assert_eq!(p[0], s.to_vec());
+            assert_eq!(p[p.len() - 1], g.to_vec());
+            for w in p.windows(2) {
+                assert!(xflowmp_data::checker::segment_is_free(
+                    &env,
+                    &w[0],
+                    &w[1],
+                    cfg.resolution
+                ));
+            }
+        }
+        assert!(path_length(&a) <= path_length(&raw) + 1e-12);
+        assert!(path_length(&b) <= path_length(&a) + 1e-12);
+    }
+}
