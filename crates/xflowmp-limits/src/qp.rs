@@ -1,8 +1,6 @@
 //! A thin wrapper over clarabel: `min ½xᵀPx + qᵀx  s.t.  Ax ≤ b` with typed outcomes, and a
 //! prepared form that keeps solvers for a fixed `(P, A)` and only swaps `q` and `b`.
 
-use std::sync::Mutex;
-
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT,
@@ -156,15 +154,16 @@ pub(crate) fn solve_unconstrained(
 
 /// A QP with fixed `P` and `A` whose `q` and `b` change per solve.
 ///
-/// clarabel's set-up (equilibration, KKT assembly, AMD ordering, symbolic factorisation) costs
-/// about a sixth of a whole projection here, so solvers are kept in a small pool (one per
-/// thread that has used it) and reused with `update_q`/`update_b`; `solve` restarts from
-/// clarabel's default point every time, so reuse does not change the result.
+/// Every solve builds a fresh clarabel solver. Reusing solvers through `update_q`/`update_b`
+/// saved about a sixth of a projection, but a reused solver keeps the cost scaling it
+/// equilibrated for its first `q`, so its result differed from a fresh one's at solver
+/// tolerance, and which rows got a reused solver depended on thread timing: the planner's
+/// output stopped being a function of its seed (`crates/xflowmp/tests/planner.rs`).
+#[derive(Clone)]
 pub(crate) struct PreparedQp {
     p: CscMatrix<f64>,
     a: CscMatrix<f64>,
     kinds: Vec<LimitKind>,
-    pool: Mutex<Vec<DefaultSolver<f64>>>,
 }
 
 impl std::fmt::Debug for PreparedQp {
@@ -176,21 +175,10 @@ impl std::fmt::Debug for PreparedQp {
     }
 }
 
-impl Clone for PreparedQp {
-    fn clone(&self) -> Self {
-        Self::new(self.p.clone(), self.a.clone(), self.kinds.clone())
-    }
-}
-
 impl PreparedQp {
-    /// Keeps `P`, `A` and the row families; no solver is built until the first solve.
+    /// Keeps `P`, `A` and the row families.
     pub fn new(p: CscMatrix<f64>, a: CscMatrix<f64>, kinds: Vec<LimitKind>) -> Self {
-        Self {
-            p,
-            a,
-            kinds,
-            pool: Mutex::new(Vec::new()),
-        }
+        Self { p, a, kinds }
     }
 
     /// Solves with linear term `q` and right-hand side `b`.
@@ -200,27 +188,11 @@ impl PreparedQp {
         b: &[f64],
         coordinate: Option<usize>,
     ) -> Result<QpSolution, LimitsError> {
-        // A poisoned lock only means another thread panicked mid-push; the pool is still a
-        // valid Vec of solvers.
-        let kept = self.pool.lock().unwrap_or_else(|e| e.into_inner()).pop();
-        let reused = kept.and_then(|mut s| {
-            // The update traits are implemented for sized data only, hence the copies.
-            let ok = s.update_q(&q.to_vec()).is_ok() && s.update_b(&b.to_vec()).is_ok();
-            ok.then_some(s)
-        });
-        let mut solver = match reused {
-            Some(s) => s,
-            None => new_solver(&self.p, q, &self.a, b, coordinate, false)?,
-        };
-        let out = retry_on_failure(run(&mut solver, &self.a, &self.kinds, coordinate), || {
+        let mut solver = new_solver(&self.p, q, &self.a, b, coordinate, false)?;
+        retry_on_failure(run(&mut solver, &self.a, &self.kinds, coordinate), || {
             let mut refined = new_solver(&self.p, q, &self.a, b, coordinate, true)?;
             run(&mut refined, &self.a, &self.kinds, coordinate)
-        });
-        self.pool
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .push(solver);
-        out
+        })
     }
 }
 

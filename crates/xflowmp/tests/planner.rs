@@ -1,0 +1,240 @@
+//! The planner end to end on a tiny model: a handful of RobotPointMass experts, a few hundred
+//! training steps, sampling with the ODE and the SDE, projection, checks, repair, evaluation;
+//! and the planner's error cases. Nothing here depends on timing.
+
+use std::sync::OnceLock;
+
+use xflowmp::prelude::*;
+use xflowmp_bridge::{Bridge, Method};
+use xflowmp_data::{Env2D, PointMassConfig};
+use xflowmp_eval::{energy, jerkiness, mmd};
+use xflowmp_integrate::{AdaptiveSdeSettings, SolverConfig};
+use xflowmp_motion::{Channel, MotionLayout, Normaliser};
+use xflowmp_nets::{ArchPreset, MemorySource, Model, TrainConfig, Trainer, UNetConfig};
+
+const LEN: usize = 32;
+
+struct Fixture {
+    model: Model,
+    normaliser: Normaliser,
+    tasks: Vec<Task>,
+    experts: Vec<Vec<Vec<f32>>>,
+}
+
+/// Four tasks × three experts at L = 32, a tiny XFlowMP model trained 300 steps on them.
+fn fixture() -> &'static Fixture {
+    static F: OnceLock<Fixture> = OnceLock::new();
+    F.get_or_init(|| {
+        let mut cfg = PointMassConfig {
+            train_tasks: 4,
+            test_tasks: 1,
+            experts_per_task: 3,
+            progress: false,
+            ..PointMassConfig::default()
+        };
+        cfg.planner.len = LEN;
+        let data = cfg.generate().expect("experts for the fixture");
+        let (motions, motion_tasks, normaliser) = data.train_batch();
+        let groups = data.train.by_task();
+        let layout = motions.layout();
+        let arch = UNetConfig::preset(ArchPreset::Tiny, layout, 0);
+        let train = TrainConfig {
+            batch_size: 8,
+            seed: 1,
+            progress: false,
+            checkpoint_every: 0,
+            ..TrainConfig::default()
+        };
+        let mut trainer = Trainer::new(
+            &arch,
+            Bridge::preset(Method::XFlowMp),
+            layout,
+            Some(normaliser.clone()),
+            train,
+        )
+        .unwrap();
+        let mut source = MemorySource::new(motions, motion_tasks).unwrap();
+        trainer.train_until(&mut source, 300, None).unwrap();
+        Fixture {
+            model: trainer.ema_model().unwrap(),
+            normaliser,
+            tasks: groups.iter().map(|g| g.task.clone()).collect(),
+            experts: groups
+                .iter()
+                .map(|g| {
+                    (0..g.experts.batch())
+                        .map(|i| g.experts.row_vec(i))
+                        .collect()
+                })
+                .collect(),
+        }
+    })
+}
+
+fn planner(settings: SamplerSettings) -> Planner {
+    let f = fixture();
+    Planner::from_model(f.model.clone(), settings)
+        .unwrap()
+        .with_environment(Box::new(CheckerEnvironment::new(
+            Env2D::default(),
+            f.normaliser.clone(),
+            "EnvDense2D",
+        )))
+        .unwrap()
+}
+
+fn position(layout: &MotionLayout, m: &[f32], l: usize) -> [f32; 2] {
+    [
+        m[layout.index(l, Channel::Position, 0)],
+        m[layout.index(l, Channel::Position, 1)],
+    ]
+}
+
+#[test]
+fn plans_hit_the_task_stay_in_bounds_and_every_sample_is_reported() {
+    let f = fixture();
+    let mut p = planner(SamplerSettings::default());
+    let layout = p.layout();
+    let task = &f.tasks[0];
+    let plan = p.plan(task, 12, 7).unwrap();
+    assert_eq!(plan.motions.batch(), 12);
+    assert_eq!(plan.verdicts.len(), 12, "every sample drawn gets a verdict");
+    assert_eq!(plan.raw_verdicts.len(), 12);
+    for i in 0..12 {
+        let m = plan.motions.row_vec(i);
+        assert_eq!(position(&layout, &m, 0), [task.start[0], task.start[1]]);
+        assert_eq!(position(&layout, &m, LEN - 1), [task.goal[0], task.goal[1]]);
+        for l in 0..LEN {
+            let q = position(&layout, &m, l);
+            assert!(
+                q.iter().all(|v| (-1.0..=1.0).contains(v)),
+                "sample {i} leaves the workspace at {l}: {q:?}"
+            );
+        }
+        assert!(
+            matches!(plan.projection[i], Some(Ok(_))),
+            "projection of sample {i}: {:?}",
+            plan.projection[i]
+        );
+        if plan.repaired[i] {
+            assert!(
+                plan.verdicts[i].success(),
+                "a repaired sample is only kept when it succeeds"
+            );
+        }
+        assert!(plan.verdicts[i].goal_error < 1e-6);
+    }
+    // Metrics are computable on the output.
+    let motions: Vec<Vec<f32>> = (0..12).map(|i| plan.motions.row_vec(i)).collect();
+    assert!(mmd(&layout, &motions, &f.experts[0]).unwrap().is_finite());
+    for m in &motions {
+        assert!(jerkiness(&layout, m).unwrap().is_finite());
+        assert!(energy(&layout, m).unwrap().is_finite());
+    }
+    // Physical units: RobotPointMass's normaliser maps [-1, 1] onto itself with T = 5 s.
+    let phys = plan.physical(&f.normaliser).unwrap();
+    let v_norm = plan.motions.row_vec(0)[layout.index(3, Channel::Velocity, 1)];
+    let v_phys = phys[0][layout.index(3, Channel::Velocity, 1)];
+    assert!((v_phys - v_norm / f.normaliser.duration as f32).abs() < 1e-5);
+}
+
+#[test]
+fn the_same_seed_gives_the_same_plan() {
+    let f = fixture();
+    let mut p = planner(SamplerSettings::default());
+    let a = p.plan(&f.tasks[1], 4, 3).unwrap();
+    let b = p.plan(&f.tasks[1], 4, 3).unwrap();
+    let c = p.plan(&f.tasks[1], 4, 4).unwrap();
+    assert_eq!(a.raw.mat(), b.raw.mat(), "integration must be reproducible");
+    assert_eq!(
+        a.motions.mat(),
+        b.motions.mat(),
+        "projection and repair must be reproducible"
+    );
+    assert_ne!(a.raw.mat(), c.raw.mat());
+}
+
+#[test]
+fn sde_and_adaptive_solvers_run_and_snapshots_are_kept() {
+    let f = fixture();
+    let sde = SamplerSettings {
+        solver: SolverConfig::EulerMaruyama { steps: 20 },
+        form: DriftForm::Sde,
+        ..SamplerSettings::default()
+    };
+    let mut p = planner(sde);
+    let plan = p.plan_recording(&f.tasks[2], 6, 1, &[0.25, 0.5]).unwrap();
+    assert_eq!(plan.snapshots.len(), 2);
+    assert_eq!(plan.solver.field_evals, 20);
+    p.settings.solver = SolverConfig::StochasticHeun(AdaptiveSdeSettings::default());
+    assert_eq!(p.plan(&f.tasks[2], 3, 1).unwrap().motions.batch(), 3);
+    p.settings = SamplerSettings {
+        solver: SolverConfig::Tsit45(Default::default()),
+        ..SamplerSettings::default()
+    };
+    assert!(p.plan(&f.tasks[2], 3, 1).unwrap().solver.field_evals > 0);
+}
+
+#[test]
+fn bad_tasks_and_settings_are_typed_errors() {
+    let f = fixture();
+    let mut p = planner(SamplerSettings::default());
+    let good = f.tasks[0].clone();
+    let wrong_dim = Task::new(vec![0.0; 3], vec![0.0; 3]).unwrap();
+    assert!(matches!(
+        p.plan(&wrong_dim, 2, 0),
+        Err(PlanError::InvalidTask(_))
+    ));
+    let mut nan = good.clone();
+    nan.goal[1] = f32::NAN;
+    assert!(matches!(p.plan(&nan, 2, 0), Err(PlanError::InvalidTask(_))));
+    let classed = Task::with_class(good.start.clone(), good.goal.clone(), Some(2)).unwrap();
+    assert!(matches!(
+        p.plan(&classed, 2, 0),
+        Err(PlanError::InvalidTask(_))
+    ));
+    // (−0.43378, 0.33346) is the centre of an EnvDense2D circle.
+    let in_obstacle = Task::new(vec![-0.43378, 0.33346], good.goal.clone()).unwrap();
+    assert!(matches!(
+        p.plan(&in_obstacle, 2, 0),
+        Err(PlanError::InvalidEndpoint { which: "start", .. })
+    ));
+    let outside = Task::new(good.start.clone(), vec![1.5, 0.0]).unwrap();
+    assert!(matches!(
+        p.plan(&outside, 2, 0),
+        Err(PlanError::InvalidEndpoint { which: "goal", .. })
+    ));
+    assert!(matches!(p.plan(&good, 0, 0), Err(PlanError::Settings(_))));
+    p.settings.form = DriftForm::Sde; // with the default ODE solver
+    assert!(matches!(p.plan(&good, 2, 0), Err(PlanError::Settings(_))));
+    p.settings.form = DriftForm::ProbabilityFlow;
+    p.settings.solver = SolverConfig::EulerMaruyama { steps: 4 };
+    assert!(matches!(p.plan(&good, 2, 0), Err(PlanError::Settings(_))));
+    p.settings.solver = SolverConfig::Rk4 { steps: 0 };
+    assert!(matches!(p.plan(&good, 2, 0), Err(PlanError::Integrate(_))));
+    assert!(Planner::load(
+        std::path::Path::new("/nonexistent/weights.safetensors"),
+        SamplerSettings::default()
+    )
+    .is_err());
+}
+
+#[test]
+fn a_model_without_score_cannot_use_the_sde() {
+    let f = fixture();
+    let mut model = f.model.clone();
+    model.score = None;
+    let mut p = Planner::from_model(
+        model,
+        SamplerSettings {
+            solver: SolverConfig::EulerMaruyama { steps: 4 },
+            form: DriftForm::Sde,
+            ..SamplerSettings::default()
+        },
+    )
+    .unwrap();
+    assert!(matches!(
+        p.plan(&f.tasks[0], 2, 0),
+        Err(PlanError::Settings(_))
+    ));
+}
