@@ -5,6 +5,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use xflowmp_bridge::{Bridge, Method};
+use xflowmp_motion::ChannelScale;
 use xflowmp_nets::{ArchPreset, MemorySource, TrainConfig, Trainer, UNetConfig};
 
 use crate::bench::{shipped_weights, workspace_root, Bench};
@@ -49,8 +50,12 @@ pub struct TrainArgs {
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let data = args.bench.dataset(args.quick)?;
-    let (motions, tasks, normaliser) = data.train_batch();
+    let (mut motions, tasks, normaliser) = data.train_batch();
     let layout = motions.layout();
+    // Train in model space: each derivative channel divided by its RMS (see ChannelScale).
+    let scale = ChannelScale::of_batch(&motions)?;
+    scale.batch_to_model(&mut motions);
+    eprintln!("channel scales (q, q̇, q̈): {:?}", scale.scale);
     eprintln!(
         "{}: {} training motions of L = {}, d = {}",
         args.bench.key(),
@@ -78,7 +83,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let mut trainer = if args.resume {
         Trainer::resume(&ckpt).with_context(|| format!("resuming from {}", ckpt.display()))?
     } else {
-        Trainer::new(&arch, bridge, layout, Some(normaliser), cfg)?
+        Trainer::new(&arch, bridge, layout, Some(normaliser), cfg)?.with_channel_scale(scale)
     };
     let mut source = MemorySource::new(motions, tasks)?;
     let t0 = Instant::now();

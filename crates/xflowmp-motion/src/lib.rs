@@ -17,14 +17,18 @@ pub mod diff;
 mod error;
 mod layout;
 mod normaliser;
+mod scale;
 mod task;
 
 pub use error::MotionError;
 pub use layout::{Channel, MotionBatch, MotionLayout};
 pub use normaliser::Normaliser;
+pub use scale::ChannelScale;
 pub use task::Task;
 
 /// Everything a typical user of the motion vocabulary needs.
 pub mod prelude {
-    pub use crate::{Channel, MotionBatch, MotionError, MotionLayout, Normaliser, Task};
+    pub use crate::{
+        Channel, ChannelScale, MotionBatch, MotionError, MotionLayout, Normaliser, Task,
+    };
 }

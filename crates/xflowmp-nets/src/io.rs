@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use xflowmp_bridge::Bridge;
-use xflowmp_motion::{MotionLayout, Normaliser};
+use xflowmp_motion::{ChannelScale, MotionLayout, Normaliser};
 
 use crate::unet::UNet;
 use crate::{NetError, Network, UNetConfig};
@@ -35,6 +35,9 @@ pub struct Model {
     pub layout: MotionLayout,
     /// Normaliser of the training data, when known.
     pub normaliser: Option<Normaliser>,
+    /// Per-channel scales of the space the networks were trained in (identity for files that
+    /// do not record one).
+    pub channel_scale: ChannelScale,
 }
 
 impl Model {
@@ -90,6 +93,13 @@ impl Model {
             json(
                 "xflowmp.normaliser",
                 serde_json::to_string(&self.normaliser),
+            )?,
+        );
+        m.insert(
+            "xflowmp.channel_scale".into(),
+            json(
+                "xflowmp.channel_scale",
+                serde_json::to_string(&self.channel_scale),
             )?,
         );
         Ok(m)
@@ -252,6 +262,11 @@ impl<'a> Parsed<'a> {
         let bridge: Bridge = self.meta_json("xflowmp.bridge")?;
         let layout: MotionLayout = self.meta_json("xflowmp.layout")?;
         let normaliser: Option<Normaliser> = self.meta_json("xflowmp.normaliser")?;
+        let channel_scale: ChannelScale = if self.meta_str("xflowmp.channel_scale").is_ok() {
+            self.meta_json("xflowmp.channel_scale")?
+        } else {
+            ChannelScale::IDENTITY
+        };
         if arch.in_channels != layout.channels() || arch.out_channels != layout.channels() {
             return Err(NetError::Metadata {
                 field: "xflowmp.arch".into(),
@@ -289,6 +304,7 @@ impl<'a> Parsed<'a> {
             bridge,
             layout,
             normaliser,
+            channel_scale,
         })
     }
 }

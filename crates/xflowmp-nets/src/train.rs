@@ -12,7 +12,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use xflowmp_bridge::Bridge;
-use xflowmp_motion::{MotionLayout, Normaliser, Task};
+use xflowmp_motion::{ChannelScale, MotionLayout, Normaliser, Task};
 
 use crate::io::{push_net, write_atomic, write_file, Model, NamedTensor, Parsed};
 use crate::optim::{clip, ema_update, global_norm, Adam, AdamConfig};
@@ -92,6 +92,7 @@ pub struct Trainer {
     bridge: Bridge,
     layout: MotionLayout,
     normaliser: Option<Normaliser>,
+    channel_scale: ChannelScale,
     cfg: TrainConfig,
     rng: ChaCha8Rng,
     step: u64,
@@ -166,12 +167,20 @@ impl Trainer {
             bridge,
             layout,
             normaliser,
+            channel_scale: ChannelScale::IDENTITY,
             rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x0078_666c_6f77_6d70),
             cfg,
             step: 0,
             log: Vec::new(),
             scratch: Rc::new(RefCell::new(Scratch::default())),
         })
+    }
+
+    /// Records the per-channel scales of the space the training data was put in (saved with
+    /// the weights, so the planner can undo them); the trainer itself does not rescale.
+    pub fn with_channel_scale(mut self, scale: ChannelScale) -> Self {
+        self.channel_scale = scale;
+        self
     }
 
     /// Steps taken so far.
@@ -192,6 +201,7 @@ impl Trainer {
             bridge: self.bridge,
             layout: self.layout,
             normaliser: self.normaliser.clone(),
+            channel_scale: self.channel_scale,
         }
     }
 
@@ -208,6 +218,7 @@ impl Trainer {
             bridge: self.bridge,
             layout: self.layout,
             normaliser: self.normaliser.clone(),
+            channel_scale: self.channel_scale,
         })
     }
 
@@ -487,6 +498,7 @@ impl Trainer {
             bridge: ema.bridge,
             layout: ema.layout,
             normaliser: ema.normaliser,
+            channel_scale: ema.channel_scale,
             cfg: state.cfg,
             rng,
             step: state.step,

@@ -129,6 +129,9 @@ fn sample_model() -> Model {
         bridge: Bridge::preset(Method::XFlowMp),
         layout,
         normaliser: Some(Normaliser::from_bounds(&[-1.0, -2.0], &[1.0, 2.0], 3.0).unwrap()),
+        channel_scale: ChannelScale {
+            scale: [1.0, 2.5, 17.0],
+        },
     }
 }
 
@@ -138,6 +141,7 @@ fn save_load_round_trip_is_bit_exact() {
     let p = tmp("model.safetensors");
     m.save(&p).unwrap();
     let back = Model::load(&p).unwrap();
+    assert_eq!(back.channel_scale, m.channel_scale);
     assert_eq!(back.bridge, m.bridge);
     assert_eq!(back.layout, m.layout);
     assert_eq!(back.normaliser, m.normaliser);

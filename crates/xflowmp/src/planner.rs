@@ -9,7 +9,7 @@ use xflowmp_bridge::Bridge;
 use xflowmp_eval::{judge_sample, SampleVerdict};
 use xflowmp_integrate::{integrate, FieldError, RunOptions, ScalarDiffusion, Snapshot, SolveStats};
 use xflowmp_limits::{Limits, ProjectionReport, Projector};
-use xflowmp_motion::{Channel, MotionBatch, MotionLayout, Normaliser, Task};
+use xflowmp_motion::{Channel, ChannelScale, MotionBatch, MotionLayout, Normaliser, Task};
 use xflowmp_nets::{FastNet, Model};
 
 use crate::environment::Judge;
@@ -79,6 +79,7 @@ pub struct Planner {
     bridge: Bridge,
     layout: MotionLayout,
     normaliser: Option<Normaliser>,
+    channel_scale: ChannelScale,
     num_classes: usize,
     field: FastNet,
     score: Option<FastNet>,
@@ -104,6 +105,7 @@ impl Planner {
             bridge: model.bridge,
             layout,
             normaliser: model.normaliser.clone(),
+            channel_scale: model.channel_scale,
             num_classes: model.field.unet().config().num_classes,
             field: FastNet::new(&model.field),
             score: model.score.as_ref().map(FastNet::new),
@@ -303,8 +305,14 @@ impl Planner {
         )?;
         let t_integrated = Instant::now();
 
+        // The networks work in model space [q, q̇/s_v, q̈/s_a]; everything after is normalised.
         let mut state = solution.state;
+        self.channel_scale.from_model(&layout, &mut state);
         set_endpoints(&layout, task, &mut state);
+        let mut snapshots = solution.snapshots;
+        for snap in &mut snapshots {
+            self.channel_scale.from_model(&layout, &mut snap.state);
+        }
         let rows: Vec<Vec<f32>> = state.chunks(w).map(<[f32]>::to_vec).collect();
         let raw = MotionBatch::from_rows(layout, &rows)?;
         let judge = |m: &[f32]| -> Result<Option<SampleVerdict>, PlanError> {
@@ -371,7 +379,7 @@ impl Planner {
                 repair_s: (t_end - t_projected).as_secs_f64(),
                 total_s: (t_end - t0).as_secs_f64(),
             },
-            snapshots: solution.snapshots,
+            snapshots,
         })
     }
 }

@@ -9,7 +9,7 @@ use xflowmp_bridge::{Bridge, Method};
 use xflowmp_data::{Env2D, PointMassConfig};
 use xflowmp_eval::{energy, jerkiness, mmd};
 use xflowmp_integrate::{AdaptiveSdeSettings, SolverConfig};
-use xflowmp_motion::{Channel, MotionLayout, Normaliser};
+use xflowmp_motion::{Channel, ChannelScale, MotionLayout, Normaliser};
 use xflowmp_nets::{ArchPreset, MemorySource, Model, TrainConfig, Trainer, UNetConfig};
 
 const LEN: usize = 32;
@@ -34,9 +34,11 @@ fn fixture() -> &'static Fixture {
         };
         cfg.planner.len = LEN;
         let data = cfg.generate().expect("experts for the fixture");
-        let (motions, motion_tasks, normaliser) = data.train_batch();
+        let (mut motions, motion_tasks, normaliser) = data.train_batch();
         let groups = data.train.by_task();
         let layout = motions.layout();
+        let scale = ChannelScale::of_batch(&motions).unwrap();
+        scale.batch_to_model(&mut motions);
         let arch = UNetConfig::preset(ArchPreset::Tiny, layout, 0);
         let train = TrainConfig {
             batch_size: 8,
