@@ -76,11 +76,7 @@ fn squared_norms(layout: &MotionLayout, motion: &[f32], order: u8) -> Result<Vec
     let h = layout.du();
     let mut acc = vec![0.0; layout.len];
     for j in 0..layout.dof {
-        let q: Vec<f64> = layout
-            .extract(motion, Channel::Position, j)
-            .iter()
-            .map(|&v| v as f64)
-            .collect();
+        let q = layout.extract_f64(motion, Channel::Position, j);
         let d = if order == 1 {
             diff::first_derivative(&q, h)
         } else {
@@ -117,11 +113,7 @@ pub fn consistency_error(layout: &MotionLayout, motion: &[f32]) -> Result<f64, E
     let h = layout.du();
     let mut sum = 0.0;
     for j in 0..layout.dof {
-        let q: Vec<f64> = layout
-            .extract(motion, Channel::Position, j)
-            .iter()
-            .map(|&v| v as f64)
-            .collect();
+        let q = layout.extract_f64(motion, Channel::Position, j);
         let v = layout.extract(motion, Channel::Velocity, j);
         for (dq, vl) in diff::first_derivative(&q, h).iter().zip(v) {
             sum += (dq - vl as f64).powi(2);

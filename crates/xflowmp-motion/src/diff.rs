@@ -61,11 +61,7 @@ pub fn fill_derivatives(layout: &MotionLayout, motion: &mut [f32]) -> Result<(),
     layout.check_width("motion", motion.len())?;
     let h = layout.du();
     for j in 0..layout.dof {
-        let q: Vec<f64> = layout
-            .extract(motion, Channel::Position, j)
-            .iter()
-            .map(|&v| v as f64)
-            .collect();
+        let q = layout.extract_f64(motion, Channel::Position, j);
         let v: Vec<f32> = first_derivative(&q, h).iter().map(|&x| x as f32).collect();
         let a: Vec<f32> = second_derivative(&q, h).iter().map(|&x| x as f32).collect();
         layout.insert(motion, Channel::Velocity, j, &v);

@@ -84,6 +84,13 @@ impl MotionLayout {
         (0..self.len).map(|l| motion[self.index(l, c, j)]).collect()
     }
 
+    /// [`MotionLayout::extract`] widened to f64, for arithmetic that must not round.
+    pub fn extract_f64(&self, motion: &[f32], c: Channel, j: usize) -> Vec<f64> {
+        (0..self.len)
+            .map(|l| motion[self.index(l, c, j)] as f64)
+            .collect()
+    }
+
     /// Writes `values` (length `L`) into coordinate `j` of channel `c` of a flat motion.
     pub fn insert(&self, motion: &mut [f32], c: Channel, j: usize, values: &[f32]) {
         for (l, v) in values.iter().enumerate() {

@@ -126,21 +126,7 @@ impl Normaliser {
         layout: &MotionLayout,
         motion: &mut [f32],
     ) -> Result<(), MotionError> {
-        self.check(layout, motion.len())?;
-        for l in 0..layout.len {
-            for c in Channel::ALL {
-                for j in 0..layout.dof {
-                    let k = layout.index(l, c, j);
-                    let shift = if c == Channel::Position {
-                        self.center[j]
-                    } else {
-                        0.0
-                    };
-                    motion[k] = ((motion[k] as f64 - shift) * self.scale(c, j)) as f32;
-                }
-            }
-        }
-        Ok(())
+        self.transform(layout, motion, true)
     }
 
     /// Rewrites a flat normalised motion in physical units, in place (inverse of
@@ -149,6 +135,16 @@ impl Normaliser {
         &self,
         layout: &MotionLayout,
         motion: &mut [f32],
+    ) -> Result<(), MotionError> {
+        self.transform(layout, motion, false)
+    }
+
+    /// `x̃ = (x − shift)·scale` (`forward`) or `x = x̃/scale + shift`, shift `c` on positions only.
+    fn transform(
+        &self,
+        layout: &MotionLayout,
+        motion: &mut [f32],
+        forward: bool,
     ) -> Result<(), MotionError> {
         self.check(layout, motion.len())?;
         for l in 0..layout.len {
@@ -160,7 +156,12 @@ impl Normaliser {
                     } else {
                         0.0
                     };
-                    motion[k] = (motion[k] as f64 / self.scale(c, j) + shift) as f32;
+                    let (x, scale) = (motion[k] as f64, self.scale(c, j));
+                    motion[k] = if forward {
+                        (x - shift) * scale
+                    } else {
+                        x / scale + shift
+                    } as f32;
                 }
             }
         }
