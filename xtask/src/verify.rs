@@ -128,6 +128,9 @@ fn evaluate(
         .context("weights without a normaliser")?;
     let mut planner = planner.with_environment(bench.environment(&normaliser))?;
     let layout = planner.layout();
+    if bench == Bench::Rpm {
+        draw_figures(&mut planner, method, groups, &normaliser)?;
+    }
     // Warm-up: buffers and thread pools.
     planner.plan(&groups[0].task, n, u64::MAX)?;
     let (mut mmds, mut tjs, mut ecs, mut times) = (vec![], vec![], vec![], vec![]);
@@ -174,6 +177,71 @@ fn evaluate(
         plan_time_std_s: t.std,
         threads,
     })
+}
+
+/// The paper's Figures 3 and 2 for RobotPointMass: samples of the first three test tasks over
+/// the environment with their experts, and (XFlowMP) the evolution from noise over flow time.
+fn draw_figures(
+    planner: &mut Planner,
+    method: Method,
+    groups: &[xflowmp_data::TaskGroup],
+    normaliser: &xflowmp_motion::Normaliser,
+) -> anyhow::Result<()> {
+    use xflowmp_data::{save_motions_svg, Env2D, Layer};
+    let dir = workspace_root().join("docs/img");
+    std::fs::create_dir_all(&dir)?;
+    for (k, g) in groups.iter().take(3).enumerate() {
+        let plan = planner.plan(&g.task, 25, 1000 + k as u64)?;
+        save_motions_svg(
+            &dir.join(format!("rpm-{}-task{k}.svg", method.key())),
+            &Env2D::default(),
+            normaliser,
+            &[
+                Layer {
+                    motions: &g.experts,
+                    rgb: [120, 120, 120],
+                    opacity: 0.5,
+                },
+                Layer {
+                    motions: &plan.motions,
+                    rgb: [31, 119, 180],
+                    opacity: 0.8,
+                },
+            ],
+            std::slice::from_ref(&g.task),
+            &format!(
+                "{} — test task {k}: experts (grey), samples (blue), {} of 25 feasible",
+                method.key(),
+                plan.successes()
+            ),
+        )?;
+    }
+    if method == Method::XFlowMp {
+        let at = [0.25, 0.5, 0.75, 0.9];
+        let plan = planner.plan_recording(&groups[0].task, 10, 2000, &at)?;
+        let layout = planner.layout();
+        for snap in &plan.snapshots {
+            let rows: Vec<Vec<f32>> = snap
+                .state
+                .chunks(layout.width())
+                .map(<[f32]>::to_vec)
+                .collect();
+            let batch = xflowmp_motion::MotionBatch::from_rows(layout, &rows)?;
+            save_motions_svg(
+                &dir.join(format!("rpm-xflowmp-evolution-s{:.2}.svg", snap.s)),
+                &Env2D::default(),
+                normaliser,
+                &[Layer {
+                    motions: &batch,
+                    rgb: [214, 39, 40],
+                    opacity: 0.8,
+                }],
+                std::slice::from_ref(&groups[0].task),
+                &format!("XFlowMP evolution at s = {:.2}", snap.s),
+            )?;
+        }
+    }
+    Ok(())
 }
 
 /// The paper's Table (SPEC §10): MMD, TJ, EC, feasible tasks, time, per benchmark.

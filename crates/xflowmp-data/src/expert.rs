@@ -176,7 +176,9 @@ pub fn smooth_sqp<C: CollisionChecker + ?Sized>(
                 problem.halfspaces.push(HalfSpace {
                     sample: l,
                     normal: n,
-                    offset: want - phi / norm + nb,
+                    // φ(q) ≈ φ(b) + ∇φ·(q − b) ≥ want, divided by |∇φ| (≠ 1 for an arm's
+                    // clearance in joint space): n·q ≥ (want − φ)/|∇φ| + n·b.
+                    offset: (want - phi) / norm + nb,
                 });
             }
         }

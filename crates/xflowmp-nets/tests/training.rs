@@ -4,7 +4,9 @@ use std::path::PathBuf;
 
 use faer::Mat;
 use xflowmp_bridge::{Bridge, Method};
-use xflowmp_motion::{diff::fill_derivatives, MotionBatch, MotionLayout, Normaliser, Task};
+use xflowmp_motion::{
+    diff::fill_derivatives, ChannelScale, MotionBatch, MotionLayout, Normaliser, Task,
+};
 use xflowmp_nets::prelude::*;
 
 fn tmp(name: &str) -> PathBuf {
