@@ -131,6 +131,36 @@ pub fn workspace_root() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from("."))
 }
 
+/// Sampler options shared by `sample` and `verify`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SamplerArgs {
+    /// Solver as JSON, e.g. '{"solver":"rk4","steps":50}' or '{"solver":"euler_maruyama","steps":100}'
+    /// (default: the planner's, RK4 × 10).
+    #[arg(long)]
+    pub solver: Option<String>,
+    /// Drift form: probability_flow, sde or paper_algorithm1 (default: sde for a stochastic
+    /// solver, else probability_flow).
+    #[arg(long)]
+    pub form: Option<String>,
+}
+
+impl SamplerArgs {
+    /// The planner settings these options select.
+    pub fn settings(&self) -> anyhow::Result<xflowmp::SamplerSettings> {
+        let mut s = xflowmp::SamplerSettings::default();
+        if let Some(j) = &self.solver {
+            s.solver = serde_json::from_str(j).with_context(|| format!("--solver '{j}'"))?;
+        }
+        s.form = match &self.form {
+            Some(f) => serde_json::from_value(serde_json::Value::String(f.clone()))
+                .with_context(|| format!("--form '{f}'"))?,
+            None if s.solver.is_stochastic() => xflowmp::DriftForm::Sde,
+            None => xflowmp::DriftForm::ProbabilityFlow,
+        };
+        Ok(s)
+    }
+}
+
 /// Parses `"x,y,…"` into numbers.
 pub fn parse_point(s: &str) -> anyhow::Result<Vec<f64>> {
     let v: Result<Vec<f64>, _> = s.split(',').map(|p| p.trim().parse::<f64>()).collect();

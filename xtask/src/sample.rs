@@ -5,12 +5,12 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use serde_json::json;
-use xflowmp::{Planner, SamplerSettings};
+use xflowmp::Planner;
 use xflowmp_bridge::Method;
 use xflowmp_data::{save_motions_svg, Env2D, Layer};
 use xflowmp_motion::Task;
 
-use crate::bench::{parse_point, shipped_weights, Bench};
+use crate::bench::{parse_point, shipped_weights, Bench, SamplerArgs};
 
 /// Options of `sample`.
 #[derive(Debug, clap::Args)]
@@ -45,6 +45,8 @@ pub struct SampleArgs {
     /// Picture (SVG; RobotPointMass only).
     #[arg(long, default_value = "plan.svg")]
     pub plot: PathBuf,
+    #[command(flatten)]
+    pub sampler: SamplerArgs,
 }
 
 /// A free RobotPointMass task across EnvDense2D, corner to corner.
@@ -55,7 +57,7 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
         .weights
         .clone()
         .unwrap_or_else(|| shipped_weights(args.bench, args.method));
-    let planner = Planner::load(&weights, SamplerSettings::default())
+    let planner = Planner::load(&weights, args.sampler.settings()?)
         .with_context(|| format!("loading weights {}", weights.display()))?;
     let normaliser = planner
         .normaliser()

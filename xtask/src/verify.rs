@@ -11,7 +11,7 @@ use xflowmp::{Planner, SamplerSettings};
 use xflowmp_bridge::Method;
 use xflowmp_eval::{energy, jerkiness, mmd, Stats};
 
-use crate::bench::{shipped_weights, workspace_root, Bench};
+use crate::bench::{shipped_weights, workspace_root, Bench, SamplerArgs};
 use crate::sample::write_atomic;
 
 /// Options of `verify`.
@@ -29,6 +29,8 @@ pub struct VerifyArgs {
     /// Fewer tasks (3) and samples (8), for a smoke run; results are not written to docs/.
     #[arg(long)]
     pub quick: bool,
+    #[command(flatten)]
+    pub sampler: SamplerArgs,
 }
 
 /// One row of `results.json` (the schema of the planner issue).
@@ -81,8 +83,16 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
         let groups = data.test.by_task();
         let groups = &groups[..tasks.min(groups.len())];
         for method in methods {
-            let r = evaluate(bench, method, groups, n, threads)
-                .with_context(|| format!("verifying {} on {}", method, bench.key()))?;
+            let r = evaluate(
+                bench,
+                method,
+                groups,
+                n,
+                threads,
+                &args.sampler.settings()?,
+                !args.quick,
+            )
+            .with_context(|| format!("verifying {} on {}", method, bench.key()))?;
             eprintln!(
                 "{:5} {:8} MMD {:8.3}  TJ {:9.3}±{:<8.3} EC {:9.3}±{:<8.3} feasible {}/{}  success {:.2} (raw {:.2})  time {:.3} s",
                 bench.key(), method.key(), r.mmd, r.tj_mean, r.tj_std, r.ec_mean, r.ec_std,
@@ -119,16 +129,18 @@ fn evaluate(
     groups: &[xflowmp_data::TaskGroup],
     n: usize,
     threads: usize,
+    settings: &SamplerSettings,
+    figures: bool,
 ) -> anyhow::Result<MethodResult> {
     let weights: PathBuf = shipped_weights(bench, method);
-    let planner = Planner::load(&weights, SamplerSettings::default())?;
+    let planner = Planner::load(&weights, settings.clone())?;
     let normaliser = planner
         .normaliser()
         .cloned()
         .context("weights without a normaliser")?;
     let mut planner = planner.with_environment(bench.environment(&normaliser))?;
     let layout = planner.layout();
-    if bench == Bench::Rpm {
+    if figures && bench == Bench::Rpm {
         draw_figures(&mut planner, method, groups, &normaliser)?;
     }
     // Warm-up: buffers and thread pools.
