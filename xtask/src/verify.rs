@@ -64,6 +64,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
     };
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let mut results: BTreeMap<&str, BTreeMap<&str, MethodResult>> = BTreeMap::new();
+    let mut references: BTreeMap<&str, String> = BTreeMap::new();
     let mut missing = Vec::new();
     for bench in benches {
         let methods: Vec<Method> = Method::ALL
@@ -82,6 +83,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
         let data = bench.dataset(false)?;
         let groups = data.test.by_task();
         let groups = &groups[..tasks.min(groups.len())];
+        references.insert(bench.key(), expert_reference(groups)?);
         for method in methods {
             let r = evaluate(
                 bench,
@@ -116,7 +118,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
         let md = workspace_root().join("docs/results.md");
         write_atomic(
             &md,
-            results_markdown(&results, &missing, tasks, n, threads).as_bytes(),
+            results_markdown(&results, &references, &missing, tasks, n, threads).as_bytes(),
         )?;
         eprintln!("table → {}", md.display());
     }
@@ -292,8 +294,31 @@ const PAPER: [(&str, &str, &str, &str, &str, &str); 4] = [
     ),
 ];
 
+/// TJ and EC of the test experts themselves, as a table row: the values a perfect planner
+/// would reach.
+fn expert_reference(groups: &[xflowmp_data::TaskGroup]) -> anyhow::Result<String> {
+    let (mut tj, mut ec) = (vec![], vec![]);
+    for g in groups {
+        let layout = g.experts.layout();
+        for i in 0..g.experts.batch() {
+            let m = g.experts.row_vec(i);
+            tj.push(jerkiness(&layout, &m)?);
+            ec.push(energy(&layout, &m)?);
+        }
+    }
+    let (t, e) = (
+        Stats::of(&tj).context("no experts")?,
+        Stats::of(&ec).context("no experts")?,
+    );
+    Ok(format!(
+        "| experts (reference) | 0 | {:.3} ± {:.3} | {:.3} ± {:.3} | – | – | – | – |",
+        t.mean, t.std, e.mean, e.std
+    ))
+}
+
 fn results_markdown(
     results: &BTreeMap<&str, BTreeMap<&str, MethodResult>>,
+    references: &BTreeMap<&str, String>,
     missing: &[String],
     tasks: usize,
     n: usize,
@@ -312,6 +337,9 @@ fn results_markdown(
         let _ = writeln!(s, "## {bench}\n");
         let _ = writeln!(s, "| method | MMD | TJ | EC | feasible tasks | samples ok (raw) | goal err max | time median (s) |");
         let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+        if let Some(r) = references.get(bench) {
+            let _ = writeln!(s, "{r}");
+        }
         for (m, r) in rows {
             let _ = writeln!(
                 s,
