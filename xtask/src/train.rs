@@ -79,7 +79,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         args.bench.key(),
         args.method.key()
     ));
-    std::fs::create_dir_all(ckpt.parent().expect("checkpoint has a folder"))?;
+    std::fs::create_dir_all(ckpt.parent().context("checkpoint path has no folder")?)?;
     let mut trainer = if args.resume {
         Trainer::resume(&ckpt).with_context(|| format!("resuming from {}", ckpt.display()))?
     } else {

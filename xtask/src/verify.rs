@@ -111,7 +111,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
         eprintln!("no weights for {m}: not evaluated (train them with cargo xtask train)");
     }
     let out = workspace_root().join("target/verify/results.json");
-    std::fs::create_dir_all(out.parent().expect("a folder"))?;
+    std::fs::create_dir_all(out.parent().context("results path has no folder")?)?;
     write_atomic(&out, serde_json::to_string_pretty(&results)?.as_bytes())?;
     eprintln!("results → {}", out.display());
     if !args.quick {

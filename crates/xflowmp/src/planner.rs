@@ -352,8 +352,7 @@ impl Planner {
                     .as_ref()
                     .and_then(|env| env.repair(&layout, m, settings.repair_weight))
                 {
-                    let fixed_verdict = judge(&fixed)?.expect("an environment judged the sample");
-                    if fixed_verdict.success() {
+                    if let Some(fixed_verdict) = judge(&fixed)?.filter(SampleVerdict::success) {
                         *m = fixed;
                         v = fixed_verdict;
                         repaired[i] = true;
