@@ -244,14 +244,10 @@ impl PointMassConfig {
                     normaliser.normalise_position(&g)?,
                 )?);
                 for e in experts {
-                    let q: Vec<f64> = e
-                        .positions
-                        .chunks_exact(2)
-                        .flat_map(|p| {
-                            let v = normaliser.normalise_position(p).unwrap_or_default();
-                            v.into_iter().map(f64::from)
-                        })
-                        .collect();
+                    let mut q = Vec::with_capacity(e.positions.len());
+                    for p in e.positions.chunks_exact(2) {
+                        q.extend(normaliser.normalise_position(p)?.into_iter().map(f64::from));
+                    }
                     let m = motion_from_positions(&layout, &q)?;
                     motions.set_row(row, &m)?;
                     task_of.push(k);
