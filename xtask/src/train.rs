@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::Context;
 use xflowmp_bridge::{Bridge, Method};
 use xflowmp_motion::ChannelScale;
-use xflowmp_nets::{ArchPreset, MemorySource, TrainConfig, Trainer, UNetConfig};
+use xflowmp_nets::{AdamConfig, ArchPreset, MemorySource, TrainConfig, Trainer, UNetConfig};
 
 use crate::bench::{shipped_weights, workspace_root, Bench};
 
@@ -46,6 +46,13 @@ pub struct TrainArgs {
     /// Where to write the EMA weights (default: fixtures/weights/<bench>-<method>.safetensors).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Name suffix of the checkpoint, to keep experiments apart
+    /// (`target/xflowmp-train/<bench>-<method>[-<tag>].ckpt.safetensors`).
+    #[arg(long)]
+    pub tag: Option<String>,
+    /// Adam learning rate.
+    #[arg(long, default_value_t = 2e-4)]
+    pub lr: f64,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
@@ -72,10 +79,19 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         batch_size: args.batch,
         seed: args.seed,
         checkpoint_every: 500,
+        adam: AdamConfig {
+            lr: args.lr,
+            ..AdamConfig::default()
+        },
         ..TrainConfig::default()
     };
+    let tag = args
+        .tag
+        .as_ref()
+        .map(|t| format!("-{t}"))
+        .unwrap_or_default();
     let ckpt = workspace_root().join("target/xflowmp-train").join(format!(
-        "{}-{}.ckpt.safetensors",
+        "{}-{}{tag}.ckpt.safetensors",
         args.bench.key(),
         args.method.key()
     ));

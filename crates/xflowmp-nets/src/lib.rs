@@ -32,6 +32,7 @@ pub use error::NetError;
 pub use fast::FastNet;
 pub use io::Model;
 pub use network::Network;
+pub use optim::AdamConfig;
 pub use real::Real;
 pub use source::{BatchSource, MemorySource};
 pub use train::{StepStats, TrainConfig, Trainer};
