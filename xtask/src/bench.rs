@@ -7,8 +7,10 @@ use anyhow::{bail, Context};
 use clap::ValueEnum;
 use xflowmp::{CheckerEnvironment, Environment};
 use xflowmp_bridge::Method;
+use xflowmp_data::kinova_shelf::{shelf_expert_config, KinovaShelfConfig, ShelfChecker};
 use xflowmp_data::lasa::{load_lasa, LasaConfig};
 use xflowmp_data::{CollisionChecker, Dataset, Env2D, PointMassConfig};
+use xflowmp_limits::Limits;
 use xflowmp_motion::Normaliser;
 
 /// A benchmark of SPEC §8.
@@ -18,6 +20,8 @@ pub enum Bench {
     Rpm,
     /// LASA Handwriting, L = 1000 (real data, fetched into the cache on first use).
     Lasa,
+    /// Kinova Gen3 7-DoF reaching a block on a shelf, L = 256, joint and velocity limits.
+    Kinova,
 }
 
 impl Bench {
@@ -26,6 +30,7 @@ impl Bench {
         match self {
             Bench::Rpm => "rpm",
             Bench::Lasa => "lasa",
+            Bench::Kinova => "kinova",
         }
     }
 
@@ -40,20 +45,25 @@ impl Bench {
                 })
             }
             Bench::Lasa => load_lasa(&LasaConfig::default()).context("LASA dataset"),
+            Bench::Kinova => {
+                let cfg = KinovaShelfConfig::default();
+                cfg.load_or_generate()
+                    .with_context(|| format!("Kinova shelf dataset {}", cfg.cache_path().display()))
+            }
         }
     }
 
     /// Number of task classes the networks condition on (LASA: 30 shapes).
     pub fn num_classes(self) -> usize {
         match self {
-            Bench::Rpm => 0,
+            Bench::Rpm | Bench::Kinova => 0,
             Bench::Lasa => 30,
         }
     }
 
     /// The environment a plan of this benchmark is judged in.
-    pub fn environment(self, normaliser: &Normaliser) -> Box<dyn Environment> {
-        match self {
+    pub fn environment(self, normaliser: &Normaliser) -> anyhow::Result<Box<dyn Environment>> {
+        Ok(match self {
             Bench::Rpm => Box::new(CheckerEnvironment::new(
                 Env2D::default(),
                 normaliser.clone(),
@@ -65,8 +75,54 @@ impl Bench {
                 normaliser.clone(),
                 "LASA (bounds only)",
             )),
+            // The arm: link spheres against the shelf, joint limits, and the Gen3's velocity
+            // limits; repair with the experts' SQP settings (linearised sphere distances).
+            Bench::Kinova => {
+                let checker = ShelfChecker::gen3().context("Kinova Gen3 scene")?;
+                let v_max = checker.velocity_limits()?;
+                Box::new(
+                    CheckerEnvironment::new(checker, normaliser.clone(), "Kinova Gen3 shelf")
+                        .with_repair_config(shelf_expert_config())
+                        .with_velocity_limits(v_max)?,
+                )
+            }
+        })
+    }
+
+    /// The dynamic limits of the projection in normalised units (`None`: positions in
+    /// `[-1, 1]` only, the planner's default).
+    pub fn limits(self, normaliser: &Normaliser) -> anyhow::Result<Option<Limits>> {
+        match self {
+            Bench::Rpm | Bench::Lasa => Ok(None),
+            Bench::Kinova => {
+                let checker = ShelfChecker::gen3().context("Kinova Gen3 scene")?;
+                let (lower, upper) = (checker.lower().to_vec(), checker.upper().to_vec());
+                let v_max = checker.velocity_limits()?;
+                let d = v_max.len();
+                let physical = Limits::new(lower, upper, v_max, vec![f64::INFINITY; d])?;
+                Ok(Some(physical.normalised(normaliser)?))
+            }
         }
     }
+}
+
+/// A planner over a weights file with the benchmark's environment.
+pub fn load_planner(
+    bench: Bench,
+    weights: &std::path::Path,
+    settings: &xflowmp::SamplerSettings,
+) -> anyhow::Result<xflowmp::Planner> {
+    let planner = xflowmp::Planner::load(weights, settings.clone())
+        .with_context(|| format!("loading {}", weights.display()))?;
+    let normaliser = planner
+        .normaliser()
+        .cloned()
+        .context("weights without a normaliser")?;
+    let mut planner = planner.with_environment(bench.environment(&normaliser)?)?;
+    if let Some(limits) = bench.limits(&normaliser)? {
+        planner = planner.with_limits(limits)?;
+    }
+    Ok(planner)
 }
 
 /// A checker without obstacles: free means inside the normaliser's box `[c − r, c + r]`.

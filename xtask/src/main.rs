@@ -1,6 +1,7 @@
 //! `cargo xtask <command>`: the project's automation (the rust-analyzer pattern). Each
 //! subcommand is a thin driver over the library crates; nothing here is needed to use them.
 
+mod ablate;
 mod bench;
 mod sample;
 mod train;
@@ -42,6 +43,8 @@ enum Command {
     Sample(sample::SampleArgs),
     /// Evaluate every method with weights on the held-out test tasks (SPEC §9).
     Verify(verify::VerifyArgs),
+    /// Compare sampler settings on the validation split (chooses the planner's defaults).
+    Ablate(ablate::AblateArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -62,6 +65,7 @@ fn main() -> anyhow::Result<()> {
         Command::Train(args) => train::run(args),
         Command::Sample(args) => sample::run(args),
         Command::Verify(args) => verify::run(args),
+        Command::Ablate(args) => ablate::run(args),
     }
 }
 

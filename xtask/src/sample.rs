@@ -5,12 +5,11 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use serde_json::json;
-use xflowmp::Planner;
 use xflowmp_bridge::Method;
 use xflowmp_data::{save_motions_svg, Env2D, Layer};
 use xflowmp_motion::Task;
 
-use crate::bench::{parse_point, shipped_weights, Bench, SamplerArgs};
+use crate::bench::{load_planner, parse_point, shipped_weights, Bench, SamplerArgs};
 
 /// Options of `sample`.
 #[derive(Debug, clap::Args)]
@@ -42,7 +41,7 @@ pub struct SampleArgs {
     /// Plan file (JSON).
     #[arg(long, default_value = "plan.json")]
     pub out: PathBuf,
-    /// Picture (SVG; RobotPointMass only).
+    /// Picture (SVG): RobotPointMass samples over the obstacles, or the arm over the shelf.
     #[arg(long, default_value = "plan.svg")]
     pub plot: PathBuf,
     #[command(flatten)]
@@ -57,17 +56,24 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
         .weights
         .clone()
         .unwrap_or_else(|| shipped_weights(args.bench, args.method));
-    let planner = Planner::load(&weights, args.sampler.settings()?)
-        .with_context(|| format!("loading weights {}", weights.display()))?;
+    let mut planner = load_planner(args.bench, &weights, &args.sampler.settings()?)?;
     let normaliser = planner
         .normaliser()
         .cloned()
         .context("the weights file records no normaliser")?;
-    let mut planner = planner.with_environment(args.bench.environment(&normaliser))?;
     let (start, goal) = match (&args.start, &args.goal) {
         (Some(s), Some(g)) => (parse_point(s)?, parse_point(g)?),
         (None, None) if args.bench == Bench::Rpm => {
             (RPM_DEFAULT_TASK.0.to_vec(), RPM_DEFAULT_TASK.1.to_vec())
+        }
+        (None, None) if args.bench == Bench::Kinova => {
+            // The first held-out test task (home-like start, a block on the shelf).
+            let data = args.bench.dataset(false)?;
+            let task = &data.test.tasks[0];
+            (
+                normaliser.denormalise_position(&task.start)?,
+                normaliser.denormalise_position(&task.goal)?,
+            )
         }
         (None, None) => bail!("give --start and --goal for {}", args.bench.key()),
         _ => bail!("give both --start and --goal, or neither"),
@@ -129,6 +135,9 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
         )?;
         eprintln!("picture → {}", args.plot.display());
     }
+    if args.bench == Bench::Kinova {
+        write_arm_outputs(&args, &plan, &normaliser)?;
+    }
     eprintln!(
         "{} of {} samples feasible ({} as integrated, {} repaired) in {:.3} s; plan → {}",
         plan.successes(),
@@ -138,6 +147,27 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
         plan.timing.total_s,
         args.out.display()
     );
+    Ok(())
+}
+
+/// The arm's picture (SVG of the best sample over the shelf) and its ROS `JointTrajectory`
+/// (`<out>.ros.json`): the first feasible sample, else the first sample.
+fn write_arm_outputs(
+    args: &SampleArgs,
+    plan: &xflowmp::Plan,
+    normaliser: &xflowmp_motion::Normaliser,
+) -> anyhow::Result<()> {
+    use xflowmp_kinova::{JointMotion, JointTrajectory, Scene};
+    let best = plan.verdicts.iter().position(|v| v.success()).unwrap_or(0);
+    let layout = plan.motions.layout();
+    let motion = JointMotion::from_normalised(normaliser, &layout, &plan.motions.row_vec(best))?;
+    let scene = Scene::gen3_shelf()?;
+    xflowmp_kinova::plot::write_motion_svg(&scene, &motion, &args.plot)?;
+    eprintln!("picture (sample {best}) → {}", args.plot.display());
+    let ros = JointTrajectory::from_motion(&scene.chain().joint_names(), &motion, "base_link")?;
+    let path = args.out.with_extension("ros.json");
+    write_atomic(&path, ros.to_json()?.as_bytes())?;
+    eprintln!("ROS JointTrajectory (sample {best}) → {}", path.display());
     Ok(())
 }
 

@@ -11,7 +11,7 @@ use xflowmp::{Planner, SamplerSettings};
 use xflowmp_bridge::Method;
 use xflowmp_eval::{energy, jerkiness, mmd, Stats};
 
-use crate::bench::{shipped_weights, workspace_root, Bench, SamplerArgs};
+use crate::bench::{load_planner, shipped_weights, workspace_root, Bench, SamplerArgs};
 use crate::sample::write_atomic;
 
 /// Options of `verify`.
@@ -58,7 +58,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
         (args.tasks, args.n)
     };
     let benches = if args.bench.is_empty() {
-        vec![Bench::Rpm, Bench::Lasa]
+        vec![Bench::Rpm, Bench::Lasa, Bench::Kinova]
     } else {
         args.bench.clone()
     };
@@ -135,33 +135,61 @@ fn evaluate(
     figures: bool,
 ) -> anyhow::Result<MethodResult> {
     let weights: PathBuf = shipped_weights(bench, method);
-    let planner = Planner::load(&weights, settings.clone())?;
-    let normaliser = planner
-        .normaliser()
-        .cloned()
-        .context("weights without a normaliser")?;
-    let mut planner = planner.with_environment(bench.environment(&normaliser))?;
-    let layout = planner.layout();
+    let mut planner = load_planner(bench, &weights, settings)?;
     if figures && bench == Bench::Rpm {
+        let normaliser = planner
+            .normaliser()
+            .cloned()
+            .context("weights without a normaliser")?;
         draw_figures(&mut planner, method, groups, &normaliser)?;
     }
+    Ok(evaluate_planner(&mut planner, groups, n, threads)?.result)
+}
+
+/// The metrics of one planner over some tasks, plus what the ablation also reports.
+pub struct Evaluation {
+    /// The `results.json` row.
+    pub result: MethodResult,
+    /// MMD of the raw samples (network output with endpoints set, before projection/repair).
+    pub mmd_raw: f64,
+    /// Median TJ of the raw samples.
+    pub tj_raw_median: f64,
+    /// Mean field evaluations per planning call.
+    pub field_evals: f64,
+}
+
+/// Plans `n` samples for every task (seed = task index) and computes SPEC §9's metrics.
+pub fn evaluate_planner(
+    planner: &mut Planner,
+    groups: &[xflowmp_data::TaskGroup],
+    n: usize,
+    threads: usize,
+) -> anyhow::Result<Evaluation> {
+    let layout = planner.layout();
     // Warm-up: buffers and thread pools.
     planner.plan(&groups[0].task, n, u64::MAX)?;
-    let (mut mmds, mut tjs, mut ecs, mut times) = (vec![], vec![], vec![], vec![]);
+    let (mut mmds, mut mmds_raw, mut tjs, mut tjs_raw, mut ecs, mut times) =
+        (vec![], vec![], vec![], vec![], vec![], vec![]);
     let (mut feasible, mut ok, mut ok_raw, mut total, mut goal_max) = (0, 0, 0, 0, 0.0f64);
+    let mut evals = 0usize;
+    let rows = |b: &xflowmp_motion::MotionBatch| -> Vec<Vec<f32>> {
+        (0..b.batch()).map(|i| b.row_vec(i)).collect()
+    };
     for (k, g) in groups.iter().enumerate() {
         let plan = planner.plan(&g.task, n, k as u64)?;
         times.push(plan.timing.total_s);
-        let motions: Vec<Vec<f32>> = (0..plan.motions.batch())
-            .map(|i| plan.motions.row_vec(i))
-            .collect();
-        let experts: Vec<Vec<f32>> = (0..g.experts.batch())
-            .map(|i| g.experts.row_vec(i))
-            .collect();
+        evals += plan.solver.field_evals;
+        let motions = rows(&plan.motions);
+        let raw = rows(&plan.raw);
+        let experts = rows(&g.experts);
         mmds.push(mmd(&layout, &motions, &experts)?);
+        mmds_raw.push(mmd(&layout, &raw, &experts)?);
         for m in &motions {
             tjs.push(jerkiness(&layout, m)?);
             ecs.push(energy(&layout, m)?);
+        }
+        for m in &raw {
+            tjs_raw.push(jerkiness(&layout, m)?);
         }
         total += motions.len();
         let s = plan.verdicts.iter().filter(|v| v.success()).count();
@@ -176,20 +204,25 @@ fn evaluate(
     }
     let st = |v: &[f64]| Stats::of(v).context("no values");
     let (tj, ec, t) = (st(&tjs)?, st(&ecs)?, st(&times)?);
-    Ok(MethodResult {
-        mmd: st(&mmds)?.mean,
-        tj_mean: tj.mean,
-        tj_std: tj.std,
-        ec_mean: ec.mean,
-        ec_std: ec.std,
-        tasks_feasible: feasible,
-        tasks_total: groups.len(),
-        sample_success_rate: ok as f64 / total as f64,
-        sample_success_rate_raw: ok_raw as f64 / total as f64,
-        goal_error_max: goal_max,
-        plan_time_median_s: t.median,
-        plan_time_std_s: t.std,
-        threads,
+    Ok(Evaluation {
+        result: MethodResult {
+            mmd: st(&mmds)?.mean,
+            tj_mean: tj.mean,
+            tj_std: tj.std,
+            ec_mean: ec.mean,
+            ec_std: ec.std,
+            tasks_feasible: feasible,
+            tasks_total: groups.len(),
+            sample_success_rate: ok as f64 / total as f64,
+            sample_success_rate_raw: ok_raw as f64 / total as f64,
+            goal_error_max: goal_max,
+            plan_time_median_s: t.median,
+            plan_time_std_s: t.std,
+            threads,
+        },
+        mmd_raw: st(&mmds_raw)?.mean,
+        tj_raw_median: st(&tjs_raw)?.median,
+        field_evals: evals as f64 / groups.len() as f64,
     })
 }
 
@@ -367,6 +400,22 @@ fn results_markdown(
             "## Not evaluated\n\nNo shipped weights yet for: {}.\n",
             missing.join(", ")
         );
+    }
+    // Written by `cargo xtask ablate --write`: embedded so the table that chose the defaults
+    // sits beside the results it produced.
+    for bench in results.keys() {
+        let path = workspace_root().join(format!("docs/ablation-{bench}-xflowmp.md"));
+        if let Ok(table) = std::fs::read_to_string(&path) {
+            let _ = writeln!(
+                s,
+                "## Sampler ablation ({bench}, validation split)\n\n{table}"
+            );
+        }
+    }
+    // The hand-written reading of these numbers; it names the run it describes.
+    if let Ok(analysis) = std::fs::read_to_string(workspace_root().join("docs/results-analysis.md"))
+    {
+        let _ = writeln!(s, "{analysis}");
     }
     s
 }

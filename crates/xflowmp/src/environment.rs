@@ -46,6 +46,9 @@ pub struct CheckerEnvironment<C> {
     pub label: String,
     /// Settings of the SQP repair (the expert smoother's, with the planner's weight).
     pub repair_config: ExpertConfig,
+    /// Physical velocity limits `v_max` per coordinate, checked by
+    /// [`Environment::is_within_limits`] when set (a robot arm; the point mass has none).
+    pub velocity_limits: Option<Vec<f64>>,
 }
 
 impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
@@ -56,7 +59,27 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
             normaliser,
             label: label.into(),
             repair_config: ExpertConfig::default(),
+            velocity_limits: None,
         }
+    }
+
+    /// Uses `config` for the SQP repair (e.g. the arm's expert settings).
+    pub fn with_repair_config(mut self, config: ExpertConfig) -> Self {
+        self.repair_config = config;
+        self
+    }
+
+    /// Also judges physical velocities `|q̇_{l,j}| = |q̃'_{l,j}|·r_j/T ≤ v_max_j` (SPEC §2's
+    /// normalised velocity channel converted back).
+    pub fn with_velocity_limits(mut self, v_max: Vec<f64>) -> Result<Self, PlanError> {
+        if v_max.len() != self.checker.dof() || v_max.iter().any(|v| !(*v > 0.0)) {
+            return Err(PlanError::Settings(format!(
+                "velocity limits {v_max:?}: need {} values > 0",
+                self.checker.dof()
+            )));
+        }
+        self.velocity_limits = Some(v_max);
+        Ok(self)
     }
 
     /// Physical positions (`L × d`, flat) of a normalised motion.
@@ -105,7 +128,22 @@ impl<C: CollisionChecker + Send + Sync> Environment for CheckerEnvironment<C> {
 
     fn is_within_limits(&self, layout: &MotionLayout, motion: &[f32]) -> bool {
         let q = self.physical_positions(layout, motion);
-        q.chunks(layout.dof).all(|p| self.checker.in_bounds(p))
+        if !q.chunks(layout.dof).all(|p| self.checker.in_bounds(p)) {
+            return false;
+        }
+        let Some(v_max) = &self.velocity_limits else {
+            return true;
+        };
+        // Relative slack for the f32 round trip of the projection's exact bound.
+        const SLACK: f64 = 1e-5;
+        let n = &self.normaliser;
+        (0..layout.len).all(|l| {
+            v_max.iter().enumerate().all(|(j, v)| {
+                let dq =
+                    motion[layout.index(l, Channel::Velocity, j)] as f64 * n.radius[j] / n.duration;
+                dq.abs() <= v * (1.0 + SLACK)
+            })
+        })
     }
 
     fn repair(&self, layout: &MotionLayout, motion: &[f32], weight: f64) -> Option<Vec<f32>> {
@@ -123,5 +161,47 @@ impl<C: CollisionChecker + Send + Sync> Environment for CheckerEnvironment<C> {
         }
         diff::fill_derivatives(layout, &mut out).ok()?;
         Some(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use xflowmp_data::Env2D;
+
+    /// A motion at rest at the centre whose velocity channel holds `v` for coordinate 0.
+    fn motion_with_velocity(layout: &MotionLayout, v: f32) -> Vec<f32> {
+        let mut m = vec![0.0f32; layout.width()];
+        for l in 0..layout.len {
+            m[layout.index(l, Channel::Velocity, 0)] = v;
+        }
+        m
+    }
+
+    #[test]
+    fn velocity_limits_are_judged_in_physical_units() {
+        let env2d = Env2D::default();
+        let (lo, hi) = (env2d.lower().to_vec(), env2d.upper().to_vec());
+        // r = 1 per coordinate when the box is [-1, 1]; T = 2 s: physical q̇ = q̃'·r/2.
+        let n = Normaliser::from_bounds(&lo, &hi, 2.0).unwrap();
+        let r0 = n.radius[0];
+        let layout = MotionLayout::new(8, 2).unwrap();
+        let env = CheckerEnvironment::new(env2d, n, "test")
+            .with_velocity_limits(vec![1.0, 1.0])
+            .unwrap();
+        // q̃' = 1.9/r0 → q̇ = 0.95 ≤ 1; q̃' = 2.1/r0 → 1.05 > 1.
+        let ok = motion_with_velocity(&layout, (1.9 / r0) as f32);
+        let bad = motion_with_velocity(&layout, (2.1 / r0) as f32);
+        assert!(env.is_within_limits(&layout, &ok));
+        assert!(!env.is_within_limits(&layout, &bad));
+    }
+
+    #[test]
+    fn bad_velocity_limits_are_typed_errors() {
+        let env2d = Env2D::default();
+        let (lo, hi) = (env2d.lower().to_vec(), env2d.upper().to_vec());
+        let n = Normaliser::from_bounds(&lo, &hi, 1.0).unwrap();
+        let env = CheckerEnvironment::new(Env2D::default(), n, "test");
+        assert!(env.with_velocity_limits(vec![1.0]).is_err());
     }
 }

@@ -1,0 +1,225 @@
+//! `cargo xtask ablate`: the sampler ablation that chooses the planner's default settings
+//! (ODE or SDE, solver, steps, drift form, inpainting), measured on a validation split whose
+//! tasks are in neither the training nor the test set.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use serde::Serialize;
+use xflowmp::{DriftForm, SamplerSettings};
+use xflowmp_bridge::Method;
+use xflowmp_data::TaskGroup;
+use xflowmp_integrate::{AdaptiveSdeSettings, SolverConfig, Tsit45Settings};
+
+use crate::bench::{load_planner, rpm_config, shipped_weights, workspace_root, Bench};
+use crate::sample::write_atomic;
+use crate::verify::{evaluate_planner, MethodResult};
+
+/// Options of `ablate`.
+#[derive(Debug, clap::Args)]
+pub struct AblateArgs {
+    /// Benchmark (RobotPointMass only: it is the one with a generated validation split).
+    #[arg(long, value_enum, default_value = "rpm")]
+    pub bench: Bench,
+    /// Method whose shipped weights are ablated.
+    #[arg(long, default_value = "xflowmp")]
+    pub method: Method,
+    /// Weights file (default: the shipped weights of the method).
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// Validation tasks.
+    #[arg(long, default_value_t = 10)]
+    pub tasks: usize,
+    /// Samples per task.
+    #[arg(long, default_value_t = 25)]
+    pub n: usize,
+    /// Write the table to docs/ablation-<bench>-<method>.md (else only print it).
+    #[arg(long)]
+    pub write: bool,
+}
+
+/// One row of the ablation.
+#[derive(Debug, Serialize)]
+struct Row {
+    label: String,
+    settings: SamplerSettings,
+    field_evals: f64,
+    mmd_raw: f64,
+    tj_raw_median: f64,
+    #[serde(flatten)]
+    result: MethodResult,
+}
+
+/// The validation split: RobotPointMass tasks drawn with another seed (1; training and test use
+/// 0), so its tasks are in neither set. Its experts are the MMD reference.
+pub fn validation_groups(bench: Bench, tasks: usize) -> anyhow::Result<Vec<TaskGroup>> {
+    anyhow::ensure!(
+        bench == Bench::Rpm,
+        "a validation split exists for rpm only (LASA's 30 shapes are all in training)"
+    );
+    let mut cfg = rpm_config(false);
+    cfg.seed = 1;
+    cfg.train_tasks = 1;
+    cfg.test_tasks = tasks;
+    let data = cfg
+        .load_or_generate()
+        .with_context(|| format!("validation split {}", cfg.cache_path().display()))?;
+    Ok(data.test.by_task())
+}
+
+/// The settings compared: every solver of the integrate crate at a few budgets, both drift forms
+/// that keep the marginals (and the paper's Algorithm 1 where there is a score), inpainting.
+fn grid(has_score: bool) -> Vec<(String, SamplerSettings)> {
+    let base = SamplerSettings::default();
+    let ode = |solver: SolverConfig| SamplerSettings {
+        solver,
+        form: DriftForm::ProbabilityFlow,
+        ..base.clone()
+    };
+    let mut g = vec![
+        (
+            "ODE euler ×10".into(),
+            ode(SolverConfig::Euler { steps: 10 }),
+        ),
+        (
+            "ODE euler ×40".into(),
+            ode(SolverConfig::Euler { steps: 40 }),
+        ),
+        ("ODE heun ×10".into(), ode(SolverConfig::Heun { steps: 10 })),
+        ("ODE rk4 ×5".into(), ode(SolverConfig::Rk4 { steps: 5 })),
+        ("ODE rk4 ×10".into(), ode(SolverConfig::Rk4 { steps: 10 })),
+        ("ODE rk4 ×25".into(), ode(SolverConfig::Rk4 { steps: 25 })),
+        (
+            "ODE tsit45 rtol 1e-3".into(),
+            ode(SolverConfig::Tsit45(Tsit45Settings {
+                rtol: 1e-3,
+                atol: 1e-4,
+                ..Tsit45Settings::default()
+            })),
+        ),
+        (
+            "ODE rk4 ×10 + inpainting".into(),
+            SamplerSettings {
+                inpaint: true,
+                ..ode(SolverConfig::Rk4 { steps: 10 })
+            },
+        ),
+    ];
+    if has_score {
+        let sde = |solver: SolverConfig| SamplerSettings {
+            solver,
+            form: DriftForm::Sde,
+            ..base.clone()
+        };
+        g.push((
+            "SDE euler–maruyama ×40".into(),
+            sde(SolverConfig::EulerMaruyama { steps: 40 }),
+        ));
+        g.push((
+            "SDE euler–maruyama ×100".into(),
+            sde(SolverConfig::EulerMaruyama { steps: 100 }),
+        ));
+        g.push((
+            "SDE stochastic heun rtol 1e-2".into(),
+            sde(SolverConfig::StochasticHeun(AdaptiveSdeSettings {
+                rtol: 1e-2,
+                atol: 1e-3,
+                ..AdaptiveSdeSettings::default()
+            })),
+        ));
+        g.push((
+            "paper Alg. 1 (v − ½σ²s) rk4 ×10".into(),
+            SamplerSettings {
+                form: DriftForm::PaperAlgorithm1,
+                ..ode(SolverConfig::Rk4 { steps: 10 })
+            },
+        ));
+    }
+    g
+}
+
+pub fn run(args: AblateArgs) -> anyhow::Result<()> {
+    let weights = args
+        .weights
+        .clone()
+        .unwrap_or_else(|| shipped_weights(args.bench, args.method));
+    let groups = validation_groups(args.bench, args.tasks)?;
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut planner = load_planner(args.bench, &weights, &SamplerSettings::default())?;
+    let has_score = planner.bridge().has_score();
+    let mut rows = Vec::new();
+    for (label, settings) in grid(has_score) {
+        planner.settings = settings.clone();
+        let e = evaluate_planner(&mut planner, &groups, args.n, threads)
+            .with_context(|| format!("ablation row '{label}'"))?;
+        eprintln!(
+            "{label:34} evals {:6.1}  MMD {:7.3} (raw {:7.3})  TJ raw median {:10.3e}  feasible {}/{}  ok {:.2} (raw {:.2})  {:.3} s",
+            e.field_evals, e.result.mmd, e.mmd_raw, e.tj_raw_median, e.result.tasks_feasible,
+            e.result.tasks_total, e.result.sample_success_rate, e.result.sample_success_rate_raw,
+            e.result.plan_time_median_s
+        );
+        rows.push(Row {
+            label,
+            settings,
+            field_evals: e.field_evals,
+            mmd_raw: e.mmd_raw,
+            tj_raw_median: e.tj_raw_median,
+            result: e.result,
+        });
+    }
+    let name = format!("ablation-{}-{}", args.bench.key(), args.method.key());
+    let json = workspace_root().join(format!("target/verify/{name}.json"));
+    std::fs::create_dir_all(json.parent().context("no folder")?)?;
+    write_atomic(&json, serde_json::to_string_pretty(&rows)?.as_bytes())?;
+    let md = markdown(&rows, &weights, args.tasks, args.n, threads);
+    println!("{md}");
+    if args.write {
+        let path = workspace_root().join(format!("docs/{name}.md"));
+        write_atomic(&path, md.as_bytes())?;
+        eprintln!("table → {}", path.display());
+    }
+    Ok(())
+}
+
+fn markdown(
+    rows: &[Row],
+    weights: &std::path::Path,
+    tasks: usize,
+    n: usize,
+    threads: usize,
+) -> String {
+    let mut s = String::new();
+    let file = weights.file_name().map_or_else(
+        || weights.display().to_string(),
+        |f| f.to_string_lossy().into_owned(),
+    );
+    let _ = writeln!(
+        s,
+        "Sampler ablation of `{file}` on {tasks} validation tasks (RobotPointMass seed 1: in neither \
+         the training nor the test set), {n} samples each, {threads} threads \
+         (`cargo xtask ablate --write`). \"raw\" is the network's output with endpoints set; the \
+         other columns are after projection and repair.\n"
+    );
+    let _ = writeln!(
+        s,
+        "| sampler | field evals | MMD | MMD raw | TJ raw median | feasible tasks | samples ok (raw) | time median (s) |\n|---|---|---|---|---|---|---|---|"
+    );
+    for r in rows {
+        let _ = writeln!(
+            s,
+            "| {} | {:.0} | {:.3} | {:.3} | {:.3e} | {}/{} | {:.2} ({:.2}) | {:.3} |",
+            r.label,
+            r.field_evals,
+            r.result.mmd,
+            r.mmd_raw,
+            r.tj_raw_median,
+            r.result.tasks_feasible,
+            r.result.tasks_total,
+            r.result.sample_success_rate,
+            r.result.sample_success_rate_raw,
+            r.result.plan_time_median_s
+        );
+    }
+    s
+}
