@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
-use xflowmp_bridge::{Bridge, Method};
+use xflowmp_bridge::{Bridge, FieldParam, Method, DATA_PARAM_GAP};
 use xflowmp_motion::ChannelScale;
 use xflowmp_nets::{AdamConfig, ArchPreset, MemorySource, TrainConfig, Trainer, UNetConfig};
 
@@ -50,6 +50,10 @@ pub struct TrainArgs {
     /// (`target/xflowmp-train/<bench>-<method>[-<tag>].ckpt.safetensors`).
     #[arg(long)]
     pub tag: Option<String>,
+    /// What the field network outputs: `data` (x̂1, mapped to the drift; see
+    /// `xflowmp_bridge::prediction`) or `velocity` (the drift itself).
+    #[arg(long, default_value = "data")]
+    pub param: String,
     /// Adam learning rate.
     #[arg(long, default_value_t = 2e-4)]
     pub lr: f64,
@@ -70,10 +74,18 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         layout.len,
         layout.dof
     );
+    let param = match args.param.as_str() {
+        "data" => FieldParam::Data {
+            gap: DATA_PARAM_GAP,
+        },
+        "velocity" => FieldParam::Velocity,
+        other => anyhow::bail!("--param '{other}': expected data or velocity"),
+    };
     let bridge = match args.method {
         Method::XFlowMp => Bridge::xflowmp(args.sigma, args.order)?,
         m => Bridge::preset(m),
-    };
+    }
+    .with_field_param(param)?;
     let arch = UNetConfig::preset(args.preset, layout, args.bench.num_classes());
     let cfg = TrainConfig {
         batch_size: args.batch,

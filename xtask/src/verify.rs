@@ -81,8 +81,14 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
             continue;
         }
         let data = bench.dataset(false)?;
-        let groups = data.test.by_task();
-        let groups = &groups[..tasks.min(groups.len())];
+        let mut groups = data.test.by_task();
+        groups.truncate(tasks.min(groups.len()));
+        if bench == Bench::Lasa {
+            // One test demonstration per task is too few for an MMD reference: compare with all
+            // demonstrations of the task's shape (train and test), as the issue asks.
+            class_references(&data, &mut groups)?;
+        }
+        let groups = &groups[..];
         references.insert(bench.key(), expert_reference(groups)?);
         for method in methods {
             let r = evaluate(
@@ -144,6 +150,26 @@ fn evaluate(
         draw_figures(&mut planner, method, groups, &normaliser)?;
     }
     Ok(evaluate_planner(&mut planner, groups, n, threads)?.result)
+}
+
+/// Replaces each group's experts by every motion (train and test) of the task's class.
+fn class_references(
+    data: &xflowmp_data::Dataset,
+    groups: &mut [xflowmp_data::TaskGroup],
+) -> anyhow::Result<()> {
+    for g in groups.iter_mut() {
+        let class = g.task.class_id.context("a LASA task without a shape id")?;
+        let mut rows = Vec::new();
+        for split in [&data.train, &data.test] {
+            for (i, &k) in split.task_of.iter().enumerate() {
+                if split.tasks[k].class_id == Some(class) {
+                    rows.push(split.motions.row_vec(i));
+                }
+            }
+        }
+        g.experts = xflowmp_motion::MotionBatch::from_rows(g.experts.layout(), &rows)?;
+    }
+    Ok(())
 }
 
 /// The metrics of one planner over some tasks, plus what the ablation also reports.

@@ -6,7 +6,7 @@ use rand_distr::StandardNormal;
 use xflowmp_motion::{MotionBatch, MotionLayout};
 
 use crate::method::{preset_parts, xflowmp_parts};
-use crate::{BridgeError, Coupling, MeanPath, Method, NoiseSchedule, Real};
+use crate::{BridgeError, Coupling, FieldParam, MeanPath, Method, NoiseSchedule, Real};
 
 /// How far flow time is kept from 0 and 1 where a term divides by `s(1−s)` (SPEC §3).
 pub const S_CLAMP: f64 = 1e-5;
@@ -22,6 +22,10 @@ pub struct Bridge {
     pub noise: NoiseSchedule,
     /// Whether a score network `s_θ ≈ ∇log p_s` is trained beside the motion field.
     pub score_head: bool,
+    /// What the field network outputs (the drift, or `x̂1` mapped to the drift); files written
+    /// before this field existed read as [`FieldParam::Velocity`].
+    #[serde(default)]
+    pub field_param: FieldParam,
 }
 
 /// What [`Bridge::sample_at`] returns for one motion at one flow time.
@@ -84,7 +88,15 @@ impl Bridge {
             path,
             noise,
             score_head,
+            field_param: FieldParam::Velocity,
         }
+    }
+
+    /// The same bridge with the field network read as `param`.
+    pub fn with_field_param(mut self, param: FieldParam) -> Result<Self, BridgeError> {
+        param.validate()?;
+        self.field_param = param;
+        Ok(self)
     }
 
     /// XFlowMP with diffusion `σ` and interpolant order `k`: Sinkhorn with reg `2σ²`,
@@ -96,6 +108,7 @@ impl Bridge {
             path,
             noise,
             score_head,
+            field_param: FieldParam::Velocity,
         };
         b.validate()?;
         Ok(b)
@@ -106,6 +119,7 @@ impl Bridge {
         self.coupling.validate()?;
         self.path.validate()?;
         self.noise.validate()?;
+        self.field_param.validate()?;
         if self.score_head && !self.noise.is_stochastic() {
             return Err(BridgeError::InvalidParameter {
                 name: "σ",

@@ -51,6 +51,7 @@ mod error;
 mod method;
 pub mod noise;
 pub mod path;
+pub mod prediction;
 
 pub use bridge::{Bridge, BridgeSample, TrainingBatch, S_CLAMP};
 pub use coupling::Coupling;
@@ -58,6 +59,7 @@ pub use error::BridgeError;
 pub use method::{Method, XFLOWMP_DEFAULT_ORDER, XFLOWMP_DEFAULT_SIGMA};
 pub use noise::NoiseSchedule;
 pub use path::{MeanPath, PathCoefficients, FM_SIGMA_MIN};
+pub use prediction::{FieldParam, PredictionMap, DATA_PARAM_GAP};
 
 /// The scalar types the bridge computes with: arithmetic is always done in f64.
 pub trait Real: Copy + Send + Sync + 'static {

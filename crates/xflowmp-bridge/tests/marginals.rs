@@ -57,6 +57,7 @@ fn simulate(form: Form, seed: u64) -> (f64, f64) {
         path: MeanPath::Linear,
         noise: NoiseSchedule::BrownianBridge { sigma: G },
         score_head: true,
+        field_param: xflowmp_bridge::FieldParam::Velocity,
     };
     // One scalar coordinate: the smallest layout, with the other channels ignored.
     let lay = MotionLayout::new(2, 1).unwrap();

@@ -271,6 +271,35 @@ fn loss_gradients() {
 }
 
 #[test]
+fn channel_map_gradients() {
+    // Two rows of L = 2, d = 2 (C = 6), each with its own non-symmetric 3 × 3 map.
+    let maps = vec![
+        [[1.5, -0.3, 0.2], [0.0, 2.0, 0.0], [0.0, 0.0, -0.7]],
+        [[0.1, 0.4, -1.2], [0.0, 0.9, 0.0], [0.5, 0.0, 3.0]],
+    ];
+    let mut rng = ChaCha8Rng::seed_from_u64(15);
+    let inputs = vec![(rand_vec(&mut rng, 2 * 2 * 6, 1.0), (2, 2, 6))];
+    check(
+        vec![],
+        inputs,
+        move |be, a| be.map_channels(a[0].clone(), &maps),
+        usize::MAX,
+        15,
+    );
+}
+
+#[test]
+fn channel_map_value_by_hand() {
+    let dev = Cpu::default();
+    let mut be = TapeBackend::<f64>::new(&dev, &[], Rc::new(RefCell::new(Scratch::default())));
+    // One row, L = 1, d = 1: channels (q, q̇, q̈) = (1, 2, 3).
+    let x = be.input(vec![1.0, 2.0, 3.0], 1, 1, 3).unwrap();
+    let m = [[1.0, 1.0, 1.0], [0.0, 2.0, 0.0], [0.0, 0.0, 3.0]];
+    let y = be.map_channels(x, &[m]).unwrap();
+    assert_eq!(y.v.as_slice(), &[6.0, 4.0, 9.0]);
+}
+
+#[test]
 fn loss_value_by_hand() {
     let dev = Cpu::default();
     let mut be = TapeBackend::<f64>::new(&dev, &[], Rc::new(RefCell::new(Scratch::default())));

@@ -169,6 +169,55 @@ where
         })
     }
 
+    /// The x̂1-part of the data parameterisation (`xflowmp_bridge::FieldParam::Data`), per row
+    /// `i`: `v_i = B_i x̂1_i`, with `B_i` a 3 × 3 matrix over the channels `[q, q̇, q̈]` of each
+    /// sample and coordinate (the caller folds `A_i x_s` into the target). Backward: `Bᵢᵀ`.
+    pub fn map_channels(&mut self, x: Act<E>, b: &[[[f64; 3]; 3]]) -> Result<Act<E>, NetError> {
+        if b.len() != x.b || x.c % 3 != 0 {
+            return Err(NetError::shape(
+                "channel maps (one per row, C = 3d)",
+                x.b,
+                b.len(),
+            ));
+        }
+        let (rows, d) = (x.b, x.c / 3);
+        let per = x.l * x.c;
+        let apply = move |m: &[[f64; 3]; 3], transpose: bool, src: &[E], dst: &mut [E]| {
+            for (sr, dr) in src.chunks_exact(3 * d).zip(dst.chunks_exact_mut(3 * d)) {
+                for j in 0..d {
+                    let v = [sr[j].f64(), sr[d + j].f64(), sr[2 * d + j].f64()];
+                    for c in 0..3 {
+                        let acc: f64 = (0..3)
+                            .map(|k| if transpose { m[k][c] } else { m[c][k] } * v[k])
+                            .sum();
+                        dr[c * d + j] += E::of(acc);
+                    }
+                }
+            }
+        };
+        let mut out = vec![E::ZERO; x.v.len()];
+        for r in 0..rows {
+            apply(
+                &b[r],
+                false,
+                &x.v[r * per..(r + 1) * per],
+                &mut out[r * per..(r + 1) * per],
+            );
+        }
+        let maps = b.to_vec();
+        self.record(
+            out,
+            (x.b, x.l, x.c),
+            vec![(x.t, key(&x.v))],
+            move |dy, gr| {
+                for (r, m) in maps.iter().enumerate() {
+                    let span = r * per..(r + 1) * per;
+                    apply(m, true, &dy[span.clone()], &mut gr[0][span]);
+                }
+            },
+        )
+    }
+
     /// Mean-squared loss of SPEC §3 in its stable form:
     /// `𝓛 = mean_{i,k} (v_ik − u_ik)² + mean_{i,k} (σ_i ŝ_ik + ε_ik)²`; either term may be absent
     /// (the motion field and the score network share no weights, so each can be

@@ -11,7 +11,7 @@ use faer::Mat;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use xflowmp_bridge::Bridge;
+use xflowmp_bridge::{Bridge, FieldParam};
 use xflowmp_motion::{ChannelScale, MotionLayout, Normaliser, Task};
 
 use crate::io::{push_net, write_atomic, write_file, Model, NamedTensor, Parsed};
@@ -231,12 +231,16 @@ impl Trainer {
         tasks: &[Task],
         field_target: Option<Vec<f32>>,
         score_target: Option<(Vec<f32>, Vec<f32>)>,
+        field_maps: Option<&[[[f64; 3]; 3]]>,
     ) -> Result<(Vec<Vec<f32>>, f64), NetError> {
         let b = s.len();
         let mut be = TapeBackend::new(&self.dev, net.params(), self.scratch.clone());
         let (temb, tin, ids) = net.unet().conditioning::<f32>(s, tasks)?;
         let x = be.input(xs, b, self.layout.len, self.layout.channels())?;
-        let out = net.unet().forward(&mut be, x, temb, tin, ids.as_deref())?;
+        let mut out = net.unet().forward(&mut be, x, temb, tin, ids.as_deref())?;
+        if let Some(maps) = field_maps {
+            out = be.map_channels(out, maps)?;
+        }
         let (loss, fm, sm) = match (field_target, score_target) {
             (Some(u), _) => be.loss(Some((out, u)), None)?,
             (None, Some((sigma, eps))) => be.loss(None, Some((out, sigma, eps)))?,
@@ -283,13 +287,36 @@ impl Trainer {
             .map_err(|e| NetError::Bridge(e.to_string()))?;
         let tb_tasks: Vec<Task> = tb.data_index.iter().map(|&j| tasks[j].clone()).collect();
         let xs = rows(&tb.x_s);
+        // Data parameterisation: v_θ = A x_s + B x̂1, so the loss ‖v_θ − u‖² regresses B x̂1
+        // on u − A x_s.
+        let mut target = rows(&tb.drift);
+        let maps: Option<Vec<[[f64; 3]; 3]>> = match self.bridge.field_param {
+            FieldParam::Velocity => None,
+            FieldParam::Data { gap } => {
+                let w = self.layout.width();
+                let mut bs = Vec::with_capacity(tb.s.len());
+                for (i, &si) in tb.s.iter().enumerate() {
+                    let m = self.bridge.path.prediction_map(si as f64, gap);
+                    let span = i * w..(i + 1) * w;
+                    let mut ax = vec![0f32; w];
+                    let zero = vec![0f32; w];
+                    m.apply(&self.layout, &xs[span.clone()], &zero, &mut ax);
+                    for (t, a) in target[span].iter_mut().zip(&ax) {
+                        *t -= a;
+                    }
+                    bs.push(m.b);
+                }
+                Some(bs)
+            }
+        };
         let (mut gf, fm) = self.grads(
             &self.field,
             xs.clone(),
             &tb.s,
             &tb_tasks,
-            Some(rows(&tb.drift)),
+            Some(target),
             None,
+            maps.as_deref(),
         )?;
         let (mut gs, sm) = match &self.score {
             Some(sn) => {
@@ -300,6 +327,7 @@ impl Trainer {
                     &tb_tasks,
                     None,
                     Some((tb.sigma.clone(), rows(&tb.eps))),
+                    None,
                 )?;
                 (Some(g), v)
             }

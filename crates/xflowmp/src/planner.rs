@@ -254,6 +254,7 @@ impl Planner {
         } as f32;
 
         let field_net = &mut self.field;
+        let (field_param, path) = (self.bridge.field_param, self.bridge.path);
         let mut score_net = self.score.as_mut();
         let mut s_rows = vec![0f32; b];
         let mut score_buf = vec![0f32; b * w];
@@ -266,6 +267,12 @@ impl Planner {
                 &tasks,
                 MatMut::from_row_major_slice_mut(dx, b, w),
             )?;
+            // Data parameterisation: the net gave x̂1; the drift is A x_s + B x̂1.
+            if let Some(map) = field_param.map(&path, s) {
+                for (xr, dr) in x.chunks_exact(w).zip(dx.chunks_exact_mut(w)) {
+                    map.apply_in_place(&layout, xr, dr);
+                }
+            }
             if score_sign != 0.0 {
                 if let Some(net) = score_net.as_deref_mut() {
                     let out = MatMut::from_row_major_slice_mut(&mut score_buf, b, w);
