@@ -28,8 +28,11 @@ pub struct TrainArgs {
     /// Architecture preset: tiny, default or large.
     #[arg(long, default_value = "default")]
     pub preset: ArchPreset,
-    /// XFlowMP's σ (ignored by the baselines).
-    #[arg(long, default_value_t = xflowmp_bridge::XFLOWMP_DEFAULT_SIGMA)]
+    /// XFlowMP's σ (ignored by the baselines). The SPEC's default is 1.0; 0.1 is what the shipped
+    /// weights use: at σ = 1 the Brownian-bridge term σ̇_s ε of the drift target has variance
+    /// ≈ 4.8 σ² per element averaged over s and dominated the field loss (batch means 1.6–11 at
+    /// 9000 steps); σ = 0.1 reached in 2000 steps the raw-sample TJ that σ = 1 had at 9000.
+    #[arg(long, default_value_t = 0.1)]
     pub sigma: f64,
     /// XFlowMP's interpolant order k (ignored by the baselines).
     #[arg(long, default_value_t = xflowmp_bridge::XFLOWMP_DEFAULT_ORDER)]
@@ -52,10 +55,11 @@ pub struct TrainArgs {
     pub tag: Option<String>,
     /// What the field network outputs: `data` (x̂1, mapped to the drift; see
     /// `xflowmp_bridge::prediction`) or `velocity` (the drift itself).
-    #[arg(long, default_value = "data")]
+    #[arg(long, default_value = "velocity")]
     pub param: String,
-    /// Adam learning rate.
-    #[arg(long, default_value_t = 2e-4)]
+    /// Adam learning rate (1e-3 halved the field loss at 500 steps against 2e-4 and denoised
+    /// better at 1000 steps than 2e-4 at 2000: `examples/denoise_probe.rs`).
+    #[arg(long, default_value_t = 1e-3)]
     pub lr: f64,
 }
 
