@@ -37,6 +37,10 @@ pub struct AblateArgs {
     /// Write the table to docs/ablation-<bench>-<method>.md (else only print it).
     #[arg(long)]
     pub write: bool,
+    /// Record the best row's settings in the weights file (`xflowmp.sampler`), so the planner
+    /// and the xtask use them by default.
+    #[arg(long)]
+    pub adopt: bool,
 }
 
 /// One row of the ablation.
@@ -146,7 +150,7 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
         .unwrap_or_else(|| shipped_weights(args.bench, args.method));
     let groups = validation_groups(args.bench, args.tasks)?;
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let mut planner = load_planner(args.bench, &weights, &SamplerSettings::default())?;
+    let mut planner = load_planner(args.bench, &weights, Some(&SamplerSettings::default()))?;
     let has_score = planner.bridge().has_score();
     let mut rows = Vec::new();
     for (label, settings) in grid(has_score) {
@@ -172,7 +176,23 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
     let json = workspace_root().join(format!("target/verify/{name}.json"));
     std::fs::create_dir_all(json.parent().context("no folder")?)?;
     write_atomic(&json, serde_json::to_string_pretty(&rows)?.as_bytes())?;
-    let md = markdown(&rows, &weights, args.tasks, args.n, threads);
+    let best = best_row(&rows).context("no ablation rows")?;
+    let mut md = markdown(&rows, &weights, args.tasks, args.n, threads);
+    let _ = writeln!(
+        md,
+        "\nChosen (most samples feasible after projection and repair, then most tasks, then lowest \
+         MMD, then fastest): **{}**.",
+        rows[best].label
+    );
+    if args.adopt {
+        let mut model = xflowmp_nets::Model::load(&weights)?;
+        model.info.insert(
+            xflowmp::SAMPLER_INFO_KEY.into(),
+            serde_json::to_string(&rows[best].settings)?,
+        );
+        model.save(&weights)?;
+        eprintln!("adopted '{}' → {}", rows[best].label, weights.display());
+    }
     println!("{md}");
     if args.write {
         let path = workspace_root().join(format!("docs/{name}.md"));
@@ -180,6 +200,23 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
         eprintln!("table → {}", path.display());
     }
     Ok(())
+}
+
+/// Index of the best row: highest success rate, then feasible tasks, then lowest MMD, then time.
+fn best_row(rows: &[Row]) -> Option<usize> {
+    let key = |r: &Row| {
+        (
+            -r.result.sample_success_rate,
+            -(r.result.tasks_feasible as f64),
+            r.result.mmd,
+            r.result.plan_time_median_s,
+        )
+    };
+    (0..rows.len()).min_by(|&a, &b| {
+        key(&rows[a])
+            .partial_cmp(&key(&rows[b]))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    })
 }
 
 fn markdown(

@@ -107,13 +107,17 @@ impl Bench {
 }
 
 /// A planner over a weights file with the benchmark's environment.
+/// `settings: None` uses the settings recorded in the weights file (or the planner's defaults).
 pub fn load_planner(
     bench: Bench,
     weights: &std::path::Path,
-    settings: &xflowmp::SamplerSettings,
+    settings: Option<&xflowmp::SamplerSettings>,
 ) -> anyhow::Result<xflowmp::Planner> {
-    let planner = xflowmp::Planner::load(weights, settings.clone())
-        .with_context(|| format!("loading {}", weights.display()))?;
+    let planner = match settings {
+        Some(s) => xflowmp::Planner::load(weights, s.clone()),
+        None => xflowmp::Planner::load_recorded(weights),
+    }
+    .with_context(|| format!("loading {}", weights.display()))?;
     let normaliser = planner
         .normaliser()
         .cloned()
@@ -201,8 +205,12 @@ pub struct SamplerArgs {
 }
 
 impl SamplerArgs {
-    /// The planner settings these options select.
-    pub fn settings(&self) -> anyhow::Result<xflowmp::SamplerSettings> {
+    /// The planner settings these options select, or `None` when neither option is given (then
+    /// the weights file's recorded settings apply, else the planner's defaults).
+    pub fn settings(&self) -> anyhow::Result<Option<xflowmp::SamplerSettings>> {
+        if self.solver.is_none() && self.form.is_none() {
+            return Ok(None);
+        }
         let mut s = xflowmp::SamplerSettings::default();
         if let Some(j) = &self.solver {
             s.solver = serde_json::from_str(j).with_context(|| format!("--solver '{j}'"))?;
@@ -213,7 +221,7 @@ impl SamplerArgs {
             None if s.solver.is_stochastic() => xflowmp::DriftForm::Sde,
             None => xflowmp::DriftForm::ProbabilityFlow,
         };
-        Ok(s)
+        Ok(Some(s))
     }
 }
 

@@ -56,7 +56,7 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
         .weights
         .clone()
         .unwrap_or_else(|| shipped_weights(args.bench, args.method));
-    let mut planner = load_planner(args.bench, &weights, &args.sampler.settings()?)?;
+    let mut planner = load_planner(args.bench, &weights, args.sampler.settings()?.as_ref())?;
     let normaliser = planner
         .normaliser()
         .cloned()

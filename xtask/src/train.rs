@@ -126,13 +126,63 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     if let Some(dir) = out.parent() {
         std::fs::create_dir_all(dir)?;
     }
-    trainer.ema_model()?.save(&out)?;
+    let mut model = trainer.ema_model()?;
+    let wall = t0.elapsed().as_secs_f64();
+    // What reproduces these weights: the command's settings, the data, the machine. A resumed run
+    // records the wall time of its last leg only (earlier legs are in the checkpoint's log).
+    let record = serde_json::json!({
+        "command": "cargo xtask train",
+        "bench": args.bench.key(),
+        "method": args.method.key(),
+        "steps": trainer.step_count(),
+        "batch": args.batch,
+        "preset": format!("{:?}", args.preset).to_lowercase(),
+        "sigma": args.sigma,
+        "order": args.order,
+        "param": args.param,
+        "lr": args.lr,
+        "seed": args.seed,
+        "resumed": args.resume,
+        "dataset": data.meta.generator_config,
+        "dataset_seed": data.meta.seed,
+        "wall_time_s": wall,
+        "threads": rayon_threads(),
+        "machine": machine(),
+        "final_loss": trainer.log().last().map(|s| s.loss),
+    });
+    model
+        .info
+        .insert("xflowmp.training".into(), record.to_string());
+    model.save(&out)?;
     let last = trainer.log().last().map(|s| s.loss).unwrap_or(f64::NAN);
     eprintln!(
-        "trained {} steps in {:.1} s (final loss {last:.4}); weights → {}",
+        "trained {} steps in {wall:.1} s (final loss {last:.4}); weights → {}",
         trainer.step_count(),
-        t0.elapsed().as_secs_f64(),
         out.display()
     );
     Ok(())
+}
+
+/// Threads the kernels use (`RAYON_NUM_THREADS`, else the cores).
+fn rayon_threads() -> usize {
+    std::env::var("RAYON_NUM_THREADS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .filter(|n: &usize| *n > 0)
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
+/// The CPU model and core count, as `/proc/cpuinfo` names them (Linux; "unknown" elsewhere).
+pub fn machine() -> String {
+    let model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|m| m.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    format!("{model}, {cores} cores")
 }

@@ -97,7 +97,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
                 groups,
                 n,
                 threads,
-                &args.sampler.settings()?,
+                args.sampler.settings()?.as_ref(),
                 !args.quick,
             )
             .with_context(|| format!("verifying {} on {}", method, bench.key()))?;
@@ -137,7 +137,7 @@ fn evaluate(
     groups: &[xflowmp_data::TaskGroup],
     n: usize,
     threads: usize,
-    settings: &SamplerSettings,
+    settings: Option<&SamplerSettings>,
     figures: bool,
 ) -> anyhow::Result<MethodResult> {
     let weights: PathBuf = shipped_weights(bench, method);

@@ -8,7 +8,7 @@
 //! `safetensors.torch.load_file` reads it as is. Files are written to a temporary file beside
 //! the target and renamed over it, so a crash never leaves a half-written file.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
@@ -38,7 +38,21 @@ pub struct Model {
     /// Per-channel scales of the space the networks were trained in (identity for files that
     /// do not record one).
     pub channel_scale: ChannelScale,
+    /// Further records, JSON text under keys of the form `xflowmp.<name>` outside the ones
+    /// above (the xtask writes `xflowmp.training`: config, seed, steps, wall time, machine; and
+    /// `xflowmp.sampler`: the sampler settings chosen for these weights). Kept verbatim.
+    pub info: BTreeMap<String, String>,
 }
+
+/// Metadata keys the model format itself owns; every other `xflowmp.*` key is [`Model::info`].
+const OWN_KEYS: [&str; 6] = [
+    "xflowmp.format",
+    "xflowmp.arch",
+    "xflowmp.bridge",
+    "xflowmp.layout",
+    "xflowmp.normaliser",
+    "xflowmp.channel_scale",
+];
 
 impl Model {
     /// Tape-free evaluators of the motion field and (when present) the score network, weights
@@ -75,6 +89,16 @@ impl Model {
             })
         };
         let mut m = HashMap::new();
+        for (k, v) in &self.info {
+            if !k.starts_with("xflowmp.") || OWN_KEYS.contains(&k.as_str()) {
+                return Err(NetError::Metadata {
+                    field: k.clone(),
+                    problem: "an info key must be `xflowmp.<name>` outside the format's own keys"
+                        .into(),
+                });
+            }
+            m.insert(k.clone(), v.clone());
+        }
         m.insert("xflowmp.format".into(), FORMAT.into());
         m.insert(
             "xflowmp.arch".into(),
@@ -298,6 +322,17 @@ impl<'a> Parsed<'a> {
         } else {
             None
         };
+        // Training checkpoints keep their optimiser state under `xflowmp.train`: not model info.
+        let info = self
+            .meta
+            .iter()
+            .filter(|(k, _)| {
+                k.starts_with("xflowmp.")
+                    && !OWN_KEYS.contains(&k.as_str())
+                    && *k != "xflowmp.train"
+            })
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect();
         Ok(Model {
             field,
             score,
@@ -305,6 +340,7 @@ impl<'a> Parsed<'a> {
             layout,
             normaliser,
             channel_scale,
+            info,
         })
     }
 }

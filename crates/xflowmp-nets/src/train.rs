@@ -202,6 +202,7 @@ impl Trainer {
             layout: self.layout,
             normaliser: self.normaliser.clone(),
             channel_scale: self.channel_scale,
+            info: Default::default(),
         }
     }
 
@@ -219,6 +220,7 @@ impl Trainer {
             layout: self.layout,
             normaliser: self.normaliser.clone(),
             channel_scale: self.channel_scale,
+            info: Default::default(),
         })
     }
 

@@ -134,7 +134,23 @@ fn sample_model() -> Model {
         channel_scale: ChannelScale {
             scale: [1.0, 2.5, 17.0],
         },
+        info: [(
+            "xflowmp.training".to_string(),
+            r#"{"steps":3,"seed":0}"#.to_string(),
+        )]
+        .into_iter()
+        .collect(),
     }
+}
+
+#[test]
+fn info_keys_of_the_format_itself_are_refused() {
+    let mut m = sample_model();
+    m.info.insert("xflowmp.bridge".into(), "{}".into());
+    assert!(matches!(
+        m.save(&tmp("bad-info.safetensors")),
+        Err(NetError::Metadata { .. })
+    ));
 }
 
 #[test]
@@ -147,6 +163,7 @@ fn save_load_round_trip_is_bit_exact() {
     assert_eq!(back.bridge, m.bridge);
     assert_eq!(back.layout, m.layout);
     assert_eq!(back.normaliser, m.normaliser);
+    assert_eq!(back.info, m.info);
     assert_eq!(back.field.config(), m.field.config());
     let b = 3;
     let x = Mat::<f32>::from_fn(b, m.layout.width(), |i, k| {

@@ -21,7 +21,7 @@ mod settings;
 
 pub use environment::{CheckerEnvironment, Environment, Judge};
 pub use error::PlanError;
-pub use planner::{Plan, PlanTiming, Planner};
+pub use planner::{recorded_settings, Plan, PlanTiming, Planner, SAMPLER_INFO_KEY};
 pub use settings::{DriftForm, SamplerSettings};
 
 /// The types most users need.

@@ -73,6 +73,22 @@ impl Plan {
     }
 }
 
+/// Metadata key of the sampler settings chosen for a weights file.
+pub const SAMPLER_INFO_KEY: &str = "xflowmp.sampler";
+
+/// The sampler settings recorded in a model's metadata, if any.
+pub fn recorded_settings(model: &Model) -> Result<Option<SamplerSettings>, PlanError> {
+    model
+        .info
+        .get(SAMPLER_INFO_KEY)
+        .map(|text| {
+            serde_json::from_str(text).map_err(|e| {
+                PlanError::Settings(format!("{SAMPLER_INFO_KEY} in the weights file: {e}"))
+            })
+        })
+        .transpose()
+}
+
 /// The planner: noise → integration of the learned field → endpoints → dynamic-limit projection
 /// → checks → SQP repair of samples still in collision (SPEC §3, §4, §7).
 pub struct Planner {
@@ -115,9 +131,18 @@ impl Planner {
         })
     }
 
-    /// Loads a self-describing weights file (`xflowmp-nets` format).
+    /// Loads a self-describing weights file (`xflowmp-nets` format) with explicit settings.
     pub fn load(path: &Path, settings: SamplerSettings) -> Result<Self, PlanError> {
         Self::from_model(Model::load(path)?, settings)
+    }
+
+    /// Loads a weights file with the sampler settings recorded in it (metadata key
+    /// [`SAMPLER_INFO_KEY`], written by `cargo xtask ablate --adopt`), or
+    /// [`SamplerSettings::default`] when it records none.
+    pub fn load_recorded(path: &Path) -> Result<Self, PlanError> {
+        let model = Model::load(path)?;
+        let settings = recorded_settings(&model)?.unwrap_or_default();
+        Self::from_model(model, settings)
     }
 
     /// Sets the environment used for task checks, verdicts and repair.

@@ -240,3 +240,68 @@ fn a_model_without_score_cannot_use_the_sde() {
         Err(PlanError::Settings(_))
     ));
 }
+
+#[test]
+fn load_recorded_uses_the_settings_in_the_file() {
+    let f = fixture();
+    let dir = std::env::temp_dir().join(format!("xflowmp-planner-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let chosen = SamplerSettings {
+        solver: SolverConfig::Euler { steps: 3 },
+        ..SamplerSettings::default()
+    };
+    let mut model = f.model.clone();
+    let plain = dir.join("plain.safetensors");
+    model.save(&plain).unwrap();
+    assert_eq!(
+        Planner::load_recorded(&plain).unwrap().settings,
+        SamplerSettings::default()
+    );
+    model.info.insert(
+        xflowmp::SAMPLER_INFO_KEY.into(),
+        serde_json::to_string(&chosen).unwrap(),
+    );
+    let with = dir.join("with.safetensors");
+    model.save(&with).unwrap();
+    let mut p = Planner::load_recorded(&with).unwrap();
+    assert_eq!(p.settings, chosen);
+    assert_eq!(p.plan(&f.tasks[0], 2, 0).unwrap().solver.field_evals, 3);
+    model
+        .info
+        .insert(xflowmp::SAMPLER_INFO_KEY.into(), "{not json".into());
+    let bad = dir.join("bad.safetensors");
+    model.save(&bad).unwrap();
+    assert!(matches!(
+        Planner::load_recorded(&bad),
+        Err(PlanError::Settings(_))
+    ));
+}
+
+#[test]
+fn the_data_parameterisation_plans_through_the_same_map() {
+    // A model whose field predicts x̂1: the planner must apply A x_s + B x̂1, so an untrained
+    // net's output of all zeros gives the drift A x_s, which carries x toward 0 (not x itself).
+    let f = fixture();
+    let mut model = f.model.clone();
+    model.bridge = Bridge::preset(Method::Fm)
+        .with_field_param(xflowmp_bridge::FieldParam::Data { gap: 0.05 })
+        .unwrap();
+    model.score = None;
+    for p in model.field.params_mut() {
+        p.iter_mut().for_each(|v| *v = 0.0);
+    }
+    let settings = SamplerSettings {
+        project: false,
+        repair: false,
+        ..SamplerSettings::default()
+    };
+    let mut planner = Planner::from_model(model, settings).unwrap();
+    let plan = planner.plan(&f.tasks[0], 3, 0).unwrap();
+    // With x̂1 ≡ 0 the ODE is dx/ds = −x/(1 − s') (linear path), so the state shrinks to
+    // ≈ 0.05·x0 (the map is frozen at s' = 0.95): every interior value is small.
+    let layout = planner.layout();
+    let m = plan.raw.row_vec(0);
+    let interior = (1..layout.len - 1).map(|l| position(&layout, &m, l)[0].abs());
+    let max = interior.fold(0f32, f32::max);
+    assert!(max < 0.5, "interior max |q| = {max}");
+}
