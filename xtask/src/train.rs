@@ -63,6 +63,23 @@ pub struct TrainArgs {
     pub lr: f64,
 }
 
+impl TrainArgs {
+    /// The command-line defaults for one benchmark, method and step count.
+    pub fn defaults(bench: Bench, method: Method, steps: u64) -> Self {
+        use clap::Parser;
+        #[derive(clap::Parser)]
+        struct Wrapper {
+            #[command(flatten)]
+            args: TrainArgs,
+        }
+        let mut args = Wrapper::parse_from(["train"]).args;
+        args.bench = bench;
+        args.method = method;
+        args.steps = steps;
+        args
+    }
+}
+
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let data = args.bench.dataset(args.quick)?;
     let (mut motions, tasks, normaliser) = data.train_batch();

@@ -29,6 +29,16 @@ pub struct VerifyArgs {
     /// Fewer tasks (3) and samples (8), for a smoke run; results are not written to docs/.
     #[arg(long)]
     pub quick: bool,
+    /// Train every selected method afresh (`cargo xtask train` with its defaults) into the
+    /// shipped weights' place before evaluating.
+    #[arg(long)]
+    pub retrain: bool,
+    /// Steps per method for `--retrain`.
+    #[arg(long, default_value_t = 4000)]
+    pub retrain_steps: u64,
+    /// Methods (default: all four).
+    #[arg(long)]
+    pub method: Vec<Method>,
     #[command(flatten)]
     pub sampler: SamplerArgs,
 }
@@ -67,7 +77,22 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
     let mut references: BTreeMap<&str, String> = BTreeMap::new();
     let mut missing = Vec::new();
     for bench in benches {
-        let methods: Vec<Method> = Method::ALL
+        let wanted = if args.method.is_empty() {
+            Method::ALL.to_vec()
+        } else {
+            args.method.clone()
+        };
+        if args.retrain {
+            for &method in &wanted {
+                eprintln!("retraining {} on {}", method.key(), bench.key());
+                crate::train::run(crate::train::TrainArgs::defaults(
+                    bench,
+                    method,
+                    args.retrain_steps,
+                ))?;
+            }
+        }
+        let methods: Vec<Method> = wanted
             .into_iter()
             .filter(|m| {
                 let ok = shipped_weights(bench, *m).exists();
