@@ -10,6 +10,9 @@ use xflowmp_nets::{AdamConfig, ArchPreset, MemorySource, TrainConfig, Trainer, U
 
 use crate::bench::{shipped_weights, workspace_root, Bench};
 
+/// Margin over the demonstrations' largest |q̃'| and |q̃''| of the recorded limits.
+pub const DEMO_LIMIT_MARGIN: f64 = 1.25;
+
 /// Options of `train`.
 #[derive(Debug, clap::Args)]
 pub struct TrainArgs {
@@ -84,6 +87,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let data = args.bench.dataset(args.quick)?;
     let (mut motions, tasks, normaliser) = data.train_batch();
     let layout = motions.layout();
+    // The dynamic limits the demonstrations respect (normalised units), recorded with the
+    // weights for benchmarks without a robot's own (the arm's come from its URDF).
+    let demo_limits = xflowmp_limits::Limits::from_demonstrations(&motions, DEMO_LIMIT_MARGIN)?;
     // Train in model space: each derivative channel divided by its RMS (see ChannelScale).
     let scale = ChannelScale::of_batch(&motions)?;
     scale.batch_to_model(&mut motions);
@@ -132,7 +138,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let mut trainer = if args.resume {
         Trainer::resume(&ckpt).with_context(|| format!("resuming from {}", ckpt.display()))?
     } else {
-        Trainer::new(&arch, bridge, layout, Some(normaliser), cfg)?.with_channel_scale(scale)
+        Trainer::new(&arch, bridge, layout, Some(normaliser.clone()), cfg)?
+            .with_channel_scale(scale)
     };
     let mut source = MemorySource::new(motions, tasks)?;
     let t0 = Instant::now();
@@ -170,6 +177,12 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     model
         .info
         .insert("xflowmp.training".into(), record.to_string());
+    if args.bench.limits(&normaliser)?.is_none() {
+        model.info.insert(
+            xflowmp::LIMITS_INFO_KEY.into(),
+            serde_json::to_string(&demo_limits)?,
+        );
+    }
     model.save(&out)?;
     let last = trainer.log().last().map(|s| s.loss).unwrap_or(f64::NAN);
     eprintln!(

@@ -176,6 +176,47 @@ impl Limits {
         Ok(())
     }
 
+    /// Limits learned from demonstrations, in normalised units: positions in `[-1, 1]`,
+    /// `v_max_j = margin · max_{m,l} |q̃'_{m,l,j}|` and `a_max_j = margin · max_{m,l} |q̃''_{m,l,j}|`
+    /// over the motions' own velocity and acceleration channels. For a robot without published
+    /// dynamic limits (the point mass, a handwriting task) this asks a plan to move no faster and
+    /// accelerate no harder than the experts did (by `margin ≥ 1`), which is also what strips
+    /// sample-to-sample jitter in the projection.
+    pub fn from_demonstrations(
+        batch: &xflowmp_motion::MotionBatch,
+        margin: f64,
+    ) -> Result<Self, LimitsError> {
+        let layout = batch.layout();
+        let d = layout.dof;
+        if !(margin.is_finite() && margin >= 1.0) {
+            return Err(LimitsError::InvalidLimit {
+                what: "demonstration margin",
+                coordinate: 0,
+                value: margin,
+                reason: "must be finite and ≥ 1",
+            });
+        }
+        let (mut v, mut a) = (vec![0.0f64; d], vec![0.0f64; d]);
+        for i in 0..batch.batch() {
+            let m = batch.row_vec(i);
+            for l in 0..layout.len {
+                for j in 0..d {
+                    let dv = m[layout.index(l, xflowmp_motion::Channel::Velocity, j)] as f64;
+                    let da = m[layout.index(l, xflowmp_motion::Channel::Acceleration, j)] as f64;
+                    v[j] = v[j].max(dv.abs());
+                    a[j] = a[j].max(da.abs());
+                }
+            }
+        }
+        let limits = Self::new(
+            vec![-1.0; d],
+            vec![1.0; d],
+            v.iter().map(|x| margin * x).collect(),
+            a.iter().map(|x| margin * x).collect(),
+        )?;
+        Ok(limits)
+    }
+
     /// The same limits in the normalised units of SPEC §2, given the normaliser `(c, r, T)`:
     ///
     /// `lower' = (lower − c)/r`, `upper' = (upper − c)/r`, `v' = T·v_max/r`,
@@ -217,6 +258,24 @@ impl Limits {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn limits_from_demonstrations_take_the_largest_channel_values() {
+        use xflowmp_motion::{Channel, MotionBatch, MotionLayout};
+        let layout = MotionLayout::new(3, 2).unwrap();
+        let mut a = vec![0.0f32; layout.width()];
+        let mut b = vec![0.0f32; layout.width()];
+        a[layout.index(1, Channel::Velocity, 0)] = -2.0;
+        b[layout.index(2, Channel::Velocity, 1)] = 0.5;
+        a[layout.index(0, Channel::Acceleration, 1)] = 7.0;
+        b[layout.index(1, Channel::Acceleration, 0)] = -3.0;
+        let batch = MotionBatch::from_rows(layout, &[a, b]).unwrap();
+        let l = Limits::from_demonstrations(&batch, 1.5).unwrap();
+        assert_eq!(l.v_max, vec![3.0, 0.75]);
+        assert_eq!(l.a_max, vec![4.5, 10.5]);
+        assert_eq!((l.lower, l.upper), (vec![-1.0; 2], vec![1.0; 2]));
+        assert!(Limits::from_demonstrations(&batch, 0.5).is_err());
+    }
+
     use super::*;
     use approx::assert_relative_eq;
 

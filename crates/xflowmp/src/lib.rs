@@ -21,7 +21,10 @@ mod settings;
 
 pub use environment::{CheckerEnvironment, Environment, Judge};
 pub use error::PlanError;
-pub use planner::{recorded_settings, Plan, PlanTiming, Planner, SAMPLER_INFO_KEY};
+pub use planner::{
+    recorded_limits, recorded_settings, Plan, PlanTiming, Planner, LIMITS_INFO_KEY,
+    SAMPLER_INFO_KEY,
+};
 pub use settings::{DriftForm, SamplerSettings};
 
 /// The types most users need.

@@ -76,6 +76,23 @@ impl Plan {
 /// Metadata key of the sampler settings chosen for a weights file.
 pub const SAMPLER_INFO_KEY: &str = "xflowmp.sampler";
 
+/// Metadata key of the dynamic limits (normalised units) recorded with a weights file, e.g.
+/// those the training demonstrations respect ([`Limits::from_demonstrations`]).
+pub const LIMITS_INFO_KEY: &str = "xflowmp.limits";
+
+/// The limits recorded in a model's metadata, if any.
+pub fn recorded_limits(model: &Model) -> Result<Option<Limits>, PlanError> {
+    model
+        .info
+        .get(LIMITS_INFO_KEY)
+        .map(|text| {
+            serde_json::from_str(text).map_err(|e| {
+                PlanError::Settings(format!("{LIMITS_INFO_KEY} in the weights file: {e}"))
+            })
+        })
+        .transpose()
+}
+
 /// The sampler settings recorded in a model's metadata, if any.
 pub fn recorded_settings(model: &Model) -> Result<Option<SamplerSettings>, PlanError> {
     model
@@ -139,10 +156,17 @@ impl Planner {
     /// Loads a weights file with the sampler settings recorded in it (metadata key
     /// [`SAMPLER_INFO_KEY`], written by `cargo xtask ablate --adopt`), or
     /// [`SamplerSettings::default`] when it records none.
+    /// Dynamic limits recorded under [`LIMITS_INFO_KEY`] (normalised units) become the
+    /// projection's limits.
     pub fn load_recorded(path: &Path) -> Result<Self, PlanError> {
         let model = Model::load(path)?;
         let settings = recorded_settings(&model)?.unwrap_or_default();
-        Self::from_model(model, settings)
+        let limits = recorded_limits(&model)?;
+        let planner = Self::from_model(model, settings)?;
+        match limits {
+            Some(l) => planner.with_limits(l),
+            None => Ok(planner),
+        }
     }
 
     /// Sets the environment used for task checks, verdicts and repair.
