@@ -174,6 +174,9 @@ fn evaluate(
             .context("weights without a normaliser")?;
         draw_figures(&mut planner, method, groups, &normaliser)?;
     }
+    if figures && bench == Bench::Kinova {
+        draw_arm_figure(&mut planner, method, groups)?;
+    }
     Ok(evaluate_planner(&mut planner, groups, n, threads)?.result)
 }
 
@@ -275,6 +278,35 @@ pub fn evaluate_planner(
         tj_raw_median: st(&tjs_raw)?.median,
         field_evals: evals as f64 / groups.len() as f64,
     })
+}
+
+/// The arm on the first test task: the first feasible sample (else the first), over the shelf.
+fn draw_arm_figure(
+    planner: &mut Planner,
+    method: Method,
+    groups: &[xflowmp_data::TaskGroup],
+) -> anyhow::Result<()> {
+    let normaliser = planner
+        .normaliser()
+        .cloned()
+        .context("weights without a normaliser")?;
+    let plan = planner.plan(&groups[0].task, 25, 1000)?;
+    let best = plan.verdicts.iter().position(|v| v.success()).unwrap_or(0);
+    let layout = plan.motions.layout();
+    let motion = xflowmp_kinova::JointMotion::from_normalised(
+        &normaliser,
+        &layout,
+        &plan.motions.row_vec(best),
+    )?;
+    let scene = xflowmp_kinova::Scene::gen3_shelf()?;
+    let dir = workspace_root().join("docs/img");
+    std::fs::create_dir_all(&dir)?;
+    xflowmp_kinova::plot::write_motion_svg(
+        &scene,
+        &motion,
+        dir.join(format!("kinova-{}-task0.svg", method.key())),
+    )?;
+    Ok(())
 }
 
 /// The paper's Figures 3 and 2 for RobotPointMass: samples of the first three test tasks over

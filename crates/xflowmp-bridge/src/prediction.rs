@@ -62,7 +62,8 @@ fn mul(x: &M3, y: &M3) -> M3 {
 }
 
 /// Inverse of an upper-triangular 3 × 3 matrix (every path's `P` is: only the position row
-/// reads other channels of `x0`).
+/// reads other channels of `x0`), by back substitution.
+#[allow(clippy::needless_range_loop)] // the triangular index ranges are the algorithm
 fn inv_upper(p: &M3) -> M3 {
     let mut r = [[0.0; 3]; 3];
     for i in (0..3).rev() {

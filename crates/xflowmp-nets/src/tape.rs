@@ -173,7 +173,7 @@ where
     /// `i`: `v_i = B_i x̂1_i`, with `B_i` a 3 × 3 matrix over the channels `[q, q̇, q̈]` of each
     /// sample and coordinate (the caller folds `A_i x_s` into the target). Backward: `Bᵢᵀ`.
     pub fn map_channels(&mut self, x: Act<E>, b: &[[[f64; 3]; 3]]) -> Result<Act<E>, NetError> {
-        if b.len() != x.b || x.c % 3 != 0 {
+        if b.len() != x.b || !x.c.is_multiple_of(3) {
             return Err(NetError::shape(
                 "channel maps (one per row, C = 3d)",
                 x.b,

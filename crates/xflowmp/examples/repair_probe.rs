@@ -14,8 +14,10 @@ fn main() -> anyhow::Result<()> {
         doc["dof"].as_u64().unwrap_or(0) as usize,
     );
     let env = Env2D::default();
-    let mut cfg = ExpertConfig::default();
-    cfg.smoothing_weight = weight;
+    let mut cfg = ExpertConfig {
+        smoothing_weight: weight,
+        ..ExpertConfig::default()
+    };
     if let Some(r) = std::env::args().nth(3) {
         cfg.sqp_rounds = r.parse()?;
     }

@@ -72,7 +72,7 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
     /// Also judges physical velocities `|q̇_{l,j}| = |q̃'_{l,j}|·r_j/T ≤ v_max_j` (SPEC §2's
     /// normalised velocity channel converted back).
     pub fn with_velocity_limits(mut self, v_max: Vec<f64>) -> Result<Self, PlanError> {
-        if v_max.len() != self.checker.dof() || v_max.iter().any(|v| !(*v > 0.0)) {
+        if v_max.len() != self.checker.dof() || v_max.iter().any(|v| v.is_nan() || *v <= 0.0) {
             return Err(PlanError::Settings(format!(
                 "velocity limits {v_max:?}: need {} values > 0",
                 self.checker.dof()
