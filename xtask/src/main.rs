@@ -2,6 +2,7 @@
 //! subcommand is a thin driver over the library crates; nothing here is needed to use them.
 
 mod bench;
+mod perf;
 mod sample;
 mod train;
 mod verify;
@@ -42,6 +43,9 @@ enum Command {
     Sample(sample::SampleArgs),
     /// Evaluate every method with weights on the held-out test tasks (SPEC §9).
     Verify(verify::VerifyArgs),
+    /// Opt-in benchmark against a PyTorch re-implementation of the U-Net on the same weights
+    /// (creates target/bench-venv with torch from PyPI when missing: several GB).
+    Bench(perf::BenchArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -62,6 +66,7 @@ fn main() -> anyhow::Result<()> {
         Command::Train(args) => train::run(args),
         Command::Sample(args) => sample::run(args),
         Command::Verify(args) => verify::run(args),
+        Command::Bench(args) => perf::run(args),
     }
 }
 
