@@ -41,16 +41,19 @@ pub fn act_and_grad<E: Real>(act: Activation, z: E) -> (E, E) {
     }
 }
 
-/// `act(z)` alone.
+/// `act(z)` alone: the forward pass of the sampler and of training.
+///
+/// Branch-free so that the fused norm's last loop vectorises: [`Real::exp_fast`] instead of
+/// libm's `exp` (a scalar call per value was a quarter of the sampler's time, issue #9), and
+/// Mish's linear regime by clamping the exponent's argument (for `z ≥ 40`, `n/(n + 2)` rounds
+/// to 1 in f32 and f64, so `mish(z) = z` as before).
 #[inline]
 pub fn act<E: Real>(a: Activation, z: E) -> E {
     match a {
-        Activation::Silu => z / (E::ONE + (-z).exp()),
+        Activation::Silu => z / (E::ONE + (-z).exp_fast()),
         Activation::Mish => {
-            if z > E::of(MISH_LINEAR) {
-                return z;
-            }
-            let e = z.exp();
+            let lin = E::of(MISH_LINEAR);
+            let e = (if z > lin { lin } else { z }).exp_fast();
             let n = e * (e + E::of(2.0));
             z * n / (n + E::of(2.0))
         }
