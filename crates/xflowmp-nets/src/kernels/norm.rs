@@ -96,7 +96,89 @@ pub struct NormGeom {
     pub act: Activation,
 }
 
-#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+/// [`forward_one`] compiled for wider vector units, chosen at run time (the crate itself is
+/// built for baseline x86-64, i.e. 4-wide SSE). The arithmetic is the same operation for
+/// operation (Rust never fuses or reorders float operations), so every variant returns the
+/// same bits; only the vector width of the per-channel loops changes.
+#[allow(clippy::too_many_arguments)]
+fn forward_one_dispatch<E: Real>(
+    g: &NormGeom,
+    x: &[E],
+    gamma: &[E],
+    beta: &[E],
+    film: Option<&[E]>,
+    out: &mut [E],
+    xhat: Option<&mut [E]>,
+    rstd: &mut [E],
+) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx512f")]
+        #[allow(clippy::too_many_arguments)]
+        unsafe fn wide<E: Real>(
+            g: &NormGeom,
+            x: &[E],
+            gamma: &[E],
+            beta: &[E],
+            film: Option<&[E]>,
+            out: &mut [E],
+            xhat: Option<&mut [E]>,
+            rstd: &mut [E],
+        ) {
+            forward_one(g, x, gamma, beta, film, out, xhat, rstd)
+        }
+        #[target_feature(enable = "avx2")]
+        #[allow(clippy::too_many_arguments)]
+        unsafe fn avx2<E: Real>(
+            g: &NormGeom,
+            x: &[E],
+            gamma: &[E],
+            beta: &[E],
+            film: Option<&[E]>,
+            out: &mut [E],
+            xhat: Option<&mut [E]>,
+            rstd: &mut [E],
+        ) {
+            forward_one(g, x, gamma, beta, film, out, xhat, rstd)
+        }
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F (checked just above).
+            return unsafe { wide(g, x, gamma, beta, film, out, xhat, rstd) };
+        }
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { avx2(g, x, gamma, beta, film, out, xhat, rstd) };
+        }
+    }
+    forward_one(g, x, gamma, beta, film, out, xhat, rstd)
+}
+
+/// Per-channel loops run over tiles of whole rows holding at least this many values. Row by
+/// row their trip count is `C` (32 at the default width), below the minimum of the compiler's
+/// vector loop (16 lanes × 4 interleaved with AVX-512), so everything ran in the scalar
+/// remainder loop (perf, issue #9).
+const TILE: usize = 64;
+
+/// `v` (one value per channel) repeated to the tile length `t` (a multiple of `C`).
+#[inline(always)]
+fn tiled<E: Real>(v: &[E], t: usize) -> Vec<E> {
+    v.iter().cycle().take(t).copied().collect()
+}
+
+/// Folds tiled per-channel accumulators back to one value per channel.
+#[inline(always)]
+fn untile<E: Real>(acc: &[E], c: usize) -> Vec<E> {
+    let mut s = vec![E::ZERO; c];
+    for ch in acc.chunks_exact(c) {
+        for (a, &v) in s.iter_mut().zip(ch) {
+            *a += v;
+        }
+    }
+    s
+}
+
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn forward_one<E: Real>(
     g: &NormGeom,
     x: &[E],
@@ -110,31 +192,49 @@ fn forward_one<E: Real>(
     let (l, c) = (g.l, g.c);
     let cg = c / g.groups;
     let n = E::of((l * cg) as f64);
-    // per-channel sums over the horizon (rows are contiguous, so this vectorises), then groups
-    let mut acc = vec![E::ZERO; c];
-    for row in x.chunks_exact(c) {
+    // tiles of whole rows; `x.len()` is a multiple of `C`, so the remainder is whole rows too
+    let t = c * TILE.div_ceil(c);
+    let x = &x[..l * c];
+    let rem = x.chunks_exact(t).remainder();
+    // per-channel sums over the horizon, then groups
+    let mut acc = vec![E::ZERO; t];
+    for xc in x.chunks_exact(t) {
+        for (a, &v) in acc.iter_mut().zip(xc) {
+            *a += v;
+        }
+    }
+    for row in rem.chunks_exact(c) {
         for (a, &v) in acc.iter_mut().zip(row) {
             *a += v;
         }
     }
+    let sums = untile(&acc, c);
     let mut mu = vec![E::ZERO; g.groups];
     for grp in 0..g.groups {
-        mu[grp] = acc[grp * cg..(grp + 1) * cg]
+        mu[grp] = sums[grp * cg..(grp + 1) * cg]
             .iter()
             .fold(E::ZERO, |s, &v| s + v)
             / n;
     }
     let mu_c: Vec<E> = (0..c).map(|ci| mu[ci / cg]).collect();
+    let mu_t = tiled(&mu_c, t);
     // two-pass variance: stable for activations with a large mean
     acc.fill(E::ZERO);
-    for row in x.chunks_exact(c) {
-        for ((a, &v), &m) in acc.iter_mut().zip(row).zip(&mu_c) {
+    for xc in x.chunks_exact(t) {
+        for ((a, &v), &m) in acc.iter_mut().zip(xc).zip(&mu_t) {
             let d = v - m;
             *a += d * d;
         }
     }
+    for row in rem.chunks_exact(c) {
+        for ((a, &v), &m) in acc.iter_mut().zip(row).zip(&mu_t) {
+            let d = v - m;
+            *a += d * d;
+        }
+    }
+    let sq = untile(&acc, c);
     for grp in 0..g.groups {
-        let q = acc[grp * cg..(grp + 1) * cg]
+        let q = sq[grp * cg..(grp + 1) * cg]
             .iter()
             .fold(E::ZERO, |s, &v| s + v);
         rstd[grp] = E::ONE / (q / n + E::of(GN_EPS)).sqrt();
@@ -151,18 +251,36 @@ fn forward_one<E: Real>(
         am[ci] = r * gamma[ci] * sc;
         bm[ci] = (beta[ci] - mu_c[ci] * r * gamma[ci]) * sc + sh;
     }
-    for (row, orow) in x.chunks_exact(c).zip(out.chunks_exact_mut(c)) {
-        for ci in 0..c {
-            orow[ci] = act(g.act, row[ci] * am[ci] + bm[ci]);
-        }
+    let (am_t, bm_t) = (tiled(&am, t), tiled(&bm, t));
+    let mut oc = out[..l * c].chunks_exact_mut(t);
+    for (xc, o) in x.chunks_exact(t).zip(&mut oc) {
+        affine_act(g.act, xc, &am_t, &bm_t, o);
     }
+    affine_act(g.act, rem, &am_t, &bm_t, oc.into_remainder());
     if let Some(xs) = xhat {
-        let r_c: Vec<E> = (0..c).map(|ci| rstd[ci / cg]).collect();
-        for (row, xrow) in x.chunks_exact(c).zip(xs.chunks_exact_mut(c)) {
-            for ci in 0..c {
-                xrow[ci] = (row[ci] - mu_c[ci]) * r_c[ci];
-            }
+        let r_t = tiled(&(0..c).map(|ci| rstd[ci / cg]).collect::<Vec<_>>(), t);
+        let mut hc = xs[..l * c].chunks_exact_mut(t);
+        for (xc, h) in x.chunks_exact(t).zip(&mut hc) {
+            centre_scale(xc, &mu_t, &r_t, h);
         }
+        centre_scale(rem, &mu_t, &r_t, hc.into_remainder());
+    }
+}
+
+/// `out = act(x·a + b)` element-wise (`a`, `b` tiled per channel). A function rather than a
+/// closure, so that it is inlined into the vector-width variants of [`forward_one_dispatch`].
+#[inline(always)]
+fn affine_act<E: Real>(act_: Activation, x: &[E], a: &[E], b: &[E], out: &mut [E]) {
+    for (((o, &v), &a), &b) in out.iter_mut().zip(x).zip(a).zip(b) {
+        *o = act(act_, v * a + b);
+    }
+}
+
+/// `out = (x − m)·r` element-wise (`m`, `r` tiled per channel).
+#[inline(always)]
+fn centre_scale<E: Real>(x: &[E], m: &[E], r: &[E], out: &mut [E]) {
+    for (((h, &v), &m), &r) in out.iter_mut().zip(x).zip(m).zip(r) {
+        *h = (v - m) * r;
     }
 }
 
@@ -190,7 +308,7 @@ pub fn forward<E: Real>(
     let c2 = 2 * g.c;
     let one = |b: usize, xb: &[E], ob: &mut [E], xh: Option<&mut [E]>, rb: &mut [E]| {
         let fb = film.map(|f| &f[b * c2..(b + 1) * c2]);
-        forward_one(g, xb, gamma, beta, fb, ob, xh, rb);
+        forward_one_dispatch(g, xb, gamma, beta, fb, ob, xh, rb);
     };
     match (par, xhat) {
         (Par::Rayon, Some(xh)) if nb > 1 => {
