@@ -58,6 +58,10 @@ pub struct BenchArgs {
     /// Output folder (default: target/bench).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Run only the cases whose names start with one of these comma-separated prefixes (e.g.
+    /// `forward,plan_rpm_b1`); the cross-check always runs.
+    #[arg(long, value_delimiter = ',')]
+    pub only: Vec<String>,
 }
 
 /// Order statistics of one side's timings.
@@ -513,6 +517,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     m1000.save(&w1000)?;
 
     let reps = args.reps;
+    let selected =
+        |name: &str| args.only.is_empty() || args.only.iter().any(|p| name.starts_with(p.as_str()));
     let slow_reps = (reps / 3).max(3);
     let unet = model.field.unet().clone();
     let gflop = |macs: usize| 2.0 * macs as f64 / 1e9;
@@ -525,6 +531,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         (1000, 1, &m1000.field, &w1000),
     ] {
         let name = format!("forward_l{len}_b{b}");
+        if !selected(&name) {
+            continue;
+        }
         w.call(
             json!({"cmd": "setup", "case": name, "kind": "forward", "weights": file,
                       "prefix": "field.", "batch": b, "len": len}),
@@ -562,6 +571,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     };
     for (n, project) in [(1usize, false), (1, true), (25, false), (25, true)] {
         let name = format!("plan_rpm_b{n}{}", if project { "_proj" } else { "" });
+        if !selected(&name) {
+            continue;
+        }
         w.call(
             json!({"cmd": "setup", "case": name, "kind": "plan", "weights": weights,
                       "n": n, "steps": steps, "s_range": [defaults.s_range.0, defaults.s_range.1],
@@ -597,7 +609,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     }
 
     // 5. one flow-matching training step at batch 32 (field net only)
-    {
+    if selected("train_fm_b32") {
         let b = 32;
         w.call(
             json!({"cmd": "setup", "case": "train_fm_b32", "kind": "train",
