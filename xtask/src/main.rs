@@ -3,6 +3,7 @@
 
 mod ablate;
 mod bench;
+mod perf;
 mod sample;
 mod train;
 mod verify;
@@ -45,6 +46,9 @@ enum Command {
     Verify(verify::VerifyArgs),
     /// Compare sampler settings on the validation split (chooses the planner's defaults).
     Ablate(ablate::AblateArgs),
+    /// Opt-in benchmark against a PyTorch re-implementation of the U-Net on the same weights
+    /// (creates target/bench-venv with torch from PyPI when missing: several GB).
+    Bench(perf::BenchArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -66,6 +70,7 @@ fn main() -> anyhow::Result<()> {
         Command::Sample(args) => sample::run(args),
         Command::Verify(args) => verify::run(args),
         Command::Ablate(args) => ablate::run(args),
+        Command::Bench(args) => perf::run(args),
     }
 }
 
