@@ -89,9 +89,15 @@ impl Bench {
         })
     }
 
-    /// The dynamic limits of the projection in normalised units (`None`: positions in
-    /// `[-1, 1]` only, the planner's default).
-    pub fn limits(self, normaliser: &Normaliser) -> anyhow::Result<Option<Limits>> {
+    /// The robot's own dynamic limits in normalised units (`None`: the benchmark has none, use
+    /// the demonstration limits recorded with the weights). The arm: the URDF's joint and
+    /// velocity limits, with the acceleration limit the demonstrations respect (`demo`; the
+    /// URDF gives none) when recorded.
+    pub fn limits(
+        self,
+        normaliser: &Normaliser,
+        demo: Option<&Limits>,
+    ) -> anyhow::Result<Option<Limits>> {
         match self {
             Bench::Rpm | Bench::Lasa => Ok(None),
             Bench::Kinova => {
@@ -100,7 +106,11 @@ impl Bench {
                 let v_max = checker.velocity_limits()?;
                 let d = v_max.len();
                 let physical = Limits::new(lower, upper, v_max, vec![f64::INFINITY; d])?;
-                Ok(Some(physical.normalised(normaliser)?))
+                let mut limits = physical.normalised(normaliser)?;
+                if let Some(demo) = demo {
+                    limits.a_max.clone_from(&demo.a_max);
+                }
+                Ok(Some(limits))
             }
         }
     }
@@ -108,22 +118,27 @@ impl Bench {
 
 /// A planner over a weights file with the benchmark's environment.
 /// `settings: None` uses the settings recorded in the weights file (or the planner's defaults).
+/// The projection's limits: the robot's own where the benchmark has them (merged with the
+/// recorded demonstration limits, see [`Bench::limits`]), else the recorded ones.
 pub fn load_planner(
     bench: Bench,
     weights: &std::path::Path,
     settings: Option<&xflowmp::SamplerSettings>,
 ) -> anyhow::Result<xflowmp::Planner> {
-    let planner = match settings {
-        Some(s) => xflowmp::Planner::load(weights, s.clone()),
-        None => xflowmp::Planner::load_recorded(weights),
-    }
-    .with_context(|| format!("loading {}", weights.display()))?;
+    let model = xflowmp_nets::Model::load(weights)
+        .with_context(|| format!("loading {}", weights.display()))?;
+    let recorded = xflowmp::recorded_limits(&model)?;
+    let settings = match settings {
+        Some(s) => s.clone(),
+        None => xflowmp::recorded_settings(&model)?.unwrap_or_default(),
+    };
+    let planner = xflowmp::Planner::from_model(model, settings)?;
     let normaliser = planner
         .normaliser()
         .cloned()
         .context("weights without a normaliser")?;
     let mut planner = planner.with_environment(bench.environment(&normaliser)?)?;
-    if let Some(limits) = bench.limits(&normaliser)? {
+    if let Some(limits) = bench.limits(&normaliser, recorded.as_ref())?.or(recorded) {
         planner = planner.with_limits(limits)?;
     }
     Ok(planner)

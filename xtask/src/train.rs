@@ -88,7 +88,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let (mut motions, tasks, normaliser) = data.train_batch();
     let layout = motions.layout();
     // The dynamic limits the demonstrations respect (normalised units), recorded with the
-    // weights for benchmarks without a robot's own (the arm's come from its URDF).
+    // weights: the projection's limits where the robot has none of its own (see Bench::limits).
     let demo_limits = xflowmp_limits::Limits::from_demonstrations(&motions, DEMO_LIMIT_MARGIN)?;
     // Train in model space: each derivative channel divided by its RMS (see ChannelScale).
     let scale = ChannelScale::of_batch(&motions)?;
@@ -177,12 +177,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     model
         .info
         .insert("xflowmp.training".into(), record.to_string());
-    if args.bench.limits(&normaliser)?.is_none() {
-        model.info.insert(
-            xflowmp::LIMITS_INFO_KEY.into(),
-            serde_json::to_string(&demo_limits)?,
-        );
-    }
+    model.info.insert(
+        xflowmp::LIMITS_INFO_KEY.into(),
+        serde_json::to_string(&demo_limits)?,
+    );
     model.save(&out)?;
     let last = trainer.log().last().map(|s| s.loss).unwrap_or(f64::NAN);
     eprintln!(

@@ -54,6 +54,9 @@ impl Default for TrainConfig {
     }
 }
 
+/// Steps between flushes of dfdx's buffer cache (see [`Trainer::step`]).
+const CACHE_FLUSH_EVERY: u64 = 20;
+
 /// What one step measured.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepStats {
@@ -360,6 +363,15 @@ impl Trainer {
             ema_update(e, sn.params(), self.cfg.ema_decay, self.step);
         }
         self.step += 1;
+        // dfdx's buffer cache keeps every freed buffer, including those of tensors built from
+        // our own Vecs that a later allocation never asks back for, so it grew ≈ 1.5 MB a step
+        // per net (a 6000-step XFlowMP run reached 15 GB and was OOM-killed). Emptying it now
+        // and then keeps the recycling and bounds the memory.
+        if self.step % CACHE_FLUSH_EVERY == 0 {
+            self.dev
+                .try_empty_cache()
+                .map_err(|e| NetError::Config(format!("emptying dfdx's cache: {e:?}")))?;
+        }
         let dt = t0.elapsed().as_secs_f64();
         let st = StepStats {
             step: self.step,

@@ -1,39 +1,53 @@
-//! The shipped RobotPointMass XFlowMP weights load as a self-describing file and plan: every sample
-//! drawn is reported and hits the task exactly. (Their samples are not feasible yet: see
-//! docs/results.md; a feasibility assertion belongs here once the model is trained long enough.)
+//! The shipped RobotPointMass weights load as self-describing files with their recorded limits
+//! and sampler settings, and plan: every sample drawn is reported, hits the task exactly, and the
+//! fixed task of `cargo xtask sample` gets at least one feasible motion (collision free, inside
+//! the workspace, on the goal) after projection and repair.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use xflowmp::prelude::*;
+use xflowmp_bridge::{MeanPath, Method};
 use xflowmp_data::Env2D;
 use xflowmp_motion::Channel;
 
-#[test]
-fn shipped_rpm_weights_load_and_plan() {
-    let weights = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../fixtures/weights/rpm-xflowmp.safetensors");
-    let planner = Planner::load(&weights, SamplerSettings::default())
-        .unwrap_or_else(|e| panic!("{}: {e}", weights.display()));
-    assert_eq!(
-        planner.bridge(),
-        &xflowmp_bridge::Bridge::preset(xflowmp_bridge::Method::XFlowMp)
-    );
+/// The task `cargo xtask sample --bench rpm` plans by default (physical units).
+const TASK: ([f64; 2], [f64; 2]) = ([-0.9, -0.9], [0.9, 0.9]);
+
+fn weights(method: Method) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fixtures/weights")
+        .join(format!("rpm-{}.safetensors", method.key()))
+}
+
+fn planner(method: Method) -> Planner {
+    let path = weights(method);
+    let planner =
+        Planner::load_recorded(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let normaliser = planner
         .normaliser()
         .cloned()
         .expect("the file records its normaliser");
-    let mut planner = planner
+    planner
         .with_environment(Box::new(CheckerEnvironment::new(
             Env2D::default(),
-            normaliser.clone(),
+            normaliser,
             "EnvDense2D",
         )))
-        .unwrap();
+        .unwrap()
+}
+
+#[test]
+fn shipped_xflowmp_weights_plan_the_default_task_feasibly() {
+    let mut planner = planner(Method::XFlowMp);
+    let bridge = *planner.bridge();
+    assert!(bridge.has_score());
+    assert_eq!(bridge.path, MeanPath::Motion { order: 3 });
+    let normaliser = planner.normaliser().cloned().unwrap();
     let layout = planner.layout();
     assert_eq!((layout.len, layout.dof), (256, 2));
     let task = Task::new(
-        normaliser.normalise_position(&[-0.9, -0.9]).unwrap(),
-        normaliser.normalise_position(&[0.9, 0.9]).unwrap(),
+        normaliser.normalise_position(&TASK.0).unwrap(),
+        normaliser.normalise_position(&TASK.1).unwrap(),
     )
     .unwrap();
     let plan = planner.plan(&task, 25, 0).unwrap();
@@ -45,5 +59,27 @@ fn shipped_rpm_weights_load_and_plan() {
             assert_eq!(m[layout.index(255, Channel::Position, j)], task.goal[j]);
         }
         assert!(m.iter().all(|v| v.is_finite()));
+    }
+    assert!(
+        plan.successes() >= 1,
+        "no feasible sample of 25 for the default task"
+    );
+}
+
+#[test]
+fn every_shipped_rpm_model_loads_with_its_records() {
+    for method in Method::ALL {
+        let path = weights(method);
+        let model =
+            xflowmp_nets::Model::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        assert!(
+            model.info.contains_key("xflowmp.training"),
+            "{method}: no training record"
+        );
+        assert!(
+            model.info.contains_key(xflowmp::LIMITS_INFO_KEY),
+            "{method}: no demonstration limits"
+        );
+        assert_eq!(model.score.is_some(), method == Method::XFlowMp);
     }
 }
