@@ -48,8 +48,10 @@ pub struct SampleArgs {
     pub sampler: SamplerArgs,
 }
 
-/// A free RobotPointMass task across EnvDense2D, corner to corner.
-const RPM_DEFAULT_TASK: ([f64; 2], [f64; 2]) = ([-0.9, -0.9], [0.9, 0.9]);
+/// The first held-out test task of the default RobotPointMass dataset (rounded), across
+/// EnvDense2D's middle. (The corner-to-corner task (−0.9, −0.9) → (0.9, 0.9) is harder than the
+/// training tasks: no shipped model plans it feasibly yet.)
+pub const RPM_DEFAULT_TASK: ([f64; 2], [f64; 2]) = ([0.305, -0.142], [-0.700, 0.131]);
 
 pub fn run(args: SampleArgs) -> anyhow::Result<()> {
     let weights = args

@@ -146,10 +146,19 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
     write_atomic(&out, serde_json::to_string_pretty(&results)?.as_bytes())?;
     eprintln!("results → {}", out.display());
     if !args.quick {
+        let sampler = match args.sampler.settings()? {
+            Some(s) => format!(
+                "every method sampled with `{}` ({:?} form)",
+                serde_json::to_string(&s.solver)?,
+                s.form
+            ),
+            None => "each weights file's recorded sampler settings (else RK4 × 10)".into(),
+        };
         let md = workspace_root().join("docs/results.md");
         write_atomic(
             &md,
-            results_markdown(&results, &references, &missing, tasks, n, threads).as_bytes(),
+            results_markdown(&results, &references, &missing, tasks, n, threads, &sampler)
+                .as_bytes(),
         )?;
         eprintln!("table → {}", md.display());
     }
@@ -439,13 +448,14 @@ fn results_markdown(
     tasks: usize,
     n: usize,
     threads: usize,
+    sampler: &str,
 ) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# Results\n");
     let _ = writeln!(
         s,
         "Written by `cargo xtask verify` ({tasks} held-out test tasks per benchmark, {n} samples each, \
-         {threads} threads, CPU). All metrics in the normalised units of SPEC §2 (positions in [-1, 1], \
+         {threads} threads, CPU; {sampler}; then projection and repair). All metrics in the normalised units of SPEC §2 (positions in [-1, 1], \
          time u ∈ [0, 1]); the paper's numbers are from an RTX 4090 with an unknown MMD scale, so \
          compare orderings, not values.\n"
     );

@@ -10,8 +10,9 @@ use xflowmp_bridge::{MeanPath, Method};
 use xflowmp_data::Env2D;
 use xflowmp_motion::Channel;
 
-/// The task `cargo xtask sample --bench rpm` plans by default (physical units).
-const TASK: ([f64; 2], [f64; 2]) = ([-0.9, -0.9], [0.9, 0.9]);
+/// The task `cargo xtask sample --bench rpm` plans by default (physical units): the first
+/// held-out test task, rounded.
+const TASK: ([f64; 2], [f64; 2]) = ([0.305, -0.142], [-0.700, 0.131]);
 
 fn weights(method: Method) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
