@@ -367,7 +367,7 @@ impl Trainer {
         // our own Vecs that a later allocation never asks back for, so it grew ≈ 1.5 MB a step
         // per net (a 6000-step XFlowMP run reached 15 GB and was OOM-killed). Emptying it now
         // and then keeps the recycling and bounds the memory.
-        if self.step % CACHE_FLUSH_EVERY == 0 {
+        if self.step.is_multiple_of(CACHE_FLUSH_EVERY) {
             self.dev
                 .try_empty_cache()
                 .map_err(|e| NetError::Config(format!("emptying dfdx's cache: {e:?}")))?;
