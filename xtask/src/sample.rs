@@ -159,10 +159,8 @@ fn write_arm_outputs(
     plan: &xflowmp::Plan,
     normaliser: &xflowmp_motion::Normaliser,
 ) -> anyhow::Result<()> {
-    use xflowmp_kinova::{JointMotion, JointTrajectory, Scene};
-    let best = plan.verdicts.iter().position(|v| v.success()).unwrap_or(0);
-    let layout = plan.motions.layout();
-    let motion = JointMotion::from_normalised(normaliser, &layout, &plan.motions.row_vec(best))?;
+    use xflowmp_kinova::{JointTrajectory, Scene};
+    let (best, motion) = best_arm_motion(plan, normaliser)?;
     let scene = Scene::gen3_shelf()?;
     xflowmp_kinova::plot::write_motion_svg(&scene, &motion, &args.plot)?;
     eprintln!("picture (sample {best}) → {}", args.plot.display());
@@ -171,6 +169,21 @@ fn write_arm_outputs(
     write_atomic(&path, ros.to_json()?.as_bytes())?;
     eprintln!("ROS JointTrajectory (sample {best}) → {}", path.display());
     Ok(())
+}
+
+/// The first feasible sample of an arm plan (else the first), in physical units.
+pub fn best_arm_motion(
+    plan: &xflowmp::Plan,
+    normaliser: &xflowmp_motion::Normaliser,
+) -> anyhow::Result<(usize, xflowmp_kinova::JointMotion)> {
+    let best = plan.verdicts.iter().position(|v| v.success()).unwrap_or(0);
+    let layout = plan.motions.layout();
+    let motion = xflowmp_kinova::JointMotion::from_normalised(
+        normaliser,
+        &layout,
+        &plan.motions.row_vec(best),
+    )?;
+    Ok((best, motion))
 }
 
 /// Writes `bytes` to `path` through a temporary file and a rename.

@@ -300,13 +300,7 @@ fn draw_arm_figure(
         .cloned()
         .context("weights without a normaliser")?;
     let plan = planner.plan(&groups[0].task, 25, 1000)?;
-    let best = plan.verdicts.iter().position(|v| v.success()).unwrap_or(0);
-    let layout = plan.motions.layout();
-    let motion = xflowmp_kinova::JointMotion::from_normalised(
-        &normaliser,
-        &layout,
-        &plan.motions.row_vec(best),
-    )?;
+    let (_, motion) = crate::sample::best_arm_motion(&plan, &normaliser)?;
     let scene = xflowmp_kinova::Scene::gen3_shelf()?;
     let dir = workspace_root().join("docs/img");
     std::fs::create_dir_all(&dir)?;
