@@ -210,7 +210,7 @@ pub fn workspace_root() -> PathBuf {
 #[derive(Debug, Clone, clap::Args)]
 pub struct SamplerArgs {
     /// Solver as JSON, e.g. '{"solver":"rk4","steps":50}' or '{"solver":"euler_maruyama","steps":100}'
-    /// (default: the planner's, RK4 × 10).
+    /// (default: the settings recorded in the weights file, else the planner's RK4 × 10).
     #[arg(long)]
     pub solver: Option<String>,
     /// Drift form: probability_flow, sde or paper_algorithm1 (default: sde for a stochastic

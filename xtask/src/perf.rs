@@ -240,7 +240,8 @@ fn busy_fraction(dt: Duration) -> Option<f64> {
     Some(1.0 - i1.saturating_sub(i0) as f64 / total as f64)
 }
 
-fn cpu_model() -> String {
+/// The CPU's model name from `/proc/cpuinfo` (Linux; "unknown" elsewhere).
+pub fn cpu_model() -> String {
     std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|s| {
@@ -252,10 +253,9 @@ fn cpu_model() -> String {
         .unwrap_or_else(|| "unknown".into())
 }
 
+/// `sample::write_atomic` for text.
 fn write_atomic(path: &Path, text: &str) -> anyhow::Result<()> {
-    let tmp = path.with_extension(format!("json.{}.tmp", std::process::id()));
-    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming onto {}", path.display()))
+    crate::sample::write_atomic(path, text.as_bytes())
 }
 
 /// Our f32 matmul rate, `n³` with the gemm crate on the rayon pool (the nets' own entry

@@ -82,26 +82,25 @@ pub const LIMITS_INFO_KEY: &str = "xflowmp.limits";
 
 /// The limits recorded in a model's metadata, if any.
 pub fn recorded_limits(model: &Model) -> Result<Option<Limits>, PlanError> {
-    model
-        .info
-        .get(LIMITS_INFO_KEY)
-        .map(|text| {
-            serde_json::from_str(text).map_err(|e| {
-                PlanError::Settings(format!("{LIMITS_INFO_KEY} in the weights file: {e}"))
-            })
-        })
-        .transpose()
+    recorded(model, LIMITS_INFO_KEY)
 }
 
 /// The sampler settings recorded in a model's metadata, if any.
 pub fn recorded_settings(model: &Model) -> Result<Option<SamplerSettings>, PlanError> {
+    recorded(model, SAMPLER_INFO_KEY)
+}
+
+/// The JSON record under `key` of a model's metadata, parsed; a bad record is a typed error.
+fn recorded<T: serde::de::DeserializeOwned>(
+    model: &Model,
+    key: &str,
+) -> Result<Option<T>, PlanError> {
     model
         .info
-        .get(SAMPLER_INFO_KEY)
+        .get(key)
         .map(|text| {
-            serde_json::from_str(text).map_err(|e| {
-                PlanError::Settings(format!("{SAMPLER_INFO_KEY} in the weights file: {e}"))
-            })
+            serde_json::from_str(text)
+                .map_err(|e| PlanError::Settings(format!("{key} in the weights file: {e}")))
         })
         .transpose()
 }
