@@ -1,6 +1,6 @@
 //! `cargo xtask ablate`: the sampler ablation that chooses the planner's default settings
-//! (ODE or SDE, solver, steps, drift form, inpainting), measured on a validation split whose
-//! tasks are in neither the training nor the test set.
+//! (ODE or SDE, solver, steps, drift form, inpainting, the projection's derivative tracking β),
+//! measured on a validation split whose tasks are in neither the training nor the test set.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -73,7 +73,9 @@ pub fn validation_groups(bench: Bench, tasks: usize) -> anyhow::Result<Vec<TaskG
 }
 
 /// The settings compared: every solver of the integrate crate at a few budgets, both drift forms
-/// that keep the marginals (and the paper's Algorithm 1 where there is a score), inpainting.
+/// that keep the marginals (and the paper's Algorithm 1 where there is a score), inpainting, all
+/// with the default projection (β = [`SamplerSettings::default`]'s); then β itself on two
+/// solvers.
 fn grid(has_score: bool) -> Vec<(String, SamplerSettings)> {
     let base = SamplerSettings::default();
     let ode = |solver: SolverConfig| SamplerSettings {
@@ -140,6 +142,25 @@ fn grid(has_score: bool) -> Vec<(String, SamplerSettings)> {
             },
         ));
     }
+    let tsit45 = ode(SolverConfig::Tsit45(Tsit45Settings {
+        rtol: 1e-3,
+        atol: 1e-4,
+        ..Tsit45Settings::default()
+    }));
+    for (label, solver, beta) in [
+        ("ODE tsit45 rtol 1e-3", &tsit45, 0.0),
+        ("ODE tsit45 rtol 1e-3", &tsit45, 0.1),
+        ("ODE tsit45 rtol 1e-3", &tsit45, 10.0),
+        ("ODE rk4 ×10", &ode(SolverConfig::Rk4 { steps: 10 }), 0.0),
+    ] {
+        g.push((
+            format!("{label}, projection β {beta}"),
+            SamplerSettings {
+                derivative_tracking: beta,
+                ..solver.clone()
+            },
+        ));
+    }
     g
 }
 
@@ -176,12 +197,13 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
     let json = workspace_root().join(format!("target/verify/{name}.json"));
     std::fs::create_dir_all(json.parent().context("no folder")?)?;
     write_atomic(&json, serde_json::to_string_pretty(&rows)?.as_bytes())?;
-    let best = best_row(&rows).context("no ablation rows")?;
+    let best = best_row(&rows, args.tasks * args.n).context("no ablation rows")?;
     let mut md = markdown(&rows, &weights, args.tasks, args.n, threads);
     let _ = writeln!(
         md,
-        "\nChosen (most samples feasible after projection and repair, then most tasks, then lowest \
-         MMD, then fastest): **{}**.",
+        "\nChosen (one-standard-error rule: the rows within one binomial standard error of the \
+         highest share of samples feasible after projection and repair tie; among them the most \
+         feasible tasks, then the fewest field evaluations, then the lowest MMD): **{}**.",
         rows[best].label
     );
     if args.adopt {
@@ -202,21 +224,31 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Index of the best row: highest success rate, then feasible tasks, then lowest MMD, then time.
-fn best_row(rows: &[Row]) -> Option<usize> {
+/// Index of the best row, by the one-standard-error rule: the rows whose sample success rate is
+/// within one binomial standard error `√(p(1−p)/N)` of the best rate `p` (`N` samples drawn)
+/// are ties on quality, since differences that size are noise; among them the most feasible
+/// tasks, then the fewest field evaluations (the cost, deterministic unlike wall time), then
+/// the lowest MMD win.
+fn best_row(rows: &[Row], samples: usize) -> Option<usize> {
+    let best = rows
+        .iter()
+        .map(|r| r.result.sample_success_rate)
+        .fold(f64::NAN, f64::max);
+    let se = (best * (1.0 - best) / samples.max(1) as f64).sqrt();
     let key = |r: &Row| {
         (
-            -r.result.sample_success_rate,
             -(r.result.tasks_feasible as f64),
+            r.field_evals,
             r.result.mmd,
-            r.result.plan_time_median_s,
         )
     };
-    (0..rows.len()).min_by(|&a, &b| {
-        key(&rows[a])
-            .partial_cmp(&key(&rows[b]))
-            .unwrap_or(std::cmp::Ordering::Equal)
-    })
+    (0..rows.len())
+        .filter(|&i| rows[i].result.sample_success_rate >= best - se)
+        .min_by(|&a, &b| {
+            key(&rows[a])
+                .partial_cmp(&key(&rows[b]))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        })
 }
 
 fn markdown(
@@ -236,20 +268,25 @@ fn markdown(
         "Sampler ablation of `{file}` on {tasks} validation tasks (RobotPointMass seed 1: in neither \
          the training nor the test set), {n} samples each, {threads} threads \
          (`cargo xtask ablate --write`). \"raw\" is the network's output with endpoints set; the \
-         other columns are after projection and repair.\n"
+         other columns are after projection and repair. β is the projection's derivative \
+         tracking (`SamplerSettings::derivative_tracking`; 0 = Euclidean projection of the \
+         positions).\n"
     );
     let _ = writeln!(
         s,
-        "| sampler | field evals | MMD | MMD raw | TJ raw median | feasible tasks | samples ok (raw) | time median (s) |\n|---|---|---|---|---|---|---|---|"
+        "| sampler | β | field evals | MMD | MMD raw | TJ | EC | TJ raw median | feasible tasks | samples ok (raw) | time median (s) |\n|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for r in rows {
         let _ = writeln!(
             s,
-            "| {} | {:.0} | {:.3} | {:.3} | {:.3e} | {}/{} | {:.2} ({:.2}) | {:.3} |",
+            "| {} | {} | {:.0} | {:.3} | {:.3} | {:.3e} | {:.2} | {:.3e} | {}/{} | {:.2} ({:.2}) | {:.3} |",
             r.label,
+            r.settings.derivative_tracking,
             r.field_evals,
             r.result.mmd,
             r.mmd_raw,
+            r.result.tj_mean,
+            r.result.ec_mean,
             r.tj_raw_median,
             r.result.tasks_feasible,
             r.result.tasks_total,
@@ -259,4 +296,41 @@ fn markdown(
         );
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(label: &str, success: f64, tasks: usize, evals: f64, mmd: f64) -> Row {
+        Row {
+            label: label.into(),
+            settings: SamplerSettings::default(),
+            field_evals: evals,
+            mmd_raw: mmd,
+            tj_raw_median: 0.0,
+            result: MethodResult {
+                mmd,
+                sample_success_rate: success,
+                tasks_feasible: tasks,
+                tasks_total: 10,
+                ..MethodResult::default()
+            },
+        }
+    }
+
+    #[test]
+    fn one_standard_error_rule_prefers_the_cheaper_tie() {
+        // N = 250: p = 0.30 has SE 0.029, so 0.28 ties and 0.25 does not.
+        let rows = vec![
+            row("accurate", 0.30, 10, 136.0, 1.30),
+            row("cheap tie", 0.28, 10, 20.0, 1.35),
+            row("cheapest, worse", 0.25, 10, 10.0, 1.30),
+            row("tie, fewer tasks", 0.29, 9, 5.0, 1.0),
+        ];
+        assert_eq!(best_row(&rows, 250), Some(1));
+        // With ten times the samples the SE shrinks to 0.009 and only the best remains.
+        assert_eq!(best_row(&rows, 2500), Some(0));
+        assert_eq!(best_row(&[], 250), None);
+    }
 }

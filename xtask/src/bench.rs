@@ -217,6 +217,10 @@ pub struct SamplerArgs {
     /// solver, else probability_flow).
     #[arg(long)]
     pub form: Option<String>,
+    /// β of the state-tracking projection (`SamplerSettings::derivative_tracking`; 0 projects
+    /// the positions alone). Overrides the recorded or chosen settings' value.
+    #[arg(long)]
+    pub tracking: Option<f64>,
 }
 
 impl SamplerArgs {
@@ -237,6 +241,13 @@ impl SamplerArgs {
             None => xflowmp::DriftForm::ProbabilityFlow,
         };
         Ok(Some(s))
+    }
+
+    /// Applies the options that override single fields of whatever settings the planner has.
+    pub fn apply_overrides(&self, planner: &mut xflowmp::Planner) {
+        if let Some(beta) = self.tracking {
+            planner.settings.derivative_tracking = beta;
+        }
     }
 }
 

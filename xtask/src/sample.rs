@@ -59,6 +59,7 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| shipped_weights(args.bench, args.method));
     let mut planner = load_planner(args.bench, &weights, args.sampler.settings()?.as_ref())?;
+    args.sampler.apply_overrides(&mut planner);
     let normaliser = planner
         .normaliser()
         .cloned()

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use serde::Serialize;
-use xflowmp::{Planner, SamplerSettings};
+use xflowmp::Planner;
 use xflowmp_bridge::Method;
 use xflowmp_eval::{energy, jerkiness, mmd, Stats};
 
@@ -44,7 +44,7 @@ pub struct VerifyArgs {
 }
 
 /// One row of `results.json` (the schema of the planner issue).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Default, Serialize)]
 pub struct MethodResult {
     pub mmd: f64,
     pub tj_mean: f64,
@@ -122,7 +122,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
                 groups,
                 n,
                 threads,
-                args.sampler.settings()?.as_ref(),
+                &args.sampler,
                 !args.quick,
             )
             .with_context(|| format!("verifying {} on {}", method, bench.key()))?;
@@ -146,14 +146,18 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
     write_atomic(&out, serde_json::to_string_pretty(&results)?.as_bytes())?;
     eprintln!("results → {}", out.display());
     if !args.quick {
-        let sampler = match args.sampler.settings()? {
+        let mut sampler = match args.sampler.settings()? {
             Some(s) => format!(
-                "every method sampled with `{}` ({:?} form)",
+                "every method sampled with `{}` ({:?} form, projection β {})",
                 serde_json::to_string(&s.solver)?,
-                s.form
+                s.form,
+                args.sampler.tracking.unwrap_or(s.derivative_tracking)
             ),
             None => "each weights file's recorded sampler settings (else RK4 × 10)".into(),
         };
+        if let (None, Some(beta)) = (args.sampler.settings()?, args.sampler.tracking) {
+            sampler.push_str(&format!(", projection β {beta}"));
+        }
         let md = workspace_root().join("docs/results.md");
         write_atomic(
             &md,
@@ -171,11 +175,12 @@ fn evaluate(
     groups: &[xflowmp_data::TaskGroup],
     n: usize,
     threads: usize,
-    settings: Option<&SamplerSettings>,
+    sampler: &SamplerArgs,
     figures: bool,
 ) -> anyhow::Result<MethodResult> {
     let weights: PathBuf = shipped_weights(bench, method);
-    let mut planner = load_planner(bench, &weights, settings)?;
+    let mut planner = load_planner(bench, &weights, sampler.settings()?.as_ref())?;
+    sampler.apply_overrides(&mut planner);
     if figures && bench == Bench::Rpm {
         let normaliser = planner
             .normaliser()

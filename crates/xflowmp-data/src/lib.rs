@@ -33,6 +33,7 @@ pub mod kinova_shelf;
 pub mod lasa;
 pub mod plot;
 pub mod pointmass;
+pub mod repair;
 pub mod rrt;
 pub mod timing;
 

@@ -13,6 +13,11 @@
 //!   [`Projector::project_batch`] on a [`MotionBatch`](xflowmp_motion::MotionBatch), and each
 //!   returns a [`ProjectionReport`] (status, iterations, [`Violations`] before and after,
 //!   distance moved).
+//! * [`StateTracking`]: the projection's optional derivative terms,
+//!   `J(q) = ‖q − q̂‖² + w_v‖D₁q − q̂'‖² + w_a‖D₂q − q̂''‖²` with the generated velocity and
+//!   acceleration channels as targets ([`Projector::with_tracking`],
+//!   [`Projector::project_state`]): the consistent motion closest to the whole generated
+//!   state, not just to its positions.
 //! * [`SmoothingProblem`]: `min Σ‖Δ²q‖² + w‖q − q_ref‖²` with fixed endpoints, optional limits
 //!   and linear half-spaces `n·q_l ≥ β` that couple coordinates (linearised obstacles). A
 //!   collision-aware smoother is a short sequence of these solves (SQP): linearise the
@@ -98,6 +103,7 @@
 mod constraints;
 mod error;
 mod limits;
+mod objective;
 pub mod operators;
 mod project;
 mod qp;
@@ -107,7 +113,7 @@ mod violation;
 pub use error::{LimitKind, LimitsError};
 pub use limits::Limits;
 pub use operators::DiffOperator;
-pub use project::{BatchProjection, ProjectionReport, Projector};
+pub use project::{BatchProjection, ProjectionReport, Projector, StateTracking};
 pub use qp::SolveStatus;
 pub use smoothing::{Endpoints, HalfSpace, SmoothingProblem, SmoothingSolution};
 pub use violation::Violations;
@@ -116,6 +122,7 @@ pub use violation::Violations;
 pub mod prelude {
     pub use crate::{
         BatchProjection, DiffOperator, Endpoints, HalfSpace, LimitKind, Limits, LimitsError,
-        ProjectionReport, Projector, SmoothingProblem, SmoothingSolution, SolveStatus, Violations,
+        ProjectionReport, Projector, SmoothingProblem, SmoothingSolution, SolveStatus,
+        StateTracking, Violations,
     };
 }

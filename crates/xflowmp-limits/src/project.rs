@@ -5,8 +5,63 @@ use rayon::prelude::*;
 use xflowmp_motion::{diff, Channel, MotionBatch, MotionLayout, Normaliser, Task};
 
 use crate::constraints::{check_endpoints, check_finite, Indexer, Inequalities};
-use crate::qp::PreparedQp;
-use crate::{Limits, LimitsError, SolveStatus, Violations};
+use crate::objective::LeastSquares;
+use crate::qp::{self, PreparedQp};
+use crate::{DiffOperator, Limits, LimitsError, SolveStatus, Violations};
+
+/// Weights of the derivative terms in the projection's objective (normalised units):
+///
+/// ```text
+/// J(q) = ‖q − q̂‖² + w_v ‖D₁q − q̂'‖² + w_a ‖D₂q − q̂''‖²
+/// ```
+///
+/// With both weights zero (the default) the projection is the Euclidean one of SPEC §7. With
+/// positive weights and the generated `q̂', q̂''` channels as targets it finds the dynamically
+/// consistent motion closest to the whole generated state `[q̂, q̂', q̂'']`: where each channel's
+/// error is independent Gaussian with standard deviation `σ_c`, the weights `σ_q²/σ_c²` make it
+/// the maximum-likelihood consistent motion. Finite differences of a rough `q̂` amplify its
+/// error by `~1/Δu²` while the generated `q̂''` carries its own error directly, so this removes
+/// the sample-to-sample jitter that the Euclidean projection keeps.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StateTracking {
+    /// `w_v ≥ 0`, weight of the velocity channel.
+    pub velocity: f64,
+    /// `w_a ≥ 0`, weight of the acceleration channel.
+    pub acceleration: f64,
+}
+
+impl StateTracking {
+    /// Weights `β/s_v²`, `β/s_a²` from the channel scales `s_v, s_a` the networks were trained
+    /// with ([`xflowmp_motion::ChannelScale`]): an equal error in every model-space channel,
+    /// scaled by `β ≥ 0`.
+    pub fn from_channel_scales(beta: f64, velocity_scale: f64, acceleration_scale: f64) -> Self {
+        Self {
+            velocity: beta / (velocity_scale * velocity_scale),
+            acceleration: beta / (acceleration_scale * acceleration_scale),
+        }
+    }
+
+    /// `true` when both weights are zero (the Euclidean projection).
+    pub fn is_zero(&self) -> bool {
+        self.velocity == 0.0 && self.acceleration == 0.0
+    }
+
+    fn validate(&self) -> Result<(), LimitsError> {
+        for (what, value) in [
+            ("velocity tracking weight", self.velocity),
+            ("acceleration tracking weight", self.acceleration),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(LimitsError::OutOfRange {
+                    what,
+                    value,
+                    range: "[0, ∞)",
+                });
+            }
+        }
+        Ok(())
+    }
+}
 
 /// What one projection did.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -40,13 +95,24 @@ struct CoordinateQp {
     qp: PreparedQp,
 }
 
+/// Targets of one coordinate over all `L` samples: positions (endpoints set to the task's)
+/// and the derivative channels (empty when the tracking weights are zero).
+struct CoordinateTargets {
+    positions: Vec<f64>,
+    velocity: Vec<f64>,
+    acceleration: Vec<f64>,
+}
+
 /// A prepared projector for motions of one layout `(L, d)` in normalised units (SPEC §2,
 /// step `Δu = 1/(L−1)`):
 ///
 /// ```text
-/// q = argmin ‖q − q̂‖²  s.t.  q_0 = start, q_{L−1} = goal, lower ≤ q ≤ upper,
-///                            |D₁q| ≤ v_max, |D₂q| ≤ a_max [, |D₃q| ≤ j_max]
+/// q = argmin J(q)  s.t.  q_0 = start, q_{L−1} = goal, lower ≤ q ≤ upper,
+///                        |D₁q| ≤ v_max, |D₂q| ≤ a_max [, |D₃q| ≤ j_max]
 /// ```
+///
+/// with `J(q) = ‖q − q̂‖²` by default, or the state-tracking objective of [`StateTracking`]
+/// ([`Projector::with_tracking`]).
 ///
 /// The finite-difference operators are built once, as sparse CSC matrices, per coordinate (the
 /// rows differ only where a coordinate has an infinite limit); each projection only rebuilds
@@ -61,6 +127,7 @@ struct CoordinateQp {
 pub struct Projector {
     layout: MotionLayout,
     limits: Limits,
+    tracking: StateTracking,
     coords: Vec<CoordinateQp>,
 }
 
@@ -92,11 +159,37 @@ impl Projector {
                 }
             })
             .collect();
-        Ok(Self {
+        Self {
             layout,
             limits,
+            tracking: StateTracking::default(),
             coords,
-        })
+        }
+        .with_tracking(StateTracking::default())
+    }
+
+    /// The same projector with derivative-tracking weights (see [`StateTracking`]).
+    pub fn with_tracking(mut self, tracking: StateTracking) -> Result<Self, LimitsError> {
+        tracking.validate()?;
+        self.tracking = tracking;
+        let len = self.layout.len;
+        let zeros = CoordinateTargets {
+            positions: vec![0.0; len],
+            velocity: vec![0.0; len],
+            acceleration: vec![0.0; len],
+        };
+        // `P` does not depend on the targets or the endpoints; the derivative terms make it
+        // ill-conditioned (entries ~w_a/Δu⁴), so those solves use iterative refinement.
+        let (p, _) = self.objective(&zeros, 0.0, 0.0);
+        for c in &mut self.coords {
+            c.qp.set_p(p.clone(), !tracking.is_zero());
+        }
+        Ok(self)
+    }
+
+    /// The derivative-tracking weights.
+    pub fn tracking(&self) -> StateTracking {
+        self.tracking
     }
 
     /// A projector from physical limits and the normaliser of the data set (the conversion is
@@ -156,6 +249,11 @@ impl Projector {
 
     /// Projects positions `q̂` (`L·d`, sample-major, f64) onto the endpoints and limits.
     ///
+    /// The derivative targets are `q̂`'s own differences `D₁q̂, D₂q̂` (endpoints set to the
+    /// task's), so with tracking the objective is the Sobolev-type distance
+    /// `‖q − q̂‖² + w_v‖D₁(q − q̂)‖² + w_a‖D₂(q − q̂)‖²`, still zero at `q̂`: an input that
+    /// already satisfies every limit is returned unchanged.
+    ///
     /// Errors: shapes, NaN/∞ input, endpoints outside the bounds, `|goal − start| > v_max·T`
     /// (a pre-check; the straight line is feasible whenever it passes), and solver failures.
     pub fn project_positions(
@@ -165,15 +263,75 @@ impl Projector {
         goal: &[f64],
     ) -> Result<(Vec<f64>, ProjectionReport), LimitsError> {
         self.check_positions(q_hat, start, goal)?;
+        self.project_inner(q_hat, None, start, goal)
+    }
+
+    /// Projects a whole generated state: positions `q̂` and the generated velocity and
+    /// acceleration channels `q̂', q̂''` (each `L·d`, sample-major, normalised units), which are
+    /// the targets of the derivative terms of [`StateTracking`]. With zero tracking weights this
+    /// is [`Projector::project_positions`].
+    pub fn project_state(
+        &self,
+        q_hat: &[f64],
+        velocity: &[f64],
+        acceleration: &[f64],
+        start: &[f64],
+        goal: &[f64],
+    ) -> Result<(Vec<f64>, ProjectionReport), LimitsError> {
+        self.check_positions(q_hat, start, goal)?;
+        let n = self.layout.len * self.layout.dof;
+        for (what, v) in [
+            ("velocity channel (L·d)", velocity),
+            ("acceleration channel (L·d)", acceleration),
+        ] {
+            if v.len() != n {
+                return Err(LimitsError::ShapeMismatch {
+                    what,
+                    expected: n,
+                    got: v.len(),
+                });
+            }
+            check_finite(what, v)?;
+        }
+        self.project_inner(q_hat, Some((velocity, acceleration)), start, goal)
+    }
+
+    /// The projection of checked input; `channels = None` takes the derivative targets from
+    /// `q̂` itself.
+    fn project_inner(
+        &self,
+        q_hat: &[f64],
+        channels: Option<(&[f64], &[f64])>,
+        start: &[f64],
+        goal: &[f64],
+    ) -> Result<(Vec<f64>, ProjectionReport), LimitsError> {
         let (len, d) = (self.layout.len, self.layout.dof);
-        check_endpoints(&self.limits, start, goal, len, self.layout.du())?;
+        let h = self.layout.du();
+        check_endpoints(&self.limits, start, goal, len, h)?;
         let before = self.measure(q_hat, start, goal);
 
         let solved: Vec<(Vec<f64>, SolveStatus, u32)> = (0..d)
             .into_par_iter()
             .map(|j| {
-                let x_hat: Vec<f64> = (1..len - 1).map(|l| q_hat[l * d + j]).collect();
-                self.solve_coordinate(j, x_hat, start[j], goal[j])
+                let mut positions: Vec<f64> = (0..len).map(|l| q_hat[l * d + j]).collect();
+                positions[0] = start[j];
+                positions[len - 1] = goal[j];
+                let column = |c: &[f64]| (0..len).map(|l| c[l * d + j]).collect::<Vec<f64>>();
+                let (velocity, acceleration, own) = match channels {
+                    _ if self.tracking.is_zero() => (Vec::new(), Vec::new(), true),
+                    Some((v, a)) => (column(v), column(a), false),
+                    None => (
+                        diff::first_derivative(&positions, h),
+                        diff::second_derivative(&positions, h),
+                        true,
+                    ),
+                };
+                let targets = CoordinateTargets {
+                    positions,
+                    velocity,
+                    acceleration,
+                };
+                self.solve_coordinate(j, &targets, own, start[j], goal[j])
             })
             .collect::<Result<_, _>>()?;
 
@@ -207,20 +365,60 @@ impl Projector {
         ))
     }
 
-    /// One coordinate: `min ½‖x − x̂‖²  s.t.  Ax ≤ b(start, goal)` over the free samples.
+    /// `(P, c)` of coordinate `j`'s objective `J` over its free samples.
+    fn objective(
+        &self,
+        t: &CoordinateTargets,
+        start: f64,
+        goal: f64,
+    ) -> (CscMatrix<f64>, Vec<f64>) {
+        let len = self.layout.len;
+        let h = self.layout.du();
+        let idx = Indexer {
+            len,
+            dof: 1,
+            stride: len - 2,
+        };
+        let ends = [start, goal];
+        let mut objective = LeastSquares::new(len - 2);
+        objective.add_tracking(&idx, 0, 1.0, &t.positions);
+        let w = self.tracking;
+        if !w.is_zero() {
+            let d1 = DiffOperator::velocity(len, h);
+            let d2 = DiffOperator::acceleration(len, h);
+            objective.add_operator(&idx, 0, &d1, w.velocity, Some(&t.velocity), &ends);
+            objective.add_operator(&idx, 0, &d2, w.acceleration, Some(&t.acceleration), &ends);
+        }
+        objective.build()
+    }
+
+    /// One coordinate: `min J(x)  s.t.  Ax ≤ b(start, goal)` over the free samples. When the
+    /// targets are the positions' own differences (`own_targets`), `J` vanishes at `q̂`, so a
+    /// feasible `q̂` is its own projection. Otherwise the unconstrained minimiser (one linear
+    /// solve) is tried first and the QP runs only when it violates a limit.
     fn solve_coordinate(
         &self,
         j: usize,
-        x_hat: Vec<f64>,
+        t: &CoordinateTargets,
+        own_targets: bool,
         start: f64,
         goal: f64,
     ) -> Result<(Vec<f64>, SolveStatus, u32), LimitsError> {
         let c = &self.coords[j];
         let b = c.ineq.rhs(&[start, goal], Some(j))?;
-        if x_hat.is_empty() || c.ineq.slacks(&x_hat, &b).iter().all(|&s| s >= 0.0) {
+        let len = self.layout.len;
+        let x_hat = t.positions[1..len - 1].to_vec();
+        let feasible = |x: &[f64]| c.ineq.slacks(x, &b).iter().all(|&s| s >= 0.0);
+        if x_hat.is_empty() || (own_targets && feasible(&x_hat)) {
             return Ok((x_hat, SolveStatus::Trivial, 0));
         }
-        let lin: Vec<f64> = x_hat.iter().map(|v| -v).collect();
+        let (p, lin) = self.objective(t, start, goal);
+        if !own_targets {
+            let free = qp::solve_unconstrained(&p, &lin)?;
+            if feasible(&free.x) {
+                return Ok((free.x, free.status, free.iterations));
+            }
+        }
         let sol = c.qp.solve(&lin, &b, Some(j))?;
         let x = polish(&c.ineq, sol.x, &b, start, goal);
         Ok((x, sol.status, sol.iterations))
@@ -229,8 +427,9 @@ impl Projector {
     /// Projects one flat motion `[q, q̇, q̈]` (`L·3d`, normalised units) for `task`: the
     /// positions are projected, and `q̇, q̈` are recomputed from the projected f64 positions
     /// with [`xflowmp_motion::diff`] (step `Δu`), so the channels are consistent and satisfy
-    /// the limits up to f32 rounding. The input's own velocity and acceleration channels are
-    /// ignored.
+    /// the limits up to f32 rounding. The input's velocity and acceleration channels are the
+    /// targets of the derivative terms ([`Projector::project_state`]); with zero tracking
+    /// weights they are ignored.
     pub fn project(
         &self,
         motion: &[f32],
@@ -252,15 +451,25 @@ impl Projector {
             });
         }
         let (len, d) = (lay.len, lay.dof);
-        let mut q_hat = vec![0.0; len * d];
-        for l in 0..len {
-            for j in 0..d {
-                q_hat[l * d + j] = motion[lay.index(l, Channel::Position, j)] as f64;
+        let channel = |c: Channel| {
+            let mut out = vec![0.0; len * d];
+            for l in 0..len {
+                for j in 0..d {
+                    out[l * d + j] = motion[lay.index(l, c, j)] as f64;
+                }
             }
-        }
+            out
+        };
+        let q_hat = channel(Channel::Position);
         let start: Vec<f64> = task.start.iter().map(|&v| v as f64).collect();
         let goal: Vec<f64> = task.goal.iter().map(|&v| v as f64).collect();
-        let (q, report) = self.project_positions(&q_hat, &start, &goal)?;
+        let (q, report) = self.project_state(
+            &q_hat,
+            &channel(Channel::Velocity),
+            &channel(Channel::Acceleration),
+            &start,
+            &goal,
+        )?;
         let mut out = vec![0.0f32; lay.width()];
         let h = lay.du();
         for j in 0..d {

@@ -164,6 +164,8 @@ pub(crate) struct PreparedQp {
     p: CscMatrix<f64>,
     a: CscMatrix<f64>,
     kinds: Vec<LimitKind>,
+    /// Iterative refinement from the first attempt (for an ill-conditioned `P`).
+    refine: bool,
 }
 
 impl std::fmt::Debug for PreparedQp {
@@ -178,7 +180,18 @@ impl std::fmt::Debug for PreparedQp {
 impl PreparedQp {
     /// Keeps `P`, `A` and the row families.
     pub fn new(p: CscMatrix<f64>, a: CscMatrix<f64>, kinds: Vec<LimitKind>) -> Self {
-        Self { p, a, kinds }
+        Self {
+            p,
+            a,
+            kinds,
+            refine: false,
+        }
+    }
+
+    /// Replaces `P`; `refine` turns iterative refinement on from the first attempt.
+    pub fn set_p(&mut self, p: CscMatrix<f64>, refine: bool) {
+        self.p = p;
+        self.refine = refine;
     }
 
     /// Solves with linear term `q` and right-hand side `b`.
@@ -188,7 +201,7 @@ impl PreparedQp {
         b: &[f64],
         coordinate: Option<usize>,
     ) -> Result<QpSolution, LimitsError> {
-        let mut solver = new_solver(&self.p, q, &self.a, b, coordinate, false)?;
+        let mut solver = new_solver(&self.p, q, &self.a, b, coordinate, self.refine)?;
         retry_on_failure(run(&mut solver, &self.a, &self.kinds, coordinate), || {
             let mut refined = new_solver(&self.p, q, &self.a, b, coordinate, true)?;
             run(&mut refined, &self.a, &self.kinds, coordinate)

@@ -5,6 +5,7 @@ use clarabel::algebra::CscMatrix;
 use xflowmp_motion::MotionLayout;
 
 use crate::constraints::{check_endpoints, check_finite, Indexer, Inequalities};
+use crate::objective::LeastSquares;
 use crate::{qp, DiffOperator, LimitKind, Limits, LimitsError, SolveStatus};
 
 /// Fixed endpoints `q_0 = start`, `q_{L−1} = goal` (d numbers each).
@@ -239,40 +240,14 @@ impl SmoothingProblem {
     /// `(P, c)` of the objective in the free variables (upper triangle of `P`).
     fn objective_terms(&self, idx: &Indexer, ends: &[f64]) -> (CscMatrix<f64>, Vec<f64>) {
         let (len, d) = (self.len, self.dof);
-        let n = idx.stride * d;
         let d2 = DiffOperator::acceleration(len, 1.0);
-        let (mut pi, mut pj, mut pv) = (Vec::new(), Vec::new(), Vec::new());
-        let mut c = vec![0.0; n];
+        let mut objective = LeastSquares::new(idx.stride * d);
         for j in 0..d {
-            for row in d2.rows() {
-                let mut free = Vec::with_capacity(row.len());
-                let mut r = 0.0;
-                for &(l, coef) in row {
-                    match idx.locate(l, j) {
-                        Ok(v) => free.push((v, coef)),
-                        Err(e) => r += coef * ends[e],
-                    }
-                }
-                for &(u, cu) in &free {
-                    c[u] += 2.0 * cu * r;
-                    for &(v, cv) in &free {
-                        if u <= v {
-                            pi.push(u);
-                            pj.push(v);
-                            pv.push(2.0 * cu * cv);
-                        }
-                    }
-                }
-            }
-            for l in 1..len - 1 {
-                let v = j * idx.stride + l - 1;
-                pi.push(v);
-                pj.push(v);
-                pv.push(2.0 * self.weight);
-                c[v] -= 2.0 * self.weight * self.q_ref[l * d + j];
-            }
+            objective.add_operator(idx, j, &d2, 1.0, None, ends);
+            let q_ref: Vec<f64> = (0..len).map(|l| self.q_ref[l * d + j]).collect();
+            objective.add_tracking(idx, j, self.weight, &q_ref);
         }
-        (CscMatrix::new_from_triplets(n, n, pi, pj, pv), c)
+        objective.build()
     }
 
     /// `J(q) = Σ_j ‖Δ² q_j‖² + w‖q − q_ref‖²` for positions `q` (`L·d`, sample-major); the

@@ -1,5 +1,6 @@
 use xflowmp_data::checker::{check_endpoint, first_collision, CollisionChecker};
 use xflowmp_data::expert::{smooth_sqp, ExpertConfig};
+use xflowmp_data::repair::repair_by_detour;
 use xflowmp_eval::SampleChecker;
 use xflowmp_motion::{diff, Channel, MotionLayout, Normaliser};
 
@@ -150,7 +151,12 @@ impl<C: CollisionChecker + Send + Sync> Environment for CheckerEnvironment<C> {
         let q_ref = self.physical_positions(layout, motion);
         let mut cfg = self.repair_config.clone();
         cfg.smoothing_weight = weight;
-        let (q, _) = smooth_sqp(&self.checker, &q_ref, &cfg).ok()?;
+        // The SQP from the sample itself keeps its timing; when it stalls (a sample deep in an
+        // obstacle), re-route the colliding stretches first (`xflowmp_data::repair`). Seed 0:
+        // the repair is a function of the motion.
+        let (q, _) = smooth_sqp(&self.checker, &q_ref, &cfg)
+            .or_else(|_| repair_by_detour(&self.checker, &q_ref, &cfg, 0))
+            .ok()?;
         let mut out = vec![0.0f32; layout.width()];
         for l in 0..layout.len {
             for j in 0..layout.dof {

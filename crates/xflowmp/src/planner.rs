@@ -8,7 +8,7 @@ use rand_distr::StandardNormal;
 use xflowmp_bridge::Bridge;
 use xflowmp_eval::{judge_sample, SampleVerdict};
 use xflowmp_integrate::{integrate, FieldError, RunOptions, ScalarDiffusion, Snapshot, SolveStats};
-use xflowmp_limits::{Limits, ProjectionReport, Projector};
+use xflowmp_limits::{Limits, ProjectionReport, Projector, StateTracking};
 use xflowmp_motion::{Channel, ChannelScale, MotionBatch, MotionLayout, Normaliser, Task};
 use xflowmp_nets::{FastNet, Model};
 
@@ -387,6 +387,12 @@ impl Planner {
         let mut motions = rows.clone();
         let mut projection = vec![None; b];
         if settings.project {
+            let [_, s_v, s_a] = self.channel_scale.scale.map(f64::from);
+            let tracking =
+                StateTracking::from_channel_scales(settings.derivative_tracking, s_v, s_a);
+            if tracking != self.projector.tracking() {
+                self.projector = self.projector.clone().with_tracking(tracking)?;
+            }
             let projected = self.projector.project_batch(&raw, &tasks)?;
             for (i, report) in projected.reports.into_iter().enumerate() {
                 if report.is_ok() {

@@ -32,6 +32,13 @@ pub struct SamplerSettings {
     /// Weight `w` of `‖q − q̂‖²` against `Σ‖D²q‖²` in the repair QP (large: stay close to the
     /// generated sample).
     pub repair_weight: f64,
+    /// `β` of the state-tracking projection: the projection minimises
+    /// `‖q − q̂‖² + β‖D₁q − q̂'‖²/s_v² + β‖D₂q − q̂''‖²/s_a²` with the generated velocity and
+    /// acceleration channels as targets and the model's channel scales `s_v, s_a`
+    /// ([`xflowmp_limits::StateTracking::from_channel_scales`]). `0` projects the positions
+    /// alone (SPEC §7). Files recorded before this field existed read it as `0`.
+    #[serde(default)]
+    pub derivative_tracking: f64,
 }
 
 impl Default for SamplerSettings {
@@ -44,6 +51,7 @@ impl Default for SamplerSettings {
             project: true,
             repair: true,
             repair_weight: 1e-2,
+            derivative_tracking: 1.0,
         }
     }
 }

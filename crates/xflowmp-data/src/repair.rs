@@ -1,0 +1,202 @@
+//! Repair of a motion that is in collision: a free reference is built by re-routing each
+//! colliding stretch with RRT-Connect, and the SQP smoother ([`smooth_sqp`]) then smooths it.
+//!
+//! Why not smooth the colliding motion directly: [`smooth_sqp`] linearises the obstacles at
+//! its reference, and a reference sample deep inside an obstacle gives half-spaces that push
+//! neighbouring samples out through opposite faces, so the SQP stalls ("still in collision").
+//! From a free reference every linearisation is taken from the route's own side.
+//!
+//! The reference: every maximal run of colliding segments is bracketed by the nearest free
+//! waypoints `q_a` before and `q_b` after it; RRT-Connect plans `q_a → q_b`, greedy
+//! shortcutting straightens it, and the detour replaces the run. The spliced polyline is then
+//! resampled at `L` points equally spaced in arc length, so a long detour gets enough samples
+//! (smoothing redistributes the timing anyway: its `Σ‖Δ²q‖²` term prefers even spacing).
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::checker::segment_is_free;
+use crate::expert::smooth_sqp;
+use crate::rrt::{rrt_connect, shortcut_greedy};
+use crate::{CollisionChecker, DataError, ExpertConfig};
+
+/// A collision-free reference for positions `q` (`L × d` flat, checker coordinates) with the
+/// same endpoints, built as the [module docs](self) describe. A motion that is already free
+/// is returned unchanged. Errors: a shape that is not `L × d` with `L ≥ 2`, a start or goal in
+/// collision, or an RRT-Connect that finds no detour within its budget.
+pub fn detour_reference<C: CollisionChecker + ?Sized>(
+    checker: &C,
+    q: &[f64],
+    cfg: &ExpertConfig,
+    seed: u64,
+) -> Result<Vec<f64>, DataError> {
+    let d = checker.dof();
+    if d == 0 || !q.len().is_multiple_of(d) || q.len() < 2 * d {
+        return Err(DataError::InvalidConfig(format!(
+            "a motion of {} numbers is not L ≥ 2 waypoints of dimension {d}",
+            q.len()
+        )));
+    }
+    let len = q.len() / d;
+    let point = |l: usize| &q[l * d..(l + 1) * d];
+    for (what, l) in [("start", 0), ("goal", len - 1)] {
+        if !checker.is_free(point(l)) {
+            return Err(DataError::InvalidConfig(format!(
+                "the motion's {what} is in collision: nothing to route from"
+            )));
+        }
+    }
+    let res = cfg.rrt.resolution;
+    let segment_free = |l: usize| segment_is_free(checker, point(l), point(l + 1), res);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut polyline: Vec<Vec<f64>> = vec![point(0).to_vec()];
+    let mut changed = false;
+    let mut l = 0;
+    while l + 1 < len {
+        if segment_free(l) {
+            polyline.push(point(l + 1).to_vec());
+            l += 1;
+            continue;
+        }
+        // `q_a` = the last polyline vertex (free: it is the end of a free segment or of a
+        // detour); `q_b` = the next free waypoint after the colliding segment.
+        let mut b = l + 1;
+        while b + 1 < len && !checker.is_free(point(b)) {
+            b += 1;
+        }
+        let a = polyline[polyline.len() - 1].clone();
+        let detour = rrt_connect(checker, &a, point(b), &cfg.rrt, &mut rng)?;
+        // The detour starts at `q_a`, already the polyline's last vertex.
+        polyline.extend(shortcut_greedy(checker, &detour, res).into_iter().skip(1));
+        changed = true;
+        l = b;
+    }
+    if !changed {
+        return Ok(q.to_vec());
+    }
+    Ok(resample_by_arc_length(&polyline, len))
+}
+
+/// [`detour_reference`] then [`smooth_sqp`] from it: a collision-free motion (`L × d` flat)
+/// near `q` with the same endpoints, and the SQP rounds used.
+pub fn repair_by_detour<C: CollisionChecker + ?Sized>(
+    checker: &C,
+    q: &[f64],
+    cfg: &ExpertConfig,
+    seed: u64,
+) -> Result<(Vec<f64>, usize), DataError> {
+    let reference = detour_reference(checker, q, cfg, seed)?;
+    smooth_sqp(checker, &reference, cfg)
+}
+
+/// `n ≥ 2` points equally spaced in arc length along a polyline of at least one vertex, the
+/// first and last exactly its ends (flat, sample-major).
+fn resample_by_arc_length(polyline: &[Vec<f64>], n: usize) -> Vec<f64> {
+    let dist = |a: &[f64], b: &[f64]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y) * (x - y))
+            .sum::<f64>()
+            .sqrt()
+    };
+    // cumulative[k] = arc length from vertex 0 to vertex k.
+    let mut cumulative = vec![0.0];
+    for w in polyline.windows(2) {
+        cumulative.push(cumulative[cumulative.len() - 1] + dist(&w[0], &w[1]));
+    }
+    let last = polyline.len() - 1;
+    let total = cumulative[last];
+    let mut out = Vec::with_capacity(n * polyline[0].len());
+    let mut seg = 0;
+    for i in 0..n {
+        if last == 0 || i + 1 == n {
+            out.extend_from_slice(&polyline[if i == 0 { 0 } else { last }]);
+            continue;
+        }
+        let s = total * i as f64 / (n - 1) as f64;
+        while seg + 1 < last && cumulative[seg + 1] < s {
+            seg += 1;
+        }
+        let span = cumulative[seg + 1] - cumulative[seg];
+        let t = if span > 0.0 {
+            ((s - cumulative[seg]) / span).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let (p, r) = (&polyline[seg], &polyline[seg + 1]);
+        out.extend(p.iter().zip(r).map(|(a, b)| a + t * (b - a)));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::checker::trajectory_is_free;
+    use crate::EnvKind;
+
+    fn line(a: [f64; 2], b: [f64; 2], n: usize) -> Vec<f64> {
+        (0..n)
+            .flat_map(|l| {
+                let t = l as f64 / (n - 1) as f64;
+                [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn arc_length_resampling_spaces_points_evenly() {
+        // An L-shaped polyline of length 2: five points at arc lengths 0, ½, 1, 1½, 2.
+        let poly = vec![vec![0.0, 0.0], vec![1.0, 0.0], vec![1.0, 1.0]];
+        let r = resample_by_arc_length(&poly, 5);
+        let want = [0.0, 0.0, 0.5, 0.0, 1.0, 0.0, 1.0, 0.5, 1.0, 1.0];
+        for (a, b) in r.iter().zip(want) {
+            assert!((a - b).abs() < 1e-12, "{r:?}");
+        }
+    }
+
+    #[test]
+    fn a_straight_line_through_an_obstacle_is_rerouted_and_smoothed() {
+        // EnvSimple2D has a circle of radius 0.125 at (0.33135, 0.62881): a line through its
+        // centre collides; the repair must be free, keep the endpoints and stay near the line.
+        let env = EnvKind::Simple.build();
+        let q = line([0.15, 0.62881], [0.55, 0.62881], 64);
+        assert!(!trajectory_is_free(&env, &q).unwrap());
+        let cfg = ExpertConfig {
+            len: 64,
+            smoothing_weight: 1e-2,
+            ..ExpertConfig::default()
+        };
+        // Straight through the centre: the SQP from the motion itself stalls (the reason this
+        // module exists).
+        assert!(smooth_sqp(&env, &q, &cfg).is_err());
+        let reference = detour_reference(&env, &q, &cfg, 0).unwrap();
+        assert!(
+            reference.chunks(2).all(|p| env.is_free(p)),
+            "reference waypoints must be free"
+        );
+        let (fixed, _) = repair_by_detour(&env, &q, &cfg, 0).unwrap();
+        assert!(trajectory_is_free(&env, &fixed).unwrap());
+        assert_eq!((&fixed[..2], &fixed[126..]), (&q[..2], &q[126..]));
+        let far = fixed
+            .chunks(2)
+            .map(|p| (p[0] - 0.33135f64).hypot(p[1] - 0.62881))
+            .fold(0.0f64, f64::max);
+        assert!(far < 0.45, "the repair wandered off (max distance {far})");
+        // Deterministic for a seed.
+        assert_eq!(repair_by_detour(&env, &q, &cfg, 0).unwrap().0, fixed);
+    }
+
+    #[test]
+    fn a_free_motion_is_its_own_reference_and_bad_input_is_an_error() {
+        let env = EnvKind::Simple.build();
+        let q = line([-0.95, -0.95], [-0.95, -0.7], 16);
+        assert!(trajectory_is_free(&env, &q).unwrap());
+        let cfg = ExpertConfig::default();
+        assert_eq!(detour_reference(&env, &q, &cfg, 0).unwrap(), q);
+        assert!(detour_reference(&env, &q[..3], &cfg, 0).is_err());
+        // Start inside the circle at (-0.43378, 0.33346).
+        let inside = line([-0.43378, 0.33346], [0.0, 0.0], 16);
+        assert!(detour_reference(&env, &inside, &cfg, 0).is_err());
+    }
+}
