@@ -413,15 +413,37 @@ impl Projector {
             return Ok((x_hat, SolveStatus::Trivial, 0));
         }
         let (p, lin) = self.objective(t, start, goal);
+        let mut unconstrained = None;
         if !own_targets {
             let free = qp::solve_unconstrained(&p, &lin)?;
             if feasible(&free.x) {
                 return Ok((free.x, free.status, free.iterations));
             }
+            unconstrained = Some(free.x);
         }
-        let sol = c.qp.solve(&lin, &b, Some(j))?;
-        let x = polish(&c.ineq, sol.x, &b, start, goal);
-        Ok((x, sol.status, sol.iterations))
+        match c.qp.solve(&lin, &b, Some(j)) {
+            Ok(sol) => Ok((
+                polish(&c.ineq, sol.x, &b, start, goal),
+                sol.status,
+                sol.iterations,
+            )),
+            // Seen on L = 1000 with small β (clarabel: InsufficientProgress). The substitute
+            // keeps the tracking's smoothness and is feasible: project the unconstrained
+            // minimiser in the well-conditioned Euclidean metric.
+            Err(LimitsError::Solver { .. }) if !self.tracking.is_zero() => {
+                let x_u = match unconstrained {
+                    Some(x) => x,
+                    None => qp::solve_unconstrained(&p, &lin)?.x,
+                };
+                let lin_u: Vec<f64> = x_u.iter().map(|v| -v).collect();
+                let a = c.ineq.matrix();
+                let identity = CscMatrix::identity(x_u.len());
+                let sol = qp::solve(&identity, &lin_u, &a, &b, &c.ineq.kinds(), Some(j))?;
+                let x = polish(&c.ineq, sol.x, &b, start, goal);
+                Ok((x, SolveStatus::Fallback, sol.iterations))
+            }
+            Err(e) => Err(e),
+        }
     }
 
     /// Projects one flat motion `[q, q̇, q̈]` (`L·3d`, normalised units) for `task`: the

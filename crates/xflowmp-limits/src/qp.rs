@@ -18,13 +18,18 @@ pub enum SolveStatus {
     Solved,
     /// clarabel converged to its reduced accuracy (still reported as a solution).
     AlmostSolved,
+    /// The state-tracking QP failed numerically (its objective is ill-conditioned, entries up
+    /// to `w_a/Δu⁴`), and the result is the two-stage substitute: the Euclidean projection of
+    /// the unconstrained tracking minimiser. Feasible, but not the exact optimum.
+    Fallback,
 }
 
 impl SolveStatus {
-    /// The worse of two statuses (`AlmostSolved` > `Solved` > `Trivial`).
+    /// The worse of two statuses (`Fallback` > `AlmostSolved` > `Solved` > `Trivial`).
     pub fn worst(self, other: Self) -> Self {
         use SolveStatus::*;
         match (self, other) {
+            (Fallback, _) | (_, Fallback) => Fallback,
             (AlmostSolved, _) | (_, AlmostSolved) => AlmostSolved,
             (Solved, _) | (_, Solved) => Solved,
             _ => Trivial,
