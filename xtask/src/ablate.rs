@@ -41,6 +41,10 @@ pub struct AblateArgs {
     /// and the xtask use them by default.
     #[arg(long)]
     pub adopt: bool,
+    /// Evaluate one row only, the planner's default settings: compares weights files (order k,
+    /// σ, steps) on the validation split instead of samplers.
+    #[arg(long)]
+    pub single: bool,
 }
 
 /// One row of the ablation.
@@ -174,7 +178,12 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
     let mut planner = load_planner(args.bench, &weights, Some(&SamplerSettings::default()))?;
     let has_score = planner.bridge().has_score();
     let mut rows = Vec::new();
-    for (label, settings) in grid(has_score) {
+    let rows_to_run = if args.single {
+        vec![("default settings".to_string(), SamplerSettings::default())]
+    } else {
+        grid(has_score)
+    };
+    for (label, settings) in rows_to_run {
         planner.settings = settings.clone();
         let e = evaluate_planner(&mut planner, &groups, args.n, threads)
             .with_context(|| format!("ablation row '{label}'"))?;

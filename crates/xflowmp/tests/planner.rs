@@ -305,3 +305,50 @@ fn the_data_parameterisation_plans_through_the_same_map() {
     let max = interior.fold(0f32, f32::max);
     assert!(max < 0.5, "interior max |q| = {max}");
 }
+
+#[test]
+fn derivative_tracking_smooths_the_projection_and_old_records_read_as_euclidean() {
+    // The same raw samples, projected in the Euclidean metric (β = 0) and tracking the generated
+    // q̇, q̈ channels (β = 1): tracking must give smoother motions (lower mean TJ), both on
+    // the task, from identical integrations.
+    let f = fixture();
+    let settings = |beta: f64| SamplerSettings {
+        repair: false,
+        derivative_tracking: beta,
+        ..SamplerSettings::default()
+    };
+    let mut euclid = planner(settings(0.0));
+    let a = euclid.plan(&f.tasks[2], 8, 11).unwrap();
+    let mut tracked = planner(settings(1.0));
+    let b = tracked.plan(&f.tasks[2], 8, 11).unwrap();
+    assert_eq!(a.raw.mat(), b.raw.mat());
+    let layout = euclid.layout();
+    let mean_tj = |p: &Plan| {
+        (0..p.motions.batch())
+            .map(|i| jerkiness(&layout, &p.motions.row_vec(i)).unwrap())
+            .sum::<f64>()
+            / p.motions.batch() as f64
+    };
+    assert!(
+        mean_tj(&b) < mean_tj(&a),
+        "tracking TJ {} vs Euclidean {}",
+        mean_tj(&b),
+        mean_tj(&a)
+    );
+    for i in 0..8 {
+        let m = b.motions.row_vec(i);
+        assert_eq!(
+            position(&layout, &m, 0),
+            [f.tasks[2].start[0], f.tasks[2].start[1]]
+        );
+        assert_eq!(
+            position(&layout, &m, LEN - 1),
+            [f.tasks[2].goal[0], f.tasks[2].goal[1]]
+        );
+    }
+    // Settings recorded before β existed carry no such field: they mean the Euclidean form.
+    let mut old = serde_json::to_value(SamplerSettings::default()).unwrap();
+    old.as_object_mut().unwrap().remove("derivative_tracking");
+    let read: SamplerSettings = serde_json::from_value(old).unwrap();
+    assert_eq!(read.derivative_tracking, 0.0);
+}
