@@ -128,17 +128,16 @@ pub fn load_planner(
     let model = xflowmp_nets::Model::load(weights)
         .with_context(|| format!("loading {}", weights.display()))?;
     let recorded = xflowmp::recorded_limits(&model)?;
-    let settings = match settings {
-        Some(s) => s.clone(),
-        None => xflowmp::recorded_settings(&model)?.unwrap_or_default(),
-    };
-    let planner = xflowmp::Planner::from_model(model, settings)?;
+    let mut planner = xflowmp::Planner::from_model_recorded(model)?;
+    if let Some(s) = settings {
+        planner.settings = s.clone();
+    }
     let normaliser = planner
         .normaliser()
         .cloned()
         .context("weights without a normaliser")?;
     let mut planner = planner.with_environment(bench.environment(&normaliser)?)?;
-    if let Some(limits) = bench.limits(&normaliser, recorded.as_ref())?.or(recorded) {
+    if let Some(limits) = bench.limits(&normaliser, recorded.as_ref())? {
         planner = planner.with_limits(limits)?;
     }
     Ok(planner)

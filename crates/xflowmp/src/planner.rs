@@ -158,7 +158,12 @@ impl Planner {
     /// Dynamic limits recorded under [`LIMITS_INFO_KEY`] (normalised units) become the
     /// projection's limits.
     pub fn load_recorded(path: &Path) -> Result<Self, PlanError> {
-        let model = Model::load(path)?;
+        Self::from_model_recorded(Model::load(path)?)
+    }
+
+    /// [`Planner::load_recorded`] for a model already in memory: its recorded sampler settings
+    /// (else the defaults) and recorded dynamic limits (else `[-1, 1]` without rate limits).
+    pub fn from_model_recorded(model: Model) -> Result<Self, PlanError> {
         let settings = recorded_settings(&model)?.unwrap_or_default();
         let limits = recorded_limits(&model)?;
         let planner = Self::from_model(model, settings)?;
