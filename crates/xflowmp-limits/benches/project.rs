@@ -3,6 +3,9 @@
 //!
 //! The motions are noisy curves in normalised units (a straight line plus a slow wiggle plus
 //! white noise of 0.02), the kind a partly converged generator emits: many rows are active.
+//! Their velocity and acceleration channels hold the wiggle's exact derivatives plus 2 % noise,
+//! the targets of the state-tracking rows (`_tracking`: β = 1 with channel scales 1.5 and 25,
+//! RobotPointMass's).
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use rand::{Rng, SeedableRng};
@@ -15,15 +18,20 @@ fn motion(lay: MotionLayout, rng: &mut ChaCha8Rng) -> (Vec<f32>, Task) {
     let start: Vec<f32> = (0..d).map(|_| rng.gen_range(-0.8..0.8)).collect();
     let goal: Vec<f32> = (0..d).map(|_| rng.gen_range(-0.8..0.8)).collect();
     let mut m = vec![0.0f32; lay.width()];
+    let w = 3.0 * std::f32::consts::TAU;
     for j in 0..d {
         let phase = rng.gen_range(0.0..std::f32::consts::TAU);
         for l in 0..lay.len {
             let u = l as f32 / (lay.len - 1) as f32;
             let q = start[j]
                 + (goal[j] - start[j]) * u
-                + 0.1 * (3.0 * std::f32::consts::TAU * u + phase).sin()
+                + 0.1 * (w * u + phase).sin()
                 + rng.gen_range(-0.02..0.02);
+            let v = (goal[j] - start[j]) + 0.1 * w * (w * u + phase).cos();
+            let a = -0.1 * w * w * (w * u + phase).sin();
             m[lay.index(l, Channel::Position, j)] = q;
+            m[lay.index(l, Channel::Velocity, j)] = v * (1.0 + rng.gen_range(-0.02..0.02));
+            m[lay.index(l, Channel::Acceleration, j)] = a * (1.0 + rng.gen_range(-0.02..0.02));
         }
     }
     (m, Task::new(start, goal).unwrap())
@@ -48,6 +56,13 @@ fn bench(c: &mut Criterion) {
         let (m, t) = motion(lay, &mut rng);
         g.bench_function(format!("L{len}_d{dof}"), |b| {
             b.iter(|| p.project(black_box(&m), &t).unwrap())
+        });
+        let tracked = p
+            .clone()
+            .with_tracking(StateTracking::from_channel_scales(1.0, 1.5, 25.0))
+            .unwrap();
+        g.bench_function(format!("L{len}_d{dof}_tracking"), |b| {
+            b.iter(|| tracked.project(black_box(&m), &t).unwrap())
         });
     }
     let lay = MotionLayout::new(256, 2).unwrap();
