@@ -41,8 +41,8 @@ pub struct AblateArgs {
     /// and the xtask use them by default.
     #[arg(long)]
     pub adopt: bool,
-    /// Evaluate one row only, the planner's default settings: compares weights files (order k,
-    /// σ, steps) on the validation split instead of samplers.
+    /// Evaluate one row only, the settings recorded in the weights file (else the planner's
+    /// defaults): compares weights files (order k, σ, steps) on the validation split.
     #[arg(long)]
     pub single: bool,
 }
@@ -179,7 +179,14 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
     let has_score = planner.bridge().has_score();
     let mut rows = Vec::new();
     let rows_to_run = if args.single {
-        vec![("default settings".to_string(), SamplerSettings::default())]
+        let model = xflowmp_nets::Model::load(&weights)?;
+        let recorded = xflowmp::recorded_settings(&model)?;
+        let label = if recorded.is_some() {
+            "recorded settings"
+        } else {
+            "default settings"
+        };
+        vec![(label.to_string(), recorded.unwrap_or_default())]
     } else {
         grid(has_score)
     };

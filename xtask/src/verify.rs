@@ -247,6 +247,13 @@ pub fn evaluate_planner(
         let plan = planner.plan(&g.task, n, k as u64)?;
         times.push(plan.timing.total_s);
         evals += plan.solver.field_evals;
+        for (i, r) in plan.projection.iter().enumerate() {
+            if let Some(Err(e)) = r {
+                eprintln!(
+                    "warning: task {k}, sample {i}: projection failed ({e}); kept as generated"
+                );
+            }
+        }
         let motions = rows(&plan.motions);
         let raw = rows(&plan.raw);
         let experts = rows(&g.experts);

@@ -106,7 +106,11 @@ fn recorded<T: serde::de::DeserializeOwned>(
 }
 
 /// The planner: noise → integration of the learned field → endpoints → dynamic-limit projection
-/// → checks → SQP repair of samples still in collision (SPEC §3, §4, §7).
+/// (Euclidean or tracking the generated `q̇, q̈`: [`SamplerSettings::derivative_tracking`]) →
+/// checks → SQP repair of samples still in collision (from an RRT detour when the SQP from the
+/// sample stalls) → projection of the repaired motion, alternating with repair up to three
+/// times, so that it also keeps the rate limits (SPEC §3, §4, §7). A repaired motion is kept
+/// only when it is feasible.
 pub struct Planner {
     bridge: Bridge,
     layout: MotionLayout,
@@ -422,6 +426,29 @@ impl Planner {
                         *m = fixed;
                         v = fixed_verdict;
                         repaired[i] = true;
+                        // The repair QP knows no rate limits, and half-spaces added round by
+                        // round can leave a spike (TJ 3e7 seen on validation). Project the
+                        // repaired motion as well; keep that only if it is still feasible.
+                        if settings.project {
+                            let mut candidate = m.clone();
+                            for _ in 0..3 {
+                                let Ok((limited, _)) = self.projector.project(&candidate, task)
+                                else {
+                                    break;
+                                };
+                                if let Some(lv) = judge(&limited)?.filter(SampleVerdict::success) {
+                                    *m = limited;
+                                    v = lv;
+                                    break;
+                                }
+                                let Some(again) = self.environment.as_ref().and_then(|env| {
+                                    env.repair(&layout, &limited, settings.repair_weight)
+                                }) else {
+                                    break;
+                                };
+                                candidate = again;
+                            }
+                        }
                     }
                 }
             }
