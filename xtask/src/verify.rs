@@ -390,7 +390,8 @@ fn draw_figures(
 }
 
 /// The paper's Table (SPEC §10): MMD, TJ, EC, feasible tasks, time, per benchmark.
-const PAPER: [(&str, &str, &str, &str, &str, &str); 4] = [
+/// The paper's RobotPointMass table (SPEC §10): method, MMD, TJ, EC, feasible, time.
+const PAPER_RPM: [(&str, &str, &str, &str, &str, &str); 4] = [
     (
         "fm",
         "12590.54",
@@ -424,6 +425,121 @@ const PAPER: [(&str, &str, &str, &str, &str, &str); 4] = [
         "0.1687",
     ),
 ];
+
+/// The paper's LASA table (SPEC §10), same columns.
+const PAPER_LASA: [(&str, &str, &str, &str, &str, &str); 4] = [
+    (
+        "fm",
+        "39.88",
+        "2507.17 ± 176.03",
+        "215263.84 ± 12407.40",
+        "0/10",
+        "–",
+    ),
+    (
+        "otcfm",
+        "20.18",
+        "2.78 ± 1.73",
+        "231.40 ± 158.54",
+        "7/10",
+        "0.1973",
+    ),
+    (
+        "si",
+        "19.07",
+        "4.97 ± 4.39",
+        "432.17 ± 360.72",
+        "10/10",
+        "0.2859",
+    ),
+    (
+        "xflowmp",
+        "18.83",
+        "2.67 ± 1.31",
+        "157.43 ± 97.16",
+        "10/10",
+        "0.2577",
+    ),
+];
+
+/// The paper's claims checked against one benchmark's results: per metric, who wins here and
+/// XFlowMP's gain over the best baseline `(best baseline − XFlowMP)/best baseline` (positive:
+/// XFlowMP better); then feasibility. Empty when XFlowMP or every baseline is missing.
+fn claims_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>) -> String {
+    let mut s = String::new();
+    let Some(ours) = rows.get("xflowmp") else {
+        return s;
+    };
+    let baselines: Vec<(&str, &MethodResult)> = rows
+        .iter()
+        .filter(|(m, _)| **m != "xflowmp")
+        .map(|(m, r)| (*m, r))
+        .collect();
+    if baselines.is_empty() {
+        return s;
+    }
+    let _ = writeln!(
+        s,
+        "\nThe paper's claims on {bench}, checked (computed by `verify` from the table above):\n\n\
+         | claim | winner here | XFlowMP | best baseline | XFlowMP's gain | verdict |\n|---|---|---|---|---|---|"
+    );
+    let metrics: [(&str, fn(&MethodResult) -> f64); 3] = [
+        ("lowest MMD", |r| r.mmd),
+        ("lowest TJ", |r| r.tj_mean),
+        ("lowest EC", |r| r.ec_mean),
+    ];
+    for (claim, f) in metrics {
+        let winner = rows.iter().min_by(|a, b| f(a.1).total_cmp(&f(b.1)));
+        let best = baselines.iter().min_by(|a, b| f(a.1).total_cmp(&f(b.1)));
+        let (Some((winner, _)), Some((best_name, best))) = (winner, best) else {
+            continue;
+        };
+        let gain = (f(best) - f(ours)) / f(best);
+        let verdict = if *winner == "xflowmp" {
+            "reproduced"
+        } else {
+            "**not reproduced**"
+        };
+        let _ = writeln!(
+            s,
+            "| XFlowMP has the {claim} | {winner} | {:.4} | {:.4} ({best_name}) | {:+.1} % | {verdict} |",
+            f(ours),
+            f(best),
+            100.0 * gain
+        );
+    }
+    let all = ours.tasks_feasible == ours.tasks_total;
+    let _ = writeln!(
+        s,
+        "| XFlowMP feasible on every test task | – | {}/{} | {} | – | {} |",
+        ours.tasks_feasible,
+        ours.tasks_total,
+        baselines
+            .iter()
+            .map(|(m, r)| format!("{m} {}/{}", r.tasks_feasible, r.tasks_total))
+            .collect::<Vec<_>>()
+            .join(", "),
+        if all {
+            "reproduced"
+        } else {
+            "**not reproduced**"
+        }
+    );
+    let every = ours.sample_success_rate >= 1.0;
+    let _ = writeln!(
+        s,
+        "| every XFlowMP sample feasible after projection | – | {:.0} % (raw {:.0} %) | {} | – | {} |",
+        100.0 * ours.sample_success_rate,
+        100.0 * ours.sample_success_rate_raw,
+        baselines
+            .iter()
+            .map(|(m, r)| format!("{m} {:.0} %", 100.0 * r.sample_success_rate))
+            .collect::<Vec<_>>()
+            .join(", "),
+        if every { "reproduced" } else { "**not reproduced**" }
+    );
+    s
+}
 
 /// TJ and EC of the test experts themselves, as a table row: the values a perfect planner
 /// would reach.
@@ -481,15 +597,21 @@ fn results_markdown(
                 r.plan_time_median_s, r.plan_time_std_s
             );
         }
-        if *bench == "rpm" {
-            let _ = writeln!(s, "\nThe paper (RobotPointMass):\n");
+        let paper = match *bench {
+            "rpm" => Some(("RobotPointMass", &PAPER_RPM)),
+            "lasa" => Some(("LASA", &PAPER_LASA)),
+            _ => None,
+        };
+        if let Some((name, table)) = paper {
+            let _ = writeln!(s, "\nThe paper ({name}):\n");
             let _ = writeln!(
                 s,
                 "| method | MMD | TJ | EC | feasible | time (s) |\n|---|---|---|---|---|---|"
             );
-            for (m, a, b, c, d, e) in PAPER {
+            for (m, a, b, c, d, e) in table {
                 let _ = writeln!(s, "| {m} | {a} | {b} | {c} | {d} | {e} |");
             }
+            s.push_str(&claims_markdown(bench, rows));
         }
         let _ = writeln!(s);
     }
@@ -517,4 +639,38 @@ fn results_markdown(
         let _ = writeln!(s, "{analysis}");
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn result(mmd: f64, tj: f64, ec: f64, feasible: usize, ok: f64) -> MethodResult {
+        MethodResult {
+            mmd,
+            tj_mean: tj,
+            ec_mean: ec,
+            tasks_feasible: feasible,
+            tasks_total: 10,
+            sample_success_rate: ok,
+            ..MethodResult::default()
+        }
+    }
+
+    #[test]
+    fn claims_name_the_winner_and_the_gain_over_the_best_baseline() {
+        let mut rows = BTreeMap::new();
+        rows.insert("fm", result(2.0, 100.0, 5.0, 10, 0.9));
+        rows.insert("si", result(1.0, 300.0, 8.0, 9, 0.8));
+        rows.insert("xflowmp", result(1.5, 50.0, 4.0, 10, 1.0));
+        let md = claims_markdown("rpm", &rows);
+        // MMD: SI wins; XFlowMP is 50 % worse than the best baseline.
+        assert!(md.contains("| XFlowMP has the lowest MMD | si | 1.5000 | 1.0000 (si) | -50.0 % | **not reproduced** |"), "{md}");
+        // TJ: XFlowMP wins by (100 − 50)/100 = 50 %.
+        assert!(md.contains("| XFlowMP has the lowest TJ | xflowmp | 50.0000 | 100.0000 (fm) | +50.0 % | reproduced |"), "{md}");
+        assert!(md.contains("| XFlowMP feasible on every test task | – | 10/10 | fm 10/10, si 9/10 | – | reproduced |"), "{md}");
+        assert!(md.contains("100 % (raw 0 %)"), "{md}");
+        rows.remove("xflowmp");
+        assert!(claims_markdown("rpm", &rows).is_empty());
+    }
 }
