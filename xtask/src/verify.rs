@@ -483,7 +483,8 @@ fn claims_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>) -> String {
         "\nThe paper's claims on {bench}, checked (computed by `verify` from the table above):\n\n\
          | claim | winner here | XFlowMP | best baseline | XFlowMP's gain | verdict |\n|---|---|---|---|---|---|"
     );
-    let metrics: [(&str, fn(&MethodResult) -> f64); 3] = [
+    type Metric = fn(&MethodResult) -> f64;
+    let metrics: [(&str, Metric); 3] = [
         ("lowest MMD", |r| r.mmd),
         ("lowest TJ", |r| r.tj_mean),
         ("lowest EC", |r| r.ec_mean),
