@@ -55,6 +55,9 @@ pub struct MethodResult {
     pub tasks_total: usize,
     pub sample_success_rate: f64,
     pub sample_success_rate_raw: f64,
+    /// Share of all samples drawn that succeed only thanks to the repair (a subset of
+    /// `sample_success_rate`); beyond the schema, so the repair's part is visible.
+    pub sample_repaired_rate: f64,
     pub goal_error_max: f64,
     pub plan_time_median_s: f64,
     pub plan_time_std_s: f64,
@@ -127,10 +130,10 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
             )
             .with_context(|| format!("verifying {} on {}", method, bench.key()))?;
             eprintln!(
-                "{:5} {:8} MMD {:8.3}  TJ {:9.3}±{:<8.3} EC {:9.3}±{:<8.3} feasible {}/{}  success {:.2} (raw {:.2})  time {:.3} s",
+                "{:5} {:8} MMD {:8.3}  TJ {:9.3}±{:<8.3} EC {:9.3}±{:<8.3} feasible {}/{}  success {:.2} (raw {:.2}, repaired {:.2})  time {:.3} s",
                 bench.key(), method.key(), r.mmd, r.tj_mean, r.tj_std, r.ec_mean, r.ec_std,
                 r.tasks_feasible, r.tasks_total, r.sample_success_rate, r.sample_success_rate_raw,
-                r.plan_time_median_s
+                r.sample_repaired_rate, r.plan_time_median_s
             );
             results
                 .entry(bench.key())
@@ -239,6 +242,7 @@ pub fn evaluate_planner(
     let (mut mmds, mut mmds_raw, mut tjs, mut tjs_raw, mut ecs, mut times) =
         (vec![], vec![], vec![], vec![], vec![], vec![]);
     let (mut feasible, mut ok, mut ok_raw, mut total, mut goal_max) = (0, 0, 0, 0, 0.0f64);
+    let mut repaired = 0usize;
     let mut evals = 0usize;
     let rows = |b: &xflowmp_motion::MotionBatch| -> Vec<Vec<f32>> {
         (0..b.batch()).map(|i| b.row_vec(i)).collect()
@@ -270,6 +274,7 @@ pub fn evaluate_planner(
         let s = plan.verdicts.iter().filter(|v| v.success()).count();
         ok += s;
         ok_raw += plan.raw_verdicts.iter().filter(|v| v.success()).count();
+        repaired += plan.repaired.iter().filter(|&&r| r).count();
         feasible += usize::from(s > 0);
         goal_max = plan
             .verdicts
@@ -290,6 +295,7 @@ pub fn evaluate_planner(
             tasks_total: groups.len(),
             sample_success_rate: ok as f64 / total as f64,
             sample_success_rate_raw: ok_raw as f64 / total as f64,
+            sample_repaired_rate: repaired as f64 / total as f64,
             goal_error_max: goal_max,
             plan_time_median_s: t.median,
             plan_time_std_s: t.std,
@@ -529,12 +535,12 @@ fn claims_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>) -> String {
     let every = ours.sample_success_rate >= 1.0;
     let _ = writeln!(
         s,
-        "| every XFlowMP sample feasible after projection | – | {:.0} % (raw {:.0} %) | {} | – | {} |",
+        "| every XFlowMP sample feasible after projection and repair | – | {:.1} % (raw {:.1} %) | {} | – | {} |",
         100.0 * ours.sample_success_rate,
         100.0 * ours.sample_success_rate_raw,
         baselines
             .iter()
-            .map(|(m, r)| format!("{m} {:.0} %", 100.0 * r.sample_success_rate))
+            .map(|(m, r)| format!("{m} {:.1} %", 100.0 * r.sample_success_rate))
             .collect::<Vec<_>>()
             .join(", "),
         if every { "reproduced" } else { "**not reproduced**" }
@@ -559,7 +565,7 @@ fn expert_reference(groups: &[xflowmp_data::TaskGroup]) -> anyhow::Result<String
         Stats::of(&ec).context("no experts")?,
     );
     Ok(format!(
-        "| experts (reference) | 0 | {:.3} ± {:.3} | {:.3} ± {:.3} | – | – | – | – |",
+        "| experts (reference) | 0 | {:.3} ± {:.3} | {:.3} ± {:.3} | – | – | – | – | – |",
         t.mean, t.std, e.mean, e.std
     ))
 }
@@ -584,17 +590,17 @@ fn results_markdown(
     );
     for (bench, rows) in results {
         let _ = writeln!(s, "## {bench}\n");
-        let _ = writeln!(s, "| method | MMD | TJ | EC | feasible tasks | samples ok (raw) | goal err max | time median (s) |");
-        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(s, "| method | MMD | TJ | EC | feasible tasks | samples ok (raw) | of them repaired | goal err max | time median (s) |");
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
         if let Some(r) = references.get(bench) {
             let _ = writeln!(s, "{r}");
         }
         for (m, r) in rows {
             let _ = writeln!(
                 s,
-                "| {m} | {:.3} | {:.3} ± {:.3} | {:.3} ± {:.3} | {}/{} | {:.2} ({:.2}) | {:.2e} | {:.3} ± {:.3} |",
+                "| {m} | {:.3} | {:.3} ± {:.3} | {:.3} ± {:.3} | {}/{} | {:.2} ({:.2}) | {:.2} | {:.2e} | {:.3} ± {:.3} |",
                 r.mmd, r.tj_mean, r.tj_std, r.ec_mean, r.ec_std, r.tasks_feasible, r.tasks_total,
-                r.sample_success_rate, r.sample_success_rate_raw, r.goal_error_max,
+                r.sample_success_rate, r.sample_success_rate_raw, r.sample_repaired_rate, r.goal_error_max,
                 r.plan_time_median_s, r.plan_time_std_s
             );
         }
@@ -670,7 +676,7 @@ mod tests {
         // TJ: XFlowMP wins by (100 − 50)/100 = 50 %.
         assert!(md.contains("| XFlowMP has the lowest TJ | xflowmp | 50.0000 | 100.0000 (fm) | +50.0 % | reproduced |"), "{md}");
         assert!(md.contains("| XFlowMP feasible on every test task | – | 10/10 | fm 10/10, si 9/10 | – | reproduced |"), "{md}");
-        assert!(md.contains("100 % (raw 0 %)"), "{md}");
+        assert!(md.contains("100.0 % (raw 0.0 %)"), "{md}");
         rows.remove("xflowmp");
         assert!(claims_markdown("rpm", &rows).is_empty());
     }

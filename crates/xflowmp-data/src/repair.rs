@@ -15,7 +15,7 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::checker::segment_is_free;
+use crate::checker::{first_collision, segment_is_free};
 use crate::expert::smooth_sqp;
 use crate::rrt::{rrt_connect, shortcut_greedy};
 use crate::{CollisionChecker, DataError, ExpertConfig};
@@ -78,7 +78,8 @@ pub fn detour_reference<C: CollisionChecker + ?Sized>(
 }
 
 /// [`detour_reference`] then [`smooth_sqp`] from it: a collision-free motion (`L × d` flat)
-/// near `q` with the same endpoints, and the SQP rounds used.
+/// near `q` with the same endpoints, and the SQP rounds used (0: the SQP failed and the free
+/// detour polyline itself is returned).
 pub fn repair_by_detour<C: CollisionChecker + ?Sized>(
     checker: &C,
     q: &[f64],
@@ -86,7 +87,16 @@ pub fn repair_by_detour<C: CollisionChecker + ?Sized>(
     seed: u64,
 ) -> Result<(Vec<f64>, usize), DataError> {
     let reference = detour_reference(checker, q, cfg, seed)?;
-    smooth_sqp(checker, &reference, cfg)
+    match smooth_sqp(checker, &reference, cfg) {
+        Ok(smoothed) => Ok(smoothed),
+        // The detour polyline itself is a feasible (if kinked) motion when its resampled
+        // chords are free too: better than no repair, and the planner smooths it further
+        // where it can.
+        Err(e) => match first_collision(checker, &reference)? {
+            None => Ok((reference, 0)),
+            Some(_) => Err(e),
+        },
+    }
 }
 
 /// `n ≥ 2` points equally spaced in arc length along a polyline of at least one vertex, the
@@ -185,6 +195,27 @@ mod tests {
         assert!(far < 0.45, "the repair wandered off (max distance {far})");
         // Deterministic for a seed.
         assert_eq!(repair_by_detour(&env, &q, &cfg, 0).unwrap().0, fixed);
+    }
+
+    #[test]
+    fn when_the_sqp_fails_the_free_detour_itself_is_returned() {
+        // Asking the SQP for a clearance the endpoints cannot have (0.3 beyond the margin, while
+        // the start is 0.18 from the circle's centre) makes it fail; the detour only needs the
+        // margin, so its free polyline is the answer then.
+        let env = EnvKind::Simple.build();
+        let q = line([0.15, 0.62881], [0.55, 0.62881], 64);
+        let cfg = ExpertConfig {
+            len: 64,
+            clearance_buffer: 0.3,
+            sqp_rounds: 2,
+            ..ExpertConfig::default()
+        };
+        let reference = detour_reference(&env, &q, &cfg, 0).unwrap();
+        assert!(smooth_sqp(&env, &reference, &cfg).is_err());
+        let (fixed, rounds) = repair_by_detour(&env, &q, &cfg, 0).unwrap();
+        assert_eq!(rounds, 0);
+        assert_eq!(fixed, reference);
+        assert!(trajectory_is_free(&env, &fixed).unwrap());
     }
 
     #[test]
