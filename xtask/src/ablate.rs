@@ -54,6 +54,7 @@ struct Row {
     settings: SamplerSettings,
     field_evals: f64,
     mmd_raw: f64,
+    mmd_se: f64,
     tj_raw_median: f64,
     #[serde(flatten)]
     result: MethodResult,
@@ -205,6 +206,7 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
             settings,
             field_evals: e.field_evals,
             mmd_raw: e.mmd_raw,
+            mmd_se: e.mmd_se,
             tj_raw_median: e.tj_raw_median,
             result: e.result,
         });
@@ -217,9 +219,10 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
     let mut md = markdown(&rows, &weights, args.tasks, args.n, threads);
     let _ = writeln!(
         md,
-        "\nChosen (one-standard-error rule: the rows within one binomial standard error of the \
-         highest share of samples feasible after projection and repair tie; among them the most \
-         feasible tasks, then the fewest field evaluations, then the lowest MMD): **{}**.",
+        "\nChosen (one-standard-error rule, twice: the rows within one binomial standard error of \
+         the highest share of samples feasible after projection and repair tie, and among them \
+         those within one standard error (over tasks) of the lowest MMD; then the most feasible \
+         tasks, the fewest field evaluations, the lowest MMD): **{}**.",
         rows[best].label
     );
     if args.adopt {
@@ -240,17 +243,25 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Index of the best row, by the one-standard-error rule: the rows whose sample success rate is
-/// within one binomial standard error `√(p(1−p)/N)` of the best rate `p` (`N` samples drawn)
-/// are ties on quality, since differences that size are noise; among them the most feasible
-/// tasks, then the fewest field evaluations (the cost, deterministic unlike wall time), then
-/// the lowest MMD win.
+/// Index of the best row, by the one-standard-error rule applied twice. Quality first: the rows
+/// whose sample success rate is within one binomial standard error `√(p(1−p)/N)` of the best
+/// rate `p` (`N` samples drawn) tie, since differences that size are noise; among them, the
+/// rows whose MMD is within one standard error (over tasks) of the lowest MMD tie again. Among
+/// those, the most feasible tasks, then the fewest field evaluations (the cost, deterministic
+/// unlike wall time), then the lowest MMD win.
 fn best_row(rows: &[Row], samples: usize) -> Option<usize> {
     let best = rows
         .iter()
         .map(|r| r.result.sample_success_rate)
         .fold(f64::NAN, f64::max);
     let se = (best * (1.0 - best) / samples.max(1) as f64).sqrt();
+    let successful: Vec<usize> = (0..rows.len())
+        .filter(|&i| rows[i].result.sample_success_rate >= best - se)
+        .collect();
+    let (lowest, mmd_se) = successful
+        .iter()
+        .map(|&i| (rows[i].result.mmd, rows[i].mmd_se))
+        .fold((f64::INFINITY, 0.0), |a, b| if b.0 < a.0 { b } else { a });
     let key = |r: &Row| {
         (
             -(r.result.tasks_feasible as f64),
@@ -258,8 +269,9 @@ fn best_row(rows: &[Row], samples: usize) -> Option<usize> {
             r.result.mmd,
         )
     };
-    (0..rows.len())
-        .filter(|&i| rows[i].result.sample_success_rate >= best - se)
+    successful
+        .into_iter()
+        .filter(|&i| rows[i].result.mmd <= lowest + mmd_se)
         .min_by(|&a, &b| {
             key(&rows[a])
                 .partial_cmp(&key(&rows[b]))
@@ -324,6 +336,7 @@ mod tests {
             settings: SamplerSettings::default(),
             field_evals: evals,
             mmd_raw: mmd,
+            mmd_se: 0.02,
             tj_raw_median: 0.0,
             result: MethodResult {
                 mmd,
@@ -337,13 +350,15 @@ mod tests {
 
     #[test]
     fn one_standard_error_rule_prefers_the_cheaper_tie() {
-        // N = 250: p = 0.30 has SE 0.029, so 0.28 ties and 0.25 does not.
+        // N = 250: p = 0.30 has SE 0.029, so 0.28 ties and 0.25 does not; MMD SE 0.02.
         let rows = vec![
-            row("accurate", 0.30, 10, 136.0, 1.30),
+            row("accurate", 0.30, 10, 136.0, 1.34),
             row("cheap tie", 0.28, 10, 20.0, 1.35),
             row("cheapest, worse", 0.25, 10, 10.0, 1.30),
-            row("tie, fewer tasks", 0.29, 9, 5.0, 1.0),
+            row("tie, fewer tasks", 0.29, 9, 5.0, 1.34),
+            row("cheap, blurry", 0.29, 10, 10.0, 1.40),
         ];
+        // "cheap, blurry" ties on success but its MMD is beyond 1.34 + 0.02.
         assert_eq!(best_row(&rows, 250), Some(1));
         // With ten times the samples the SE shrinks to 0.009 and only the best remains.
         assert_eq!(best_row(&rows, 2500), Some(0));

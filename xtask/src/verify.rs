@@ -227,6 +227,8 @@ pub struct Evaluation {
     pub tj_raw_median: f64,
     /// Mean field evaluations per planning call.
     pub field_evals: f64,
+    /// Standard error of the MMD over tasks, `std/√tasks`.
+    pub mmd_se: f64,
 }
 
 /// Plans `n` samples for every task (seed = task index) and computes SPEC §9's metrics.
@@ -302,6 +304,7 @@ pub fn evaluate_planner(
             threads,
         },
         mmd_raw: st(&mmds_raw)?.mean,
+        mmd_se: st(&mmds)?.std / (mmds.len() as f64).sqrt(),
         tj_raw_median: st(&tjs_raw)?.median,
         field_evals: evals as f64 / groups.len() as f64,
     })
