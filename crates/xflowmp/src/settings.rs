@@ -36,9 +36,9 @@ pub struct SamplerSettings {
     /// `‖q − q̂‖² + β‖D₁q − q̂'‖²/s_v² + β‖D₂q − q̂''‖²/s_a²` with the generated velocity and
     /// acceleration channels as targets and the model's channel scales `s_v, s_a`
     /// ([`xflowmp_limits::StateTracking::from_channel_scales`]). `0` projects the positions
-    /// alone (SPEC §7). The default is 1: on the RobotPointMass validation split it gave MMD
-    /// 1.389, TJ 4.9e3 against 1.577, 5.1e4 for β = 0 (`docs/ablation-rpm-xflowmp.md`; β = 0.1
-    /// and 10 were worse on MMD). Files recorded before this field existed read it as `0`.
+    /// alone (SPEC §7). The default is 1: on the RobotPointMass validation split (Tsit45) it
+    /// gave MMD 1.447, TJ 7.6e3 against 1.590, 2.3e4 for β = 0 (`docs/ablation-rpm-xflowmp.md`;
+    /// β = 0.1 and 10 were worse on MMD). Files recorded before this field existed read it as `0`.
     #[serde(default)]
     pub derivative_tracking: f64,
 }
