@@ -230,21 +230,11 @@ impl Projector {
 
     fn check_positions(&self, q: &[f64], start: &[f64], goal: &[f64]) -> Result<(), LimitsError> {
         let (len, d) = (self.layout.len, self.layout.dof);
-        for (what, v, n) in [
+        check_inputs(&[
             ("positions (L·d)", q, len * d),
             ("start", start, d),
             ("goal", goal, d),
-        ] {
-            if v.len() != n {
-                return Err(LimitsError::ShapeMismatch {
-                    what,
-                    expected: n,
-                    got: v.len(),
-                });
-            }
-            check_finite(what, v)?;
-        }
-        Ok(())
+        ])
     }
 
     /// Projects positions `q̂` (`L·d`, sample-major, f64) onto the endpoints and limits.
@@ -280,19 +270,10 @@ impl Projector {
     ) -> Result<(Vec<f64>, ProjectionReport), LimitsError> {
         self.check_positions(q_hat, start, goal)?;
         let n = self.layout.len * self.layout.dof;
-        for (what, v) in [
-            ("velocity channel (L·d)", velocity),
-            ("acceleration channel (L·d)", acceleration),
-        ] {
-            if v.len() != n {
-                return Err(LimitsError::ShapeMismatch {
-                    what,
-                    expected: n,
-                    got: v.len(),
-                });
-            }
-            check_finite(what, v)?;
-        }
+        check_inputs(&[
+            ("velocity channel (L·d)", velocity, n),
+            ("acceleration channel (L·d)", acceleration, n),
+        ])?;
         self.project_inner(q_hat, Some((velocity, acceleration)), start, goal)
     }
 
@@ -554,6 +535,21 @@ impl Projector {
         }
         Ok(BatchProjection { motions, reports })
     }
+}
+
+/// Each `(what, values, expected length)`: the length, then finiteness, as typed errors.
+fn check_inputs(inputs: &[(&'static str, &[f64], usize)]) -> Result<(), LimitsError> {
+    for &(what, v, n) in inputs {
+        if v.len() != n {
+            return Err(LimitsError::ShapeMismatch {
+                what,
+                expected: n,
+                got: v.len(),
+            });
+        }
+        check_finite(what, v)?;
+    }
+    Ok(())
 }
 
 /// Makes an interior-point solution exactly feasible.
