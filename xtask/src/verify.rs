@@ -149,18 +149,18 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
     write_atomic(&out, serde_json::to_string_pretty(&results)?.as_bytes())?;
     eprintln!("results → {}", out.display());
     if !args.quick {
-        let mut sampler = match args.sampler.settings()? {
-            Some(s) => format!(
+        let sampler = match (args.sampler.settings()?, args.sampler.tracking) {
+            (Some(s), beta) => format!(
                 "every method sampled with `{}` ({:?} form, projection β {})",
                 serde_json::to_string(&s.solver)?,
                 s.form,
-                args.sampler.tracking.unwrap_or(s.derivative_tracking)
+                beta.unwrap_or(s.derivative_tracking)
             ),
-            None => "each weights file's recorded sampler settings (else RK4 × 10)".into(),
+            (None, None) => "each weights file's recorded sampler settings (else RK4 × 10)".into(),
+            (None, Some(beta)) => format!(
+                "each weights file's recorded sampler settings (else RK4 × 10), projection β {beta}"
+            ),
         };
-        if let (None, Some(beta)) = (args.sampler.settings()?, args.sampler.tracking) {
-            sampler.push_str(&format!(", projection β {beta}"));
-        }
         let md = workspace_root().join("docs/results.md");
         write_atomic(
             &md,

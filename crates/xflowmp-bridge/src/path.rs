@@ -197,12 +197,13 @@ impl MeanPath {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use approx::assert_relative_eq;
     use proptest::prelude::*;
 
-    const PATHS: [MeanPath; 6] = [
+    /// Every mean path, for tests that must cover them all (also `prediction.rs`).
+    pub(crate) const PATHS: [MeanPath; 6] = [
         MeanPath::Linear,
         MeanPath::FlowMatching {
             sigma_min: FM_SIGMA_MIN,

@@ -183,21 +183,10 @@ impl PredictionMap {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::FM_SIGMA_MIN;
+    use crate::path::tests::PATHS;
     use approx::assert_relative_eq;
     use proptest::prelude::*;
     use xflowmp_motion::MotionLayout;
-
-    const PATHS: [MeanPath; 6] = [
-        MeanPath::Linear,
-        MeanPath::FlowMatching {
-            sigma_min: FM_SIGMA_MIN,
-        },
-        MeanPath::Trigonometric,
-        MeanPath::Motion { order: 1 },
-        MeanPath::Motion { order: 2 },
-        MeanPath::Motion { order: 3 },
-    ];
 
     #[test]
     fn linear_path_hand_values() {
