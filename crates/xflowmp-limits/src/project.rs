@@ -416,12 +416,7 @@ impl Projector {
                     Some(x) => x,
                     None => qp::solve_unconstrained(&p, &lin)?.x,
                 };
-                let lin_u: Vec<f64> = x_u.iter().map(|v| -v).collect();
-                let a = c.ineq.matrix();
-                let identity = CscMatrix::identity(x_u.len());
-                let sol = qp::solve(&identity, &lin_u, &a, &b, &c.ineq.kinds(), Some(j))?;
-                let x = polish(&c.ineq, sol.x, &b, start, goal);
-                Ok((x, SolveStatus::Fallback, sol.iterations))
+                euclidean_fallback(c, &x_u, &b, j, start, goal)
             }
             Err(e) => Err(e),
         }
@@ -552,6 +547,31 @@ fn check_inputs(inputs: &[(&'static str, &[f64], usize)]) -> Result<(), LimitsEr
     Ok(())
 }
 
+/// The substitute for a failed tracking QP: the Euclidean projection
+/// `argmin ‖x − x_u‖²  s.t.  Ax ≤ b` of the unconstrained tracking minimiser `x_u`, solved
+/// afresh (identity `P`, well conditioned) and polished.
+fn euclidean_fallback(
+    c: &CoordinateQp,
+    x_u: &[f64],
+    b: &[f64],
+    j: usize,
+    start: f64,
+    goal: f64,
+) -> Result<(Vec<f64>, SolveStatus, u32), LimitsError> {
+    let lin_u: Vec<f64> = x_u.iter().map(|v| -v).collect();
+    let identity = CscMatrix::identity(x_u.len());
+    let sol = qp::solve(
+        &identity,
+        &lin_u,
+        &c.ineq.matrix(),
+        b,
+        &c.ineq.kinds(),
+        Some(j),
+    )?;
+    let x = polish(&c.ineq, sol.x, b, start, goal);
+    Ok((x, SolveStatus::Fallback, sol.iterations))
+}
+
 /// Makes an interior-point solution exactly feasible.
 ///
 /// clarabel stops when rows hold to ~1e-8, so a row may be exceeded by that much. The straight
@@ -589,4 +609,57 @@ fn polish(ineq: &Inequalities, x: Vec<f64>, b: &[f64], start: f64, goal: f64) ->
         .zip(&line)
         .map(|(a, l)| (1.0 - theta) * a + theta * l)
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The fallback branch runs only when clarabel fails on the tracking QP, which only real
+    /// LASA samples have triggered, so the substitute itself is tested here: it must be the
+    /// Euclidean projection of the unconstrained tracking minimiser, feasible, and marked.
+    #[test]
+    fn fallback_is_the_euclidean_projection_of_the_unconstrained_minimiser() {
+        let (len, s, g) = (40, -0.3, 0.5);
+        let layout = MotionLayout::new(len, 1).unwrap();
+        let limits = Limits::uniform(1, -1.0, 1.0, 2.0, 40.0).unwrap();
+        let tracking = StateTracking {
+            velocity: 0.5,
+            acceleration: 1e-3,
+        };
+        let tracked = Projector::new(layout, limits.clone())
+            .unwrap()
+            .with_tracking(tracking)
+            .unwrap();
+        // Targets whose tracking minimiser breaks the velocity and position limits.
+        let u = |l: usize| l as f64 / (len - 1) as f64;
+        let targets = CoordinateTargets {
+            positions: (0..len).map(|l| 1.4 * (6.0 * u(l)).sin()).collect(),
+            velocity: (0..len).map(|l| 8.4 * (6.0 * u(l)).cos()).collect(),
+            acceleration: (0..len).map(|l| -50.4 * (6.0 * u(l)).sin()).collect(),
+        };
+        let (p, lin) = tracked.objective(&targets, s, g);
+        let x_u = qp::solve_unconstrained(&p, &lin).unwrap().x;
+        let c = &tracked.coords[0];
+        let b = c.ineq.rhs(&[s, g], Some(0)).unwrap();
+        assert!(
+            c.ineq.slacks(&x_u, &b).iter().any(|&r| r < -1e-3),
+            "the test needs an infeasible unconstrained minimiser"
+        );
+
+        let (x, status, _) = euclidean_fallback(c, &x_u, &b, 0, s, g).unwrap();
+        assert_eq!(status, SolveStatus::Fallback);
+        assert!(c.ineq.slacks(&x, &b).iter().all(|&r| r >= 0.0));
+
+        let mut q_u = vec![s];
+        q_u.extend_from_slice(&x_u);
+        q_u.push(g);
+        let (q_e, _) = Projector::new(layout, limits)
+            .unwrap()
+            .project_positions(&q_u, &[s], &[g])
+            .unwrap();
+        for (a, e) in x.iter().zip(&q_e[1..len - 1]) {
+            assert!((a - e).abs() < 1e-5, "{a} against the Euclidean {e}");
+        }
+    }
 }
