@@ -45,6 +45,10 @@ pub struct AblateArgs {
     /// defaults): compares weights files (order k, σ, steps) on the validation split.
     #[arg(long)]
     pub single: bool,
+    /// With `--single`: one row per repair weight `w` (`SamplerSettings::repair_weight`), e.g.
+    /// `1e-2,1e-3,1e-4`.
+    #[arg(long, value_delimiter = ',')]
+    pub repair_weight: Vec<f64>,
 }
 
 /// One row of the ablation.
@@ -187,7 +191,21 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
         } else {
             "default settings"
         };
-        vec![(label.to_string(), recorded.unwrap_or_default())]
+        let settings = recorded.unwrap_or_default();
+        if args.repair_weight.is_empty() {
+            vec![(label.to_string(), settings)]
+        } else {
+            args.repair_weight
+                .iter()
+                .map(|&w| {
+                    let row = SamplerSettings {
+                        repair_weight: w,
+                        ..settings.clone()
+                    };
+                    (format!("{label}, repair w {w:e}"), row)
+                })
+                .collect()
+        }
     } else {
         grid(has_score)
     };
@@ -296,24 +314,27 @@ fn markdown(
         "Sampler ablation of `{file}` on {tasks} validation tasks (RobotPointMass seed 1: in neither \
          the training nor the test set), {n} samples each, {threads} threads \
          (`cargo xtask ablate --write`). \"raw\" is the network's output with endpoints set; the \
-         other columns are after projection and repair. β is the projection's derivative \
+         \"before repair\" columns are after the projection; the others after projection and \
+         repair. β is the projection's derivative \
          tracking (`SamplerSettings::derivative_tracking`; 0 = Euclidean projection of the \
          positions).\n"
     );
     let _ = writeln!(
         s,
-        "| sampler | β | field evals | MMD | MMD raw | TJ | EC | TJ raw median | feasible tasks | samples ok (raw) | time median (s) |\n|---|---|---|---|---|---|---|---|---|---|---|"
+        "| sampler | β | field evals | MMD | MMD raw | MMD before repair | TJ | TJ before repair | EC | TJ raw median | feasible tasks | samples ok (raw) | time median (s) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for r in rows {
         let _ = writeln!(
             s,
-            "| {} | {} | {:.0} | {:.3} | {:.3} | {:.3e} | {:.2} | {:.3e} | {}/{} | {:.2} ({:.2}) | {:.3} |",
+            "| {} | {} | {:.0} | {:.3} | {:.3} | {:.3} | {:.3e} | {:.3e} | {:.2} | {:.3e} | {}/{} | {:.2} ({:.2}) | {:.3} |",
             r.label,
             r.settings.derivative_tracking,
             r.field_evals,
             r.result.mmd,
             r.mmd_raw,
+            r.result.without_repair.mmd,
             r.result.tj_mean,
+            r.result.without_repair.tj_mean,
             r.result.ec_mean,
             r.tj_raw_median,
             r.result.tasks_feasible,

@@ -25,6 +25,9 @@ pub enum Bench {
 }
 
 impl Bench {
+    /// Every benchmark, in the order of the results.
+    pub const ALL: [Bench; 3] = [Bench::Rpm, Bench::Lasa, Bench::Kinova];
+
     /// The key used in file names and results.
     pub fn key(self) -> &'static str {
         match self {
@@ -220,6 +223,10 @@ pub struct SamplerArgs {
     /// the positions alone). Overrides the recorded or chosen settings' value.
     #[arg(long)]
     pub tracking: Option<f64>,
+    /// Weight `w` of `‖q − q̂‖²` against the smoothness term in the repair QP
+    /// (`SamplerSettings::repair_weight`). Overrides the recorded or chosen settings' value.
+    #[arg(long)]
+    pub repair_weight: Option<f64>,
 }
 
 impl SamplerArgs {
@@ -246,6 +253,9 @@ impl SamplerArgs {
     pub fn apply_overrides(&self, planner: &mut xflowmp::Planner) {
         if let Some(beta) = self.tracking {
             planner.settings.derivative_tracking = beta;
+        }
+        if let Some(w) = self.repair_weight {
+            planner.settings.repair_weight = w;
         }
     }
 }

@@ -108,6 +108,7 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
         "field_evaluations": plan.solver.field_evals,
         "verdicts": plan.verdicts,
         "motions": physical,
+        "projected_motions": xflowmp::Plan::to_physical(&plan.projected, &normaliser)?,
     });
     write_atomic(&args.out, serde_json::to_string_pretty(&doc)?.as_bytes())?;
     if args.bench == Bench::Rpm {
@@ -122,6 +123,11 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
                     opacity: 0.5,
                 },
                 Layer {
+                    motions: &plan.projected,
+                    rgb: [255, 127, 14],
+                    opacity: 0.7,
+                },
+                Layer {
                     motions: &plan.motions,
                     rgb: [31, 119, 180],
                     opacity: 0.9,
@@ -129,7 +135,7 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
             ],
             std::slice::from_ref(&task),
             &format!(
-                "{} on {}: {} of {} samples feasible",
+                "{} on {}: {} of {} samples feasible (grey: integrated, orange: projected, blue: final)",
                 args.method,
                 args.bench.key(),
                 plan.successes(),

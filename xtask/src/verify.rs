@@ -17,7 +17,8 @@ use crate::sample::write_atomic;
 /// Options of `verify`.
 #[derive(Debug, clap::Args)]
 pub struct VerifyArgs {
-    /// Benchmarks (default: every benchmark with weights).
+    /// Benchmarks (default: all three). docs/results.md is written only by a run of all three;
+    /// a run of some writes its table to target/verify/results.md.
     #[arg(long, value_enum)]
     pub bench: Vec<Bench>,
     /// Test tasks per benchmark.
@@ -62,6 +63,22 @@ pub struct MethodResult {
     pub plan_time_median_s: f64,
     pub plan_time_std_s: f64,
     pub threads: usize,
+    /// The same metrics before the repair (beyond the issue's schema).
+    pub without_repair: WithoutRepair,
+}
+
+/// Metrics of the motions after integration, endpoints and the dynamic-limit projection, before
+/// any repair: the paper's protocol, which has no repair step, and the part of the result that
+/// is the networks' own (the repair is the same for every method).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct WithoutRepair {
+    pub mmd: f64,
+    pub tj_mean: f64,
+    pub tj_std: f64,
+    pub ec_mean: f64,
+    pub ec_std: f64,
+    pub tasks_feasible: usize,
+    pub sample_success_rate: f64,
 }
 
 pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
@@ -71,7 +88,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
         (args.tasks, args.n)
     };
     let benches = if args.bench.is_empty() {
-        vec![Bench::Rpm, Bench::Lasa, Bench::Kinova]
+        Bench::ALL.to_vec()
     } else {
         args.bench.clone()
     };
@@ -135,6 +152,12 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
                 r.tasks_feasible, r.tasks_total, r.sample_success_rate, r.sample_success_rate_raw,
                 r.sample_repaired_rate, r.plan_time_median_s
             );
+            let w = &r.without_repair;
+            eprintln!(
+                "{:5} {:8} before repair: MMD {:8.3}  TJ {:9.3}  EC {:9.3}  feasible {}/{}  success {:.2}",
+                bench.key(), method.key(), w.mmd, w.tj_mean, w.ec_mean, w.tasks_feasible,
+                r.tasks_total, w.sample_success_rate
+            );
             results
                 .entry(bench.key())
                 .or_default()
@@ -161,7 +184,14 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
                 "each weights file's recorded sampler settings (else RK4 × 10), projection β {beta}"
             ),
         };
-        let md = workspace_root().join("docs/results.md");
+        // docs/results.md is the record of a whole run; a run of some benchmarks only must not
+        // replace it with a table that lacks the others.
+        let all = results.len() == Bench::ALL.len();
+        let md = workspace_root().join(if all {
+            "docs/results.md"
+        } else {
+            "target/verify/results.md"
+        });
         write_atomic(
             &md,
             results_markdown(&results, &references, &missing, tasks, n, threads, &sampler)
@@ -231,7 +261,55 @@ pub struct Evaluation {
     pub mmd_se: f64,
 }
 
-/// Plans `n` samples for every task (seed = task index) and computes SPEC §9's metrics.
+/// Per-task MMDs and per-sample TJ, EC and verdict counts of one view of the plans (raw,
+/// before repair, final).
+#[derive(Default)]
+struct Tally {
+    mmds: Vec<f64>,
+    tjs: Vec<f64>,
+    ecs: Vec<f64>,
+    ok: usize,
+    tasks_feasible: usize,
+    total: usize,
+}
+
+impl Tally {
+    fn add(
+        &mut self,
+        layout: &xflowmp_motion::MotionLayout,
+        motions: &xflowmp_motion::MotionBatch,
+        verdicts: &[xflowmp_eval::SampleVerdict],
+        experts: &[Vec<f32>],
+    ) -> anyhow::Result<()> {
+        let rows: Vec<Vec<f32>> = (0..motions.batch()).map(|i| motions.row_vec(i)).collect();
+        self.mmds.push(mmd(layout, &rows, experts)?);
+        for m in &rows {
+            self.tjs.push(jerkiness(layout, m)?);
+            self.ecs.push(energy(layout, m)?);
+        }
+        let ok = verdicts.iter().filter(|v| v.success()).count();
+        self.ok += ok;
+        self.tasks_feasible += usize::from(ok > 0);
+        self.total += rows.len();
+        Ok(())
+    }
+
+    fn mmd(&self) -> anyhow::Result<Stats> {
+        Stats::of(&self.mmds).context("no tasks")
+    }
+    fn tj(&self) -> anyhow::Result<Stats> {
+        Stats::of(&self.tjs).context("no samples")
+    }
+    fn ec(&self) -> anyhow::Result<Stats> {
+        Stats::of(&self.ecs).context("no samples")
+    }
+    fn success_rate(&self) -> f64 {
+        self.ok as f64 / self.total.max(1) as f64
+    }
+}
+
+/// Plans `n` samples for every task (seed = task index) and computes SPEC §9's metrics, for
+/// the final motions and for the motions before repair.
 pub fn evaluate_planner(
     planner: &mut Planner,
     groups: &[xflowmp_data::TaskGroup],
@@ -241,14 +319,8 @@ pub fn evaluate_planner(
     let layout = planner.layout();
     // Warm-up: buffers and thread pools.
     planner.plan(&groups[0].task, n, u64::MAX)?;
-    let (mut mmds, mut mmds_raw, mut tjs, mut tjs_raw, mut ecs, mut times) =
-        (vec![], vec![], vec![], vec![], vec![], vec![]);
-    let (mut feasible, mut ok, mut ok_raw, mut total, mut goal_max) = (0, 0, 0, 0, 0.0f64);
-    let mut repaired = 0usize;
-    let mut evals = 0usize;
-    let rows = |b: &xflowmp_motion::MotionBatch| -> Vec<Vec<f32>> {
-        (0..b.batch()).map(|i| b.row_vec(i)).collect()
-    };
+    let (mut fin, mut projected, mut raw) = (Tally::default(), Tally::default(), Tally::default());
+    let (mut times, mut goal_max, mut repaired, mut evals) = (vec![], 0.0f64, 0usize, 0usize);
     for (k, g) in groups.iter().enumerate() {
         let plan = planner.plan(&g.task, n, k as u64)?;
         times.push(plan.timing.total_s);
@@ -260,52 +332,50 @@ pub fn evaluate_planner(
                 );
             }
         }
-        let motions = rows(&plan.motions);
-        let raw = rows(&plan.raw);
-        let experts = rows(&g.experts);
-        mmds.push(mmd(&layout, &motions, &experts)?);
-        mmds_raw.push(mmd(&layout, &raw, &experts)?);
-        for m in &motions {
-            tjs.push(jerkiness(&layout, m)?);
-            ecs.push(energy(&layout, m)?);
-        }
-        for m in &raw {
-            tjs_raw.push(jerkiness(&layout, m)?);
-        }
-        total += motions.len();
-        let s = plan.verdicts.iter().filter(|v| v.success()).count();
-        ok += s;
-        ok_raw += plan.raw_verdicts.iter().filter(|v| v.success()).count();
+        let experts: Vec<Vec<f32>> = (0..g.experts.batch())
+            .map(|i| g.experts.row_vec(i))
+            .collect();
+        fin.add(&layout, &plan.motions, &plan.verdicts, &experts)?;
+        projected.add(&layout, &plan.projected, &plan.projected_verdicts, &experts)?;
+        raw.add(&layout, &plan.raw, &plan.raw_verdicts, &experts)?;
         repaired += plan.repaired.iter().filter(|&&r| r).count();
-        feasible += usize::from(s > 0);
         goal_max = plan
             .verdicts
             .iter()
             .map(|v| v.goal_error)
             .fold(goal_max, f64::max);
     }
-    let st = |v: &[f64]| Stats::of(v).context("no values");
-    let (tj, ec, t) = (st(&tjs)?, st(&ecs)?, st(&times)?);
+    let (tj, ec, t) = (fin.tj()?, fin.ec()?, Stats::of(&times).context("no tasks")?);
+    let (tj_p, ec_p) = (projected.tj()?, projected.ec()?);
     Ok(Evaluation {
         result: MethodResult {
-            mmd: st(&mmds)?.mean,
+            mmd: fin.mmd()?.mean,
             tj_mean: tj.mean,
             tj_std: tj.std,
             ec_mean: ec.mean,
             ec_std: ec.std,
-            tasks_feasible: feasible,
+            tasks_feasible: fin.tasks_feasible,
             tasks_total: groups.len(),
-            sample_success_rate: ok as f64 / total as f64,
-            sample_success_rate_raw: ok_raw as f64 / total as f64,
-            sample_repaired_rate: repaired as f64 / total as f64,
+            sample_success_rate: fin.success_rate(),
+            sample_success_rate_raw: raw.success_rate(),
+            sample_repaired_rate: repaired as f64 / fin.total.max(1) as f64,
             goal_error_max: goal_max,
             plan_time_median_s: t.median,
             plan_time_std_s: t.std,
             threads,
+            without_repair: WithoutRepair {
+                mmd: projected.mmd()?.mean,
+                tj_mean: tj_p.mean,
+                tj_std: tj_p.std,
+                ec_mean: ec_p.mean,
+                ec_std: ec_p.std,
+                tasks_feasible: projected.tasks_feasible,
+                sample_success_rate: projected.success_rate(),
+            },
         },
-        mmd_raw: st(&mmds_raw)?.mean,
-        mmd_se: st(&mmds)?.std / (mmds.len() as f64).sqrt(),
-        tj_raw_median: st(&tjs_raw)?.median,
+        mmd_raw: raw.mmd()?.mean,
+        mmd_se: fin.mmd()?.std / (fin.mmds.len() as f64).sqrt(),
+        tj_raw_median: raw.tj()?.median,
         field_evals: evals as f64 / groups.len() as f64,
     })
 }
@@ -474,7 +544,7 @@ const PAPER_LASA: [(&str, &str, &str, &str, &str, &str); 4] = [
 /// The paper's claims checked against one benchmark's results: per metric, who wins here and
 /// XFlowMP's gain over the best baseline `(best baseline − XFlowMP)/best baseline` (positive:
 /// XFlowMP better); then feasibility. Empty when XFlowMP or every baseline is missing.
-fn claims_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>) -> String {
+fn claims_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>, stage: &str) -> String {
     let mut s = String::new();
     let Some(ours) = rows.get("xflowmp") else {
         return s;
@@ -489,7 +559,7 @@ fn claims_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>) -> String {
     }
     let _ = writeln!(
         s,
-        "\nThe paper's claims on {bench}, checked (computed by `verify` from the table above):\n\n\
+        "\nThe paper's claims on {bench}, checked on the motions {stage} (computed by `verify` from the table above):\n\n\
          | claim | winner here | XFlowMP | best baseline | XFlowMP's gain | verdict |\n|---|---|---|---|---|---|"
     );
     type Metric = fn(&MethodResult) -> f64;
@@ -538,7 +608,7 @@ fn claims_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>) -> String {
     let every = ours.sample_success_rate >= 1.0;
     let _ = writeln!(
         s,
-        "| every XFlowMP sample feasible after projection and repair | – | {:.1} % (raw {:.1} %) | {} | – | {} |",
+        "| every XFlowMP sample feasible {stage} | – | {:.1} % (raw {:.1} %) | {} | – | {} |",
         100.0 * ours.sample_success_rate,
         100.0 * ours.sample_success_rate_raw,
         baselines
@@ -546,8 +616,56 @@ fn claims_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>) -> String {
             .map(|(m, r)| format!("{m} {:.1} %", 100.0 * r.sample_success_rate))
             .collect::<Vec<_>>()
             .join(", "),
-        if every { "reproduced" } else { "**not reproduced**" }
+        if every {
+            "reproduced"
+        } else {
+            "**not reproduced**"
+        }
     );
+    s
+}
+
+/// The table and the claims for the motions before repair ([`WithoutRepair`]).
+fn without_repair_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "\nBefore repair (integration, endpoints, projection; the paper's protocol has no repair, \
+         and the repair is the same for every method):\n\n\
+         | method | MMD | TJ | EC | feasible tasks | samples ok |\n|---|---|---|---|---|---|"
+    );
+    let mut view = BTreeMap::new();
+    for (m, r) in rows {
+        let w = &r.without_repair;
+        let _ = writeln!(
+            s,
+            "| {m} | {:.3} | {:.3} ± {:.3} | {:.3} ± {:.3} | {}/{} | {:.2} |",
+            w.mmd,
+            w.tj_mean,
+            w.tj_std,
+            w.ec_mean,
+            w.ec_std,
+            w.tasks_feasible,
+            r.tasks_total,
+            w.sample_success_rate
+        );
+        view.insert(
+            *m,
+            MethodResult {
+                mmd: w.mmd,
+                tj_mean: w.tj_mean,
+                ec_mean: w.ec_mean,
+                tasks_feasible: w.tasks_feasible,
+                sample_success_rate: w.sample_success_rate,
+                ..r.clone()
+            },
+        );
+    }
+    s.push_str(&claims_markdown(
+        bench,
+        &view,
+        "after projection, before repair",
+    ));
     s
 }
 
@@ -621,7 +739,8 @@ fn results_markdown(
             for (m, a, b, c, d, e) in table {
                 let _ = writeln!(s, "| {m} | {a} | {b} | {c} | {d} | {e} |");
             }
-            s.push_str(&claims_markdown(bench, rows));
+            s.push_str(&claims_markdown(bench, rows, "after projection and repair"));
+            s.push_str(&without_repair_markdown(bench, rows));
         }
         let _ = writeln!(s);
     }
@@ -673,7 +792,7 @@ mod tests {
         rows.insert("fm", result(2.0, 100.0, 5.0, 10, 0.9));
         rows.insert("si", result(1.0, 300.0, 8.0, 9, 0.8));
         rows.insert("xflowmp", result(1.5, 50.0, 4.0, 10, 1.0));
-        let md = claims_markdown("rpm", &rows);
+        let md = claims_markdown("rpm", &rows, "after projection and repair");
         // MMD: SI wins; XFlowMP is 50 % worse than the best baseline.
         assert!(md.contains("| XFlowMP has the lowest MMD | si | 1.5000 | 1.0000 (si) | -50.0 % | **not reproduced** |"), "{md}");
         // TJ: XFlowMP wins by (100 − 50)/100 = 50 %.
@@ -681,6 +800,42 @@ mod tests {
         assert!(md.contains("| XFlowMP feasible on every test task | – | 10/10 | fm 10/10, si 9/10 | – | reproduced |"), "{md}");
         assert!(md.contains("100.0 % (raw 0.0 %)"), "{md}");
         rows.remove("xflowmp");
-        assert!(claims_markdown("rpm", &rows).is_empty());
+        assert!(claims_markdown("rpm", &rows, "after projection and repair").is_empty());
+    }
+
+    #[test]
+    fn the_before_repair_claims_are_computed_from_the_before_repair_metrics() {
+        let with_view = |r: MethodResult, mmd: f64, feasible: usize, ok: f64| MethodResult {
+            without_repair: WithoutRepair {
+                mmd,
+                tj_mean: 10.0 * mmd,
+                ec_mean: mmd,
+                tasks_feasible: feasible,
+                sample_success_rate: ok,
+                ..WithoutRepair::default()
+            },
+            ..r
+        };
+        let mut rows = BTreeMap::new();
+        // Final view: FM wins MMD; before repair XFlowMP does, and fewer tasks are feasible.
+        rows.insert("fm", with_view(result(1.0, 1.0, 1.0, 10, 1.0), 3.0, 2, 0.1));
+        rows.insert(
+            "xflowmp",
+            with_view(result(2.0, 2.0, 2.0, 10, 1.0), 2.0, 4, 0.25),
+        );
+        let md = without_repair_markdown("rpm", &rows);
+        assert!(
+            md.contains("| xflowmp | 2.000 | 20.000 ± 0.000 | 2.000 ± 0.000 | 4/10 | 0.25 |"),
+            "{md}"
+        );
+        // (3 − 2)/3 = 33.3 % better than FM.
+        assert!(md.contains("| XFlowMP has the lowest MMD | xflowmp | 2.0000 | 3.0000 (fm) | +33.3 % | reproduced |"), "{md}");
+        assert!(md.contains("| XFlowMP feasible on every test task | – | 4/10 | fm 2/10 | – | **not reproduced** |"), "{md}");
+        assert!(
+            md.contains(
+                "every XFlowMP sample feasible after projection, before repair | – | 25.0 %"
+            ),
+            "{md}"
+        );
     }
 }

@@ -20,7 +20,7 @@
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use xflowmp_limits::{Endpoints, HalfSpace, Limits, SmoothingProblem};
+use xflowmp_limits::{Endpoints, HalfSpace, Limits, SmoothingProblem, Smoothness};
 
 use crate::checker::{check_endpoint, first_collision};
 use crate::rrt::{path_length, rrt_connect, shortcut, shortcut_greedy, RrtConfig};
@@ -121,6 +121,29 @@ pub fn smooth_sqp<C: CollisionChecker + ?Sized>(
     q_ref: &[f64],
     cfg: &ExpertConfig,
 ) -> Result<(Vec<f64>, usize), DataError> {
+    sqp(checker, q_ref, cfg, Smoothness::Absolute)
+}
+
+/// The SQP of [`smooth_sqp`] for repairing a smooth motion `q_ref` that collides: the same
+/// half-spaces and check, but the objective `Σ‖Δ²(q − q_ref)‖² + w‖q − q_ref‖²`
+/// ([`Smoothness::Deviation`]) keeps the motion's own shape and spreads the change the
+/// obstacles force over `≈ (16/w)^¼` samples. ([`smooth_sqp`]'s `Σ‖Δ²q‖²` would instead
+/// flatten the whole motion at small `w`, and at large `w` bend it sharply at the
+/// constrained samples alone.)
+pub fn repair_sqp<C: CollisionChecker + ?Sized>(
+    checker: &C,
+    q_ref: &[f64],
+    cfg: &ExpertConfig,
+) -> Result<(Vec<f64>, usize), DataError> {
+    sqp(checker, q_ref, cfg, Smoothness::Deviation)
+}
+
+fn sqp<C: CollisionChecker + ?Sized>(
+    checker: &C,
+    q_ref: &[f64],
+    cfg: &ExpertConfig,
+    smoothness: Smoothness,
+) -> Result<(Vec<f64>, usize), DataError> {
     let d = checker.dof();
     let len = q_ref.len() / d;
     let want = checker.margin() + cfg.clearance_buffer;
@@ -144,6 +167,7 @@ pub fn smooth_sqp<C: CollisionChecker + ?Sized>(
         // Bounds cost two rows per variable; they are added only once an iterate leaves them.
         limits: None,
         halfspaces: Vec::new(),
+        smoothness,
     };
     let mut bounds_added = false;
     let mut grad = vec![0.0; d];

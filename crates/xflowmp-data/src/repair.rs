@@ -155,6 +155,48 @@ mod tests {
     }
 
     #[test]
+    fn the_repair_sqp_keeps_a_wiggly_motions_shape_where_the_experts_sqp_flattens_it() {
+        // A wiggly motion across EnvSimple2D that clips the circle at (0.33135, 0.62881)
+        // (radius 0.125) 0.1 from its centre. At w = 1e-3 the repair's change spreads over
+        // ≈ (16/w)^¼ ≈ 11 samples around the clipped stretch.
+        let env = EnvKind::Simple.build();
+        let n = 128;
+        let q: Vec<f64> = line([0.1, 0.73], [0.6, 0.73], n)
+            .chunks(2)
+            .enumerate()
+            .flat_map(|(l, p)| {
+                let u = l as f64 / (n - 1) as f64;
+                [p[0], p[1] + 0.01 * (20.0 * std::f64::consts::PI * u).sin()]
+            })
+            .collect();
+        assert!(!trajectory_is_free(&env, &q).unwrap());
+        let cfg = ExpertConfig {
+            len: n,
+            smoothing_weight: 1e-3,
+            ..ExpertConfig::default()
+        };
+        // Largest change over the first and last eighth, away from the obstacle.
+        let far_change = |r: &[f64]| {
+            r.chunks(2)
+                .zip(q.chunks(2))
+                .enumerate()
+                .filter(|(l, _)| *l < n / 8 || *l >= n - n / 8)
+                .map(|(_, (a, b))| (a[0] - b[0]).hypot(a[1] - b[1]))
+                .fold(0.0f64, f64::max)
+        };
+        let (kept, _) = crate::expert::repair_sqp(&env, &q, &cfg).unwrap();
+        assert!(trajectory_is_free(&env, &kept).unwrap());
+        assert_eq!((&kept[..2], &kept[2 * n - 2..]), (&q[..2], &q[2 * n - 2..]));
+        let (flat, _) = smooth_sqp(&env, &q, &cfg).unwrap();
+        let (k, f) = (far_change(&kept), far_change(&flat));
+        // The wiggle (amplitude 0.01, 10 periods) is all but removed by the experts' SQP.
+        assert!(
+            k < 0.003 && f > 0.008,
+            "far from the obstacle: repair moved {k}, smoothing {f}"
+        );
+    }
+
+    #[test]
     fn arc_length_resampling_spaces_points_evenly() {
         // An L-shaped polyline of length 2: five points at arc lengths 0, ½, 1, 1½, 2.
         let poly = vec![vec![0.0, 0.0], vec![1.0, 0.0], vec![1.0, 1.0]];

@@ -18,7 +18,7 @@
 //!   acceleration channels as targets ([`Projector::with_tracking`],
 //!   [`Projector::project_state`]): the consistent motion closest to the whole generated
 //!   state, not just to its positions.
-//! * [`SmoothingProblem`]: `min Σ‖Δ²q‖² + w‖q − q_ref‖²` with fixed endpoints, optional limits
+//! * [`SmoothingProblem`]: `min Σ‖Δ²q‖² + w‖q − q_ref‖²` (or `Σ‖Δ²(q − q_ref)‖²`, [`Smoothness`]) with fixed endpoints, optional limits
 //!   and linear half-spaces `n·q_l ≥ β` that couple coordinates (linearised obstacles). A
 //!   collision-aware smoother is a short sequence of these solves (SQP): linearise the
 //!   obstacles at the current iterate, solve, repeat until collision free.
@@ -90,6 +90,7 @@
 //!     endpoints: Endpoints { start: vec![-0.8, 0.0], goal: vec![0.8, 0.0] },
 //!     limits: Some(Limits::uniform(dof, -1.0, 1.0, 5.0, 100.0)?),
 //!     halfspaces: halfspaces.clone(),
+//!     smoothness: Smoothness::Absolute,
 //! };
 //! let q = problem.solve()?; // L·d positions, sample-major
 //! assert_eq!(&q[..2], &[-0.8, 0.0]); // endpoints are exact
@@ -115,14 +116,14 @@ pub use limits::Limits;
 pub use operators::DiffOperator;
 pub use project::{BatchProjection, ProjectionReport, Projector, StateTracking};
 pub use qp::SolveStatus;
-pub use smoothing::{Endpoints, HalfSpace, SmoothingProblem, SmoothingSolution};
+pub use smoothing::{Endpoints, HalfSpace, SmoothingProblem, SmoothingSolution, Smoothness};
 pub use violation::Violations;
 
 /// Everything a typical user of the limits layer needs.
 pub mod prelude {
     pub use crate::{
         BatchProjection, DiffOperator, Endpoints, HalfSpace, LimitKind, Limits, LimitsError,
-        ProjectionReport, Projector, SmoothingProblem, SmoothingSolution, SolveStatus,
+        ProjectionReport, Projector, SmoothingProblem, SmoothingSolution, Smoothness, SolveStatus,
         StateTracking, Violations,
     };
 }

@@ -64,6 +64,23 @@ pub struct SmoothingProblem {
     pub limits: Option<Limits>,
     /// Linear inequalities `n·q_l ≥ β`.
     pub halfspaces: Vec<HalfSpace>,
+    /// What the smoothness term penalises.
+    #[serde(default)]
+    pub smoothness: Smoothness,
+}
+
+/// The smoothness term of a [`SmoothingProblem`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Smoothness {
+    /// `Σ‖Δ²q‖²`, the motion's own accelerations: smoothing a rough route (the experts').
+    #[default]
+    Absolute,
+    /// `Σ‖Δ²(q − q_ref)‖²`, the deviation's accelerations: repairing a smooth reference. It
+    /// costs nothing where `q = q_ref`, so the reference's shape is kept, and it spreads a
+    /// forced change (a half-space) over `≈ (16/w)^¼` samples instead of bending the motion
+    /// at the constrained samples alone.
+    Deviation,
 }
 
 /// The solution of a [`SmoothingProblem`].
@@ -243,20 +260,31 @@ impl SmoothingProblem {
         let d2 = DiffOperator::acceleration(len, 1.0);
         let mut objective = LeastSquares::new(idx.stride * d);
         for j in 0..d {
-            objective.add_operator(idx, j, &d2, 1.0, None, ends);
             let q_ref: Vec<f64> = (0..len).map(|l| self.q_ref[l * d + j]).collect();
+            let shape = match self.smoothness {
+                Smoothness::Absolute => None,
+                // The same operator as `d2` (its docs), applied to the reference.
+                Smoothness::Deviation => Some(xflowmp_motion::diff::second_derivative(&q_ref, 1.0)),
+            };
+            objective.add_operator(idx, j, &d2, 1.0, shape.as_deref(), ends);
             objective.add_tracking(idx, j, self.weight, &q_ref);
         }
         objective.build()
     }
 
-    /// `J(q) = Σ_j ‖Δ² q_j‖² + w‖q − q_ref‖²` for positions `q` (`L·d`, sample-major); the
-    /// endpoint samples contribute to the tracking term like any other.
+    /// `J(q) = Σ_j ‖Δ² q_j‖² + w‖q − q_ref‖²` for positions `q` (`L·d`, sample-major), with
+    /// `Δ²(q_j − q_ref,j)` for [`Smoothness::Deviation`]; the endpoint samples contribute to the
+    /// tracking term like any other.
     pub fn objective(&self, positions: &[f64]) -> f64 {
         let (len, d) = (self.len, self.dof);
         let mut smooth = 0.0;
         for j in 0..d {
-            let qj: Vec<f64> = (0..len).map(|l| positions[l * d + j]).collect();
+            let qj: Vec<f64> = (0..len)
+                .map(|l| match self.smoothness {
+                    Smoothness::Absolute => positions[l * d + j],
+                    Smoothness::Deviation => positions[l * d + j] - self.q_ref[l * d + j],
+                })
+                .collect();
             smooth += xflowmp_motion::diff::second_derivative(&qj, 1.0)
                 .iter()
                 .map(|a| a * a)

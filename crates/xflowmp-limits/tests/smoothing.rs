@@ -21,6 +21,7 @@ fn problem(len: usize, q_ref: Vec<f64>, weight: f64) -> SmoothingProblem {
         },
         limits: None,
         halfspaces: vec![],
+        smoothness: Smoothness::Absolute,
     }
 }
 
@@ -77,6 +78,7 @@ fn halfspace_couples_coordinates() {
             goal: vec![1.0, 0.0],
         },
         limits: Some(Limits::uniform(2, -2.0, 2.0, 50.0, 1e3).unwrap()),
+        smoothness: Smoothness::Absolute,
         halfspaces: vec![HalfSpace {
             sample: 4,
             normal: vec![1.0, 1.0],
@@ -182,4 +184,89 @@ fn two_samples_are_just_the_endpoints() {
     let s = p.solve_detailed().unwrap();
     assert_eq!(s.positions, vec![0.0, 1.0]);
     assert_eq!(s.status, SolveStatus::Trivial);
+}
+
+/// A wiggly 1-D reference from 0 to 1 (`L` samples).
+fn wiggle(len: usize) -> Vec<f64> {
+    line(len, 0.0, 1.0)
+        .into_iter()
+        .enumerate()
+        .map(|(l, x)| x + 0.2 * (6.0 * std::f64::consts::PI * l as f64 / (len as f64 - 1.0)).sin())
+        .collect()
+}
+
+#[test]
+fn deviation_smoothness_keeps_an_unconstrained_reference_exactly() {
+    let len = 40;
+    let q_ref = wiggle(len);
+    for w in [0.0, 1e-5, 1e-2] {
+        let mut p = problem(len, q_ref.clone(), w);
+        p.smoothness = Smoothness::Deviation;
+        let sol = p.solve_detailed().unwrap();
+        for (a, b) in sol.positions.iter().zip(&q_ref) {
+            assert!((a - b).abs() < 1e-8, "w = {w}: {a} against {b}");
+        }
+        assert!(sol.objective.abs() < 1e-12);
+        // The experts' absolute form flattens the same reference.
+        p.smoothness = Smoothness::Absolute;
+        let flat = p.solve().unwrap();
+        let moved = flat
+            .iter()
+            .zip(&q_ref)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        if w < 1e-4 {
+            assert!(
+                moved > 0.1,
+                "w = {w}: absolute smoothing moved only {moved}"
+            );
+        }
+    }
+}
+
+#[test]
+fn deviation_smoothness_spreads_a_forced_change_over_about_the_predicted_width() {
+    // Lift the middle sample of the wiggle by 0.1: with Σ‖Δ²(q − q_ref)‖² + w‖q − q_ref‖²
+    // the deviation is a smooth bump of half-width ≈ (16/w)^¼ samples, so at w = 1e-6
+    // (≈ 63 samples) it is nearly as large 10 samples away, while at w = 10 it is a spike.
+    let len = 201;
+    let q_ref = wiggle(len);
+    let mid = 100;
+    let lifted = |w: f64| {
+        let mut p = problem(len, q_ref.clone(), w);
+        p.smoothness = Smoothness::Deviation;
+        p.halfspaces = vec![HalfSpace {
+            sample: mid,
+            normal: vec![1.0],
+            offset: q_ref[mid] + 0.1,
+        }];
+        let q = p.solve().unwrap();
+        let dev: Vec<f64> = q.iter().zip(&q_ref).map(|(a, b)| a - b).collect();
+        assert!(dev[mid] >= 0.1 - 1e-7, "the half-space holds: {}", dev[mid]);
+        dev
+    };
+    let wide = lifted(1e-6);
+    assert!(
+        wide[mid + 10] > 0.8 * wide[mid],
+        "{} of {}",
+        wide[mid + 10],
+        wide[mid]
+    );
+    let narrow = lifted(10.0);
+    assert!(
+        narrow[mid + 10].abs() < 0.05 * narrow[mid],
+        "{} of {}",
+        narrow[mid + 10],
+        narrow[mid]
+    );
+    // The objective reported is J at the solution: Σ(Δ²dev)² + w‖dev‖² (endpoints fixed).
+    let mut p = problem(len, q_ref.clone(), 1e-6);
+    p.smoothness = Smoothness::Deviation;
+    let q: Vec<f64> = q_ref.iter().zip(&wide).map(|(a, b)| a + b).collect();
+    let d2: f64 = xflowmp_motion::diff::second_derivative(&wide, 1.0)
+        .iter()
+        .map(|a| a * a)
+        .sum();
+    let track: f64 = wide.iter().map(|a| a * a).sum();
+    assert!((p.objective(&q) - (d2 + 1e-6 * track)).abs() < 1e-12);
 }

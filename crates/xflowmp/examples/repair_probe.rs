@@ -1,12 +1,36 @@
-//! Diagnostic: why does the SQP repair reject a plan's samples? Reads a `cargo xtask sample`
-//! plan JSON (RobotPointMass, physical units) and runs the repair smoother on each sample.
-use xflowmp_data::expert::{smooth_sqp, ExpertConfig};
+//! Diagnostic: what does the repair do to a plan's samples? Reads a `cargo xtask sample` plan
+//! JSON (RobotPointMass, physical units) and, for each sample as it left the projection
+//! (`projected_motions`, else `motions`), runs the experts' SQP from the sample, the
+//! deviation-smoothing repair SQP and the detour repair, and prints the rounds and the jerkiness TJ = Σ‖q̈‖²Δu (normalised time; the point
+//! mass's positions are already normalised) of each result.
+//!
+//! `cargo run --release -p xflowmp --example repair_probe -- plan.json [weight] [rounds]`
+use xflowmp_data::expert::{repair_sqp, smooth_sqp, ExpertConfig};
+use xflowmp_data::repair::repair_by_detour;
 use xflowmp_data::Env2D;
+
+/// TJ of flat positions `L × d` over u ∈ [0, 1].
+fn jerkiness(q: &[f64], d: usize) -> f64 {
+    let len = q.len() / d;
+    let du = 1.0 / (len as f64 - 1.0);
+    (1..len - 1)
+        .map(|l| {
+            (0..d)
+                .map(|j| {
+                    let a =
+                        (q[(l + 1) * d + j] - 2.0 * q[l * d + j] + q[(l - 1) * d + j]) / du / du;
+                    a * a
+                })
+                .sum::<f64>()
+                * du
+        })
+        .sum()
+}
 
 fn main() -> anyhow::Result<()> {
     let path = std::env::args()
         .nth(1)
-        .ok_or_else(|| anyhow::anyhow!("usage: repair_probe <plan.json> [weight]"))?;
+        .ok_or_else(|| anyhow::anyhow!("usage: repair_probe <plan.json> [weight] [rounds]"))?;
     let weight: f64 = std::env::args().nth(2).map_or(Ok(1e-2), |w| w.parse())?;
     let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path)?)?;
     let (len, dof) = (
@@ -21,25 +45,37 @@ fn main() -> anyhow::Result<()> {
     if let Some(r) = std::env::args().nth(3) {
         cfg.sqp_rounds = r.parse()?;
     }
-    let motions = doc["motions"].as_array().cloned().unwrap_or_default();
-    for (i, m) in motions.iter().enumerate().take(8) {
+    let key = if doc["projected_motions"].is_array() {
+        "projected_motions"
+    } else {
+        "motions"
+    };
+    let motions = doc[key].as_array().cloned().unwrap_or_default();
+    println!(
+        "{key}: sample, TJ in, SQP (rounds, TJ), repair SQP (rounds, TJ), detour (rounds, TJ)"
+    );
+    for (i, m) in motions.iter().enumerate() {
         let flat: Vec<f64> = m
             .as_array()
-            .unwrap()
+            .ok_or_else(|| anyhow::anyhow!("motion {i} is not an array"))?
             .iter()
-            .map(|v| v.as_f64().unwrap())
+            .map(|v| v.as_f64().unwrap_or(f64::NAN))
             .collect();
-        // positions are the first d of each 3d block
-        let mut q = Vec::with_capacity(len * dof);
-        for l in 0..len {
-            for j in 0..dof {
-                q.push(flat[l * 3 * dof + j]);
-            }
-        }
-        match smooth_sqp(&env, &q, &cfg) {
-            Ok((_, rounds)) => println!("sample {i}: repaired in {rounds} rounds"),
-            Err(e) => println!("sample {i}: {e}"),
-        }
+        // Positions are the first d of each 3d block.
+        let q: Vec<f64> = (0..len)
+            .flat_map(|l| flat[l * 3 * dof..l * 3 * dof + dof].to_vec())
+            .collect();
+        let describe = |r: Result<(Vec<f64>, usize), _>| match r {
+            Ok((p, rounds)) => format!("{rounds:2} {:10.3e}", jerkiness(&p, dof)),
+            Err(_) => "    failed".to_string(),
+        };
+        println!(
+            "{i:3} {:10.3e} | {} | {} | {}",
+            jerkiness(&q, dof),
+            describe(smooth_sqp(&env, &q, &cfg)),
+            describe(repair_sqp(&env, &q, &cfg)),
+            describe(repair_by_detour(&env, &q, &cfg, 0))
+        );
     }
     Ok(())
 }

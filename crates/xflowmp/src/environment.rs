@@ -1,5 +1,5 @@
 use xflowmp_data::checker::{check_endpoint, first_collision, CollisionChecker};
-use xflowmp_data::expert::{smooth_sqp, ExpertConfig};
+use xflowmp_data::expert::{repair_sqp, ExpertConfig};
 use xflowmp_data::repair::repair_by_detour;
 use xflowmp_eval::SampleChecker;
 use xflowmp_motion::{diff, Channel, MotionLayout, Normaliser};
@@ -23,6 +23,9 @@ pub trait Environment: Send + Sync {
     /// pull toward the motion itself. `None` when no repair was found.
     fn repair(&self, layout: &MotionLayout, motion: &[f32], weight: f64) -> Option<Vec<f32>>;
 }
+
+/// RRT seeds the repair tries when a detour's SQP fails.
+const DETOUR_SEEDS: u64 = 3;
 
 /// Adapts an [`Environment`] to the evaluation layer's [`SampleChecker`].
 pub struct Judge<'a>(pub &'a dyn Environment);
@@ -151,12 +154,32 @@ impl<C: CollisionChecker + Send + Sync> Environment for CheckerEnvironment<C> {
         let q_ref = self.physical_positions(layout, motion);
         let mut cfg = self.repair_config.clone();
         cfg.smoothing_weight = weight;
-        // The SQP from the sample itself keeps its timing; when it stalls (a sample deep in an
-        // obstacle), re-route the colliding stretches first (`xflowmp_data::repair`). Seed 0:
-        // the repair is a function of the motion.
-        let (q, _) = smooth_sqp(&self.checker, &q_ref, &cfg)
-            .or_else(|_| repair_by_detour(&self.checker, &q_ref, &cfg, 0))
-            .ok()?;
+        // The SQP from the sample itself keeps its shape and timing (`repair_sqp` smooths the
+        // deviation, not the motion). When it stalls (a sample through the middle of an
+        // obstacle), re-route the colliding stretches (`xflowmp_data::repair`). A detour whose
+        // SQP fails comes back as its kinked polyline (0 rounds, TJ ~1e4 on RobotPointMass),
+        // so a few other RRT seeds are tried before settling for the first polyline. Fixed
+        // seeds: the repair is a function of the motion.
+        let q = match repair_sqp(&self.checker, &q_ref, &cfg) {
+            Ok((q, _)) => q,
+            Err(_) => {
+                let mut polyline = None;
+                let mut smoothed = None;
+                for seed in 0..DETOUR_SEEDS {
+                    match repair_by_detour(&self.checker, &q_ref, &cfg, seed) {
+                        Ok((q, 0)) => {
+                            polyline.get_or_insert(q);
+                        }
+                        Ok((q, _)) => {
+                            smoothed = Some(q);
+                            break;
+                        }
+                        Err(_) => {}
+                    }
+                }
+                smoothed.or(polyline)?
+            }
+        };
         let mut out = vec![0.0f32; layout.width()];
         for l in 0..layout.len {
             for j in 0..layout.dof {

@@ -39,6 +39,12 @@ pub struct Plan {
     pub raw: MotionBatch,
     /// Verdicts on `raw` (empty without an environment).
     pub raw_verdicts: Vec<SampleVerdict>,
+    /// The motions after the dynamic-limit projection and before any repair (a sample whose
+    /// projection failed, or all of them with projection off, as in `raw`): what the paper
+    /// evaluates, which has no repair step.
+    pub projected: MotionBatch,
+    /// Verdicts on `projected` (empty without an environment).
+    pub projected_verdicts: Vec<SampleVerdict>,
     /// Verdicts on `motions` (empty without an environment).
     pub verdicts: Vec<SampleVerdict>,
     /// Per sample: the projection report, or why projection failed (`None`: not projected).
@@ -62,10 +68,19 @@ impl Plan {
     /// The final motions in physical units (positions, velocities and accelerations per
     /// second), one flat `L·3d` vector each.
     pub fn physical(&self, normaliser: &Normaliser) -> Result<Vec<Vec<f32>>, PlanError> {
-        let layout = self.motions.layout();
-        (0..self.motions.batch())
+        Self::to_physical(&self.motions, normaliser)
+    }
+
+    /// Any batch of the plan (`motions`, `projected`, `raw`) in physical units, as
+    /// [`Plan::physical`].
+    pub fn to_physical(
+        batch: &MotionBatch,
+        normaliser: &Normaliser,
+    ) -> Result<Vec<Vec<f32>>, PlanError> {
+        let layout = batch.layout();
+        (0..batch.batch())
             .map(|i| {
-                let mut m = self.motions.row_vec(i);
+                let mut m = batch.row_vec(i);
                 normaliser.denormalise_motion(&layout, &mut m)?;
                 Ok(m)
             })
@@ -411,11 +426,14 @@ impl Planner {
             }
         }
         let t_projected = Instant::now();
+        let projected = MotionBatch::from_rows(layout, &motions)?;
 
         let mut repaired = vec![false; b];
         let mut verdicts = Vec::with_capacity(b);
+        let mut projected_verdicts = Vec::with_capacity(b);
         for (i, m) in motions.iter_mut().enumerate() {
             let Some(mut v) = judge(m)? else { continue };
+            projected_verdicts.push(v);
             if settings.repair && !v.collision_free {
                 if let Some(fixed) = self
                     .environment
@@ -461,6 +479,8 @@ impl Planner {
             motions,
             raw,
             raw_verdicts,
+            projected,
+            projected_verdicts,
             verdicts,
             projection,
             repaired,

@@ -102,6 +102,7 @@ fn plans_hit_the_task_stay_in_bounds_and_every_sample_is_reported() {
     assert_eq!(plan.motions.batch(), 12);
     assert_eq!(plan.verdicts.len(), 12, "every sample drawn gets a verdict");
     assert_eq!(plan.raw_verdicts.len(), 12);
+    assert_eq!(plan.projected_verdicts.len(), 12);
     for i in 0..12 {
         let m = plan.motions.row_vec(i);
         assert_eq!(position(&layout, &m, 0), [task.start[0], task.start[1]]);
@@ -123,6 +124,14 @@ fn plans_hit_the_task_stay_in_bounds_and_every_sample_is_reported() {
                 plan.verdicts[i].success(),
                 "a repaired sample is only kept when it succeeds"
             );
+            assert!(
+                !plan.projected_verdicts[i].collision_free,
+                "only collisions are repaired"
+            );
+        } else {
+            // Without repair the final motion is the projected one.
+            assert_eq!(m, plan.projected.row_vec(i));
+            assert_eq!(plan.verdicts[i], plan.projected_verdicts[i]);
         }
         assert!(plan.verdicts[i].goal_error < 1e-6);
     }
