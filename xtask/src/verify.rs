@@ -740,7 +740,10 @@ fn results_markdown(
                 let _ = writeln!(s, "| {m} | {a} | {b} | {c} | {d} | {e} |");
             }
             s.push_str(&claims_markdown(bench, rows, "after projection and repair"));
-            s.push_str(&without_repair_markdown(bench, rows));
+            // Without any repaired sample the two views are the same table.
+            if rows.values().any(|r| r.sample_repaired_rate > 0.0) {
+                s.push_str(&without_repair_markdown(bench, rows));
+            }
         }
         let _ = writeln!(s);
     }

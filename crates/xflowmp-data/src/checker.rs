@@ -57,6 +57,37 @@ pub trait CollisionChecker: Sync {
     }
 }
 
+/// `inner` with its margin raised by `extra ≥ 0`: free only where `φ(q) > δ + extra`. Routes
+/// planned through it keep the clearance the SQP smoother asks for (`δ + b`), so its
+/// half-spaces start from points that already satisfy them.
+pub struct Inflated<'a, C: ?Sized> {
+    /// The checker.
+    pub inner: &'a C,
+    /// Added margin.
+    pub extra: f64,
+}
+
+impl<C: CollisionChecker + ?Sized> CollisionChecker for Inflated<'_, C> {
+    fn dof(&self) -> usize {
+        self.inner.dof()
+    }
+    fn lower(&self) -> &[f64] {
+        self.inner.lower()
+    }
+    fn upper(&self) -> &[f64] {
+        self.inner.upper()
+    }
+    fn margin(&self) -> f64 {
+        self.inner.margin() + self.extra
+    }
+    fn clearance(&self, q: &[f64]) -> f64 {
+        self.inner.clearance(q)
+    }
+    fn clearance_grad(&self, q: &[f64], grad: &mut [f64]) -> f64 {
+        self.inner.clearance_grad(q, grad)
+    }
+}
+
 /// `true` when the straight segment `a → b` is free, checked at both ends and at points no
 /// further apart than `resolution` (so a planner's long edges are checked densely).
 pub fn segment_is_free<C: CollisionChecker + ?Sized>(

@@ -6,8 +6,10 @@
 //! neighbouring samples out through opposite faces, so the SQP stalls ("still in collision").
 //! From a free reference every linearisation is taken from the route's own side.
 //!
-//! The reference: every maximal run of colliding segments is bracketed by the nearest free
-//! waypoints `q_a` before and `q_b` after it; RRT-Connect plans `q_a → q_b`, greedy
+//! The reference: every maximal run of colliding segments is bracketed by the nearest waypoints
+//! `q_a` before and `q_b` after it that have the clearance the SQP asks for (margin + buffer);
+//! RRT-Connect plans `q_a → q_b` at that clearance (routes at the bare margin hug the obstacles
+//! and made the SQP stall), falling back to the bare margin when that fails; greedy
 //! shortcutting straightens it, and the detour replaces the run. The spliced polyline is then
 //! resampled at `L` points equally spaced in arc length, so a long detour gets enough samples
 //! (smoothing redistributes the timing anyway: its `Σ‖Δ²q‖²` term prefers even spacing).
@@ -15,7 +17,7 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::checker::{first_collision, segment_is_free};
+use crate::checker::{first_collision, segment_is_free, Inflated};
 use crate::expert::smooth_sqp;
 use crate::rrt::{rrt_connect, shortcut_greedy};
 use crate::{CollisionChecker, DataError, ExpertConfig};
@@ -30,7 +32,29 @@ pub fn detour_reference<C: CollisionChecker + ?Sized>(
     cfg: &ExpertConfig,
     seed: u64,
 ) -> Result<Vec<f64>, DataError> {
-    let d = checker.dof();
+    // Routes planned at the bare margin hug the obstacles (clearance ≈ δ), where the SQP,
+    // which asks for δ + b, stalls (seen on RobotPointMass). So the stretches that collide
+    // (at the margin) are re-routed at the margin raised by b, between waypoints that have
+    // that clearance; endpoints too near an obstacle or a gap narrower than that fall back to
+    // routing at the margin.
+    let inflated = Inflated {
+        inner: checker,
+        extra: cfg.clearance_buffer,
+    };
+    route_around(checker, &inflated, q, cfg, seed)
+        .or_else(|_| route_around(checker, checker, q, cfg, seed))
+}
+
+/// Re-routes the stretches of `q` that collide for `detect` by RRT-Connect and shortcuts
+/// that are free for `route` (the same checker or a more cautious one).
+fn route_around<C: CollisionChecker + ?Sized, R: CollisionChecker + ?Sized>(
+    detect: &C,
+    route: &R,
+    q: &[f64],
+    cfg: &ExpertConfig,
+    seed: u64,
+) -> Result<Vec<f64>, DataError> {
+    let d = detect.dof();
     if d == 0 || !q.len().is_multiple_of(d) || q.len() < 2 * d {
         return Err(DataError::InvalidConfig(format!(
             "a motion of {} numbers is not L ≥ 2 waypoints of dimension {d}",
@@ -40,14 +64,14 @@ pub fn detour_reference<C: CollisionChecker + ?Sized>(
     let len = q.len() / d;
     let point = |l: usize| &q[l * d..(l + 1) * d];
     for (what, l) in [("start", 0), ("goal", len - 1)] {
-        if !checker.is_free(point(l)) {
+        if !route.is_free(point(l)) {
             return Err(DataError::InvalidConfig(format!(
                 "the motion's {what} is in collision: nothing to route from"
             )));
         }
     }
     let res = cfg.rrt.resolution;
-    let segment_free = |l: usize| segment_is_free(checker, point(l), point(l + 1), res);
+    let segment_free = |l: usize| segment_is_free(detect, point(l), point(l + 1), res);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut polyline: Vec<Vec<f64>> = vec![point(0).to_vec()];
     let mut changed = false;
@@ -58,16 +82,20 @@ pub fn detour_reference<C: CollisionChecker + ?Sized>(
             l += 1;
             continue;
         }
-        // `q_a` = the last polyline vertex (free: it is the end of a free segment or of a
-        // detour); `q_b` = the next free waypoint after the colliding segment.
+        // `q_a` = the last polyline vertex free for `route` (backing up over the motion's
+        // waypoints that are too near; the start is free); `q_b` = the next waypoint after
+        // the colliding segment that is free for `route`.
+        while polyline.len() > 1 && !route.is_free(&polyline[polyline.len() - 1]) {
+            polyline.pop();
+        }
         let mut b = l + 1;
-        while b + 1 < len && !checker.is_free(point(b)) {
+        while b + 1 < len && !route.is_free(point(b)) {
             b += 1;
         }
         let a = polyline[polyline.len() - 1].clone();
-        let detour = rrt_connect(checker, &a, point(b), &cfg.rrt, &mut rng)?;
+        let detour = rrt_connect(route, &a, point(b), &cfg.rrt, &mut rng)?;
         // The detour starts at `q_a`, already the polyline's last vertex.
-        polyline.extend(shortcut_greedy(checker, &detour, res).into_iter().skip(1));
+        polyline.extend(shortcut_greedy(route, &detour, res).into_iter().skip(1));
         changed = true;
         l = b;
     }
@@ -223,11 +251,16 @@ mod tests {
         // module exists).
         assert!(smooth_sqp(&env, &q, &cfg).is_err());
         let reference = detour_reference(&env, &q, &cfg, 0).unwrap();
-        assert!(
-            reference.chunks(2).all(|p| env.is_free(p)),
-            "reference waypoints must be free"
-        );
-        let (fixed, _) = repair_by_detour(&env, &q, &cfg, 0).unwrap();
+        // Routed at the margin raised by the buffer, so the SQP starts where its half-spaces
+        // already hold and succeeds (a route at the bare margin made it stall).
+        let want = env.margin() + cfg.clearance_buffer;
+        let least = reference
+            .chunks(2)
+            .map(|p| env.clearance(p))
+            .fold(f64::INFINITY, f64::min);
+        assert!(least > want, "reference clearance {least} ≤ {want}");
+        let (fixed, rounds) = repair_by_detour(&env, &q, &cfg, 0).unwrap();
+        assert!(rounds > 0, "the SQP from the detour succeeds");
         assert!(trajectory_is_free(&env, &fixed).unwrap());
         assert_eq!((&fixed[..2], &fixed[126..]), (&q[..2], &q[126..]));
         let far = fixed

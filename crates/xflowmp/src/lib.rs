@@ -3,11 +3,14 @@
 //! The XFlowMP planner: a learned motion field (and, for XFlowMP, a score network) integrated
 //! from Gaussian noise to whole motions `[q, q̇, q̈]` for a task `(start, goal[, class])`, then
 //! made to hit the task exactly and respect the robot's limits by the dynamic-limit projection,
-//! checked against the environment, and repaired by SQP where a sample still collides.
+//! checked against the environment, and repaired where a sample still collides: an SQP that
+//! keeps the sample's shape (it smooths the deviation from it), else RRT detours with extra
+//! clearance smoothed by SQP. [`Plan`] keeps the motions at each stage (`raw`, `projected`,
+//! `motions`).
 //!
 //! ```text
 //! noise x0 ~ N(0, I) ──integrate v_θ (ODE) or v_θ + ½g²s_θ (SDE)──► x1
-//!   ──endpoints──► raw ──projection (clarabel QP)──► ──checks──► repair (SQP) ──► Plan
+//!   ──endpoints──► raw ──projection (clarabel QP)──► projected ──checks──► repair (SQP) ──► Plan
 //! ```
 //!
 //! Everything the planner needs comes from the self-describing weights file

@@ -29,8 +29,10 @@ pub struct SamplerSettings {
     pub project: bool,
     /// Repair samples still in collision by SQP with linearised obstacles.
     pub repair: bool,
-    /// Weight `w` of `‖q − q̂‖²` against `Σ‖D²q‖²` in the repair QP (large: stay close to the
-    /// generated sample).
+    /// Weight `w` of `‖q − q̂‖²` against the smoothness term `Σ‖Δ²(q − q̂)‖²` of the repair QP
+    /// (`Σ‖Δ²q‖²` when smoothing a detour): a forced change spreads over `≈ (16/w)^¼`
+    /// samples. Default 1e-3: on the validation split it matched 1e-2's MMD (1.384 against
+    /// 1.385) at less than half the TJ; 1e-4 gave TJ 758 and EC 4.45 at MMD 1.439.
     pub repair_weight: f64,
     /// `β` of the state-tracking projection: the projection minimises
     /// `‖q − q̂‖² + β‖D₁q − q̂'‖²/s_v² + β‖D₂q − q̂''‖²/s_a²` with the generated velocity and
@@ -52,7 +54,7 @@ impl Default for SamplerSettings {
             inpaint: false,
             project: true,
             repair: true,
-            repair_weight: 1e-2,
+            repair_weight: 1e-3,
             derivative_tracking: 1.0,
         }
     }
