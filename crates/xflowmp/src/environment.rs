@@ -64,7 +64,8 @@ pub struct CheckerEnvironment<C> {
 }
 
 impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
-    /// Wraps `checker`; the repair uses the expert planner's SQP settings.
+    /// Wraps `checker`; the repair uses the expert planner's SQP settings with the clearance
+    /// buffer [`REPAIR_CLEARANCE_BUFFER`].
     pub fn new(checker: C, normaliser: Normaliser, label: impl Into<String>) -> Self {
         Self {
             checker,
