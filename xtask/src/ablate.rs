@@ -215,8 +215,8 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
             .with_context(|| format!("ablation row '{label}'"))?;
         eprintln!(
             "{label:34} evals {:6.1}  MMD {:7.3} (raw {:7.3})  TJ raw median {:10.3e}  feasible {}/{}  ok {:.2} (raw {:.2})  {:.3} s",
-            e.field_evals, e.result.mmd, e.mmd_raw, e.tj_raw_median, e.result.tasks_feasible,
-            e.result.tasks_total, e.result.sample_success_rate, e.result.sample_success_rate_raw,
+            e.field_evals, e.result.metrics.mmd, e.mmd_raw, e.tj_raw_median, e.result.metrics.tasks_feasible,
+            e.result.tasks_total, e.result.metrics.sample_success_rate, e.result.sample_success_rate_raw,
             e.result.plan_time_median_s
         );
         rows.push(Row {
@@ -270,26 +270,26 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
 fn best_row(rows: &[Row], samples: usize) -> Option<usize> {
     let best = rows
         .iter()
-        .map(|r| r.result.sample_success_rate)
+        .map(|r| r.result.metrics.sample_success_rate)
         .fold(f64::NAN, f64::max);
     let se = (best * (1.0 - best) / samples.max(1) as f64).sqrt();
     let successful: Vec<usize> = (0..rows.len())
-        .filter(|&i| rows[i].result.sample_success_rate >= best - se)
+        .filter(|&i| rows[i].result.metrics.sample_success_rate >= best - se)
         .collect();
     let (lowest, mmd_se) = successful
         .iter()
-        .map(|&i| (rows[i].result.mmd, rows[i].mmd_se))
+        .map(|&i| (rows[i].result.metrics.mmd, rows[i].mmd_se))
         .fold((f64::INFINITY, 0.0), |a, b| if b.0 < a.0 { b } else { a });
     let key = |r: &Row| {
         (
-            -(r.result.tasks_feasible as f64),
+            -(r.result.metrics.tasks_feasible as f64),
             r.field_evals,
-            r.result.mmd,
+            r.result.metrics.mmd,
         )
     };
     successful
         .into_iter()
-        .filter(|&i| rows[i].result.mmd <= lowest + mmd_se)
+        .filter(|&i| rows[i].result.metrics.mmd <= lowest + mmd_se)
         .min_by(|&a, &b| {
             key(&rows[a])
                 .partial_cmp(&key(&rows[b]))
@@ -330,16 +330,16 @@ fn markdown(
             r.label,
             r.settings.derivative_tracking,
             r.field_evals,
-            r.result.mmd,
+            r.result.metrics.mmd,
             r.mmd_raw,
             r.result.without_repair.mmd,
-            r.result.tj_mean,
+            r.result.metrics.tj_mean,
             r.result.without_repair.tj_mean,
-            r.result.ec_mean,
+            r.result.metrics.ec_mean,
             r.tj_raw_median,
-            r.result.tasks_feasible,
+            r.result.metrics.tasks_feasible,
             r.result.tasks_total,
-            r.result.sample_success_rate,
+            r.result.metrics.sample_success_rate,
             r.result.sample_success_rate_raw,
             r.result.plan_time_median_s
         );
@@ -350,6 +350,7 @@ fn markdown(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::verify::StageMetrics;
 
     fn row(label: &str, success: f64, tasks: usize, evals: f64, mmd: f64) -> Row {
         Row {
@@ -360,9 +361,12 @@ mod tests {
             mmd_se: 0.02,
             tj_raw_median: 0.0,
             result: MethodResult {
-                mmd,
-                sample_success_rate: success,
-                tasks_feasible: tasks,
+                metrics: StageMetrics {
+                    mmd,
+                    sample_success_rate: success,
+                    tasks_feasible: tasks,
+                    ..StageMetrics::default()
+                },
                 tasks_total: 10,
                 ..MethodResult::default()
             },

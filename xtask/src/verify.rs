@@ -44,17 +44,14 @@ pub struct VerifyArgs {
     pub sampler: SamplerArgs,
 }
 
-/// One row of `results.json` (the schema of the planner issue).
+/// One row of `results.json` (the schema of the planner issue; the stage metrics are
+/// flattened into it).
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct MethodResult {
-    pub mmd: f64,
-    pub tj_mean: f64,
-    pub tj_std: f64,
-    pub ec_mean: f64,
-    pub ec_std: f64,
-    pub tasks_feasible: usize,
+    /// MMD, TJ, EC and feasibility of the final motions (after projection and repair).
+    #[serde(flatten)]
+    pub metrics: StageMetrics,
     pub tasks_total: usize,
-    pub sample_success_rate: f64,
     pub sample_success_rate_raw: f64,
     /// Share of all samples drawn that succeed only thanks to the repair (a subset of
     /// `sample_success_rate`); beyond the issue's schema, so the repair's part is visible.
@@ -63,15 +60,16 @@ pub struct MethodResult {
     pub plan_time_median_s: f64,
     pub plan_time_std_s: f64,
     pub threads: usize,
-    /// The same metrics before the repair (beyond the issue's schema).
-    pub without_repair: WithoutRepair,
+    /// The same metrics before the repair (beyond the issue's schema): after integration,
+    /// endpoints and the dynamic-limit projection. That is the paper's protocol, which has no
+    /// repair step, and the part of the result that is the networks' own (the repair is the
+    /// same for every method).
+    pub without_repair: StageMetrics,
 }
 
-/// Metrics of the motions after integration, endpoints and the dynamic-limit projection, before
-/// any repair: the paper's protocol, which has no repair step, and the part of the result that
-/// is the networks' own (the repair is the same for every method).
+/// SPEC §9's quality and feasibility metrics of the motions at one stage of the planner.
 #[derive(Debug, Clone, Default, Serialize)]
-pub struct WithoutRepair {
+pub struct StageMetrics {
     pub mmd: f64,
     pub tj_mean: f64,
     pub tj_std: f64,
@@ -148,8 +146,8 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
             .with_context(|| format!("verifying {} on {}", method, bench.key()))?;
             eprintln!(
                 "{:5} {:8} MMD {:8.3}  TJ {:9.3}±{:<8.3} EC {:9.3}±{:<8.3} feasible {}/{}  success {:.2} (raw {:.2}, repaired {:.2})  time {:.3} s",
-                bench.key(), method.key(), r.mmd, r.tj_mean, r.tj_std, r.ec_mean, r.ec_std,
-                r.tasks_feasible, r.tasks_total, r.sample_success_rate, r.sample_success_rate_raw,
+                bench.key(), method.key(), r.metrics.mmd, r.metrics.tj_mean, r.metrics.tj_std, r.metrics.ec_mean, r.metrics.ec_std,
+                r.metrics.tasks_feasible, r.tasks_total, r.metrics.sample_success_rate, r.sample_success_rate_raw,
                 r.sample_repaired_rate, r.plan_time_median_s
             );
             let w = &r.without_repair;
@@ -306,6 +304,18 @@ impl Tally {
     fn success_rate(&self) -> f64 {
         self.ok as f64 / self.total.max(1) as f64
     }
+    fn metrics(&self) -> anyhow::Result<StageMetrics> {
+        let (tj, ec) = (self.tj()?, self.ec()?);
+        Ok(StageMetrics {
+            mmd: self.mmd()?.mean,
+            tj_mean: tj.mean,
+            tj_std: tj.std,
+            ec_mean: ec.mean,
+            ec_std: ec.std,
+            tasks_feasible: self.tasks_feasible,
+            sample_success_rate: self.success_rate(),
+        })
+    }
 }
 
 /// Plans `n` samples for every task (seed = task index) and computes SPEC §9's metrics, for
@@ -345,33 +355,18 @@ pub fn evaluate_planner(
             .map(|v| v.goal_error)
             .fold(goal_max, f64::max);
     }
-    let (tj, ec, t) = (fin.tj()?, fin.ec()?, Stats::of(&times).context("no tasks")?);
-    let (tj_p, ec_p) = (projected.tj()?, projected.ec()?);
+    let t = Stats::of(&times).context("no tasks")?;
     Ok(Evaluation {
         result: MethodResult {
-            mmd: fin.mmd()?.mean,
-            tj_mean: tj.mean,
-            tj_std: tj.std,
-            ec_mean: ec.mean,
-            ec_std: ec.std,
-            tasks_feasible: fin.tasks_feasible,
+            metrics: fin.metrics()?,
             tasks_total: groups.len(),
-            sample_success_rate: fin.success_rate(),
             sample_success_rate_raw: raw.success_rate(),
             sample_repaired_rate: repaired as f64 / fin.total.max(1) as f64,
             goal_error_max: goal_max,
             plan_time_median_s: t.median,
             plan_time_std_s: t.std,
             threads,
-            without_repair: WithoutRepair {
-                mmd: projected.mmd()?.mean,
-                tj_mean: tj_p.mean,
-                tj_std: tj_p.std,
-                ec_mean: ec_p.mean,
-                ec_std: ec_p.std,
-                tasks_feasible: projected.tasks_feasible,
-                sample_success_rate: projected.success_rate(),
-            },
+            without_repair: projected.metrics()?,
         },
         mmd_raw: raw.mmd()?.mean,
         mmd_se: fin.mmd()?.std / (fin.mmds.len() as f64).sqrt(),
@@ -564,9 +559,9 @@ fn claims_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>, stage: &str
     );
     type Metric = fn(&MethodResult) -> f64;
     let metrics: [(&str, Metric); 3] = [
-        ("lowest MMD", |r| r.mmd),
-        ("lowest TJ", |r| r.tj_mean),
-        ("lowest EC", |r| r.ec_mean),
+        ("lowest MMD", |r| r.metrics.mmd),
+        ("lowest TJ", |r| r.metrics.tj_mean),
+        ("lowest EC", |r| r.metrics.ec_mean),
     ];
     for (claim, f) in metrics {
         let winner = rows.iter().min_by(|a, b| f(a.1).total_cmp(&f(b.1)));
@@ -588,15 +583,15 @@ fn claims_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>, stage: &str
             100.0 * gain
         );
     }
-    let all = ours.tasks_feasible == ours.tasks_total;
+    let all = ours.metrics.tasks_feasible == ours.tasks_total;
     let _ = writeln!(
         s,
         "| XFlowMP feasible on every test task | – | {}/{} | {} | – | {} |",
-        ours.tasks_feasible,
+        ours.metrics.tasks_feasible,
         ours.tasks_total,
         baselines
             .iter()
-            .map(|(m, r)| format!("{m} {}/{}", r.tasks_feasible, r.tasks_total))
+            .map(|(m, r)| format!("{m} {}/{}", r.metrics.tasks_feasible, r.tasks_total))
             .collect::<Vec<_>>()
             .join(", "),
         if all {
@@ -605,15 +600,15 @@ fn claims_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>, stage: &str
             "**not reproduced**"
         }
     );
-    let every = ours.sample_success_rate >= 1.0;
+    let every = ours.metrics.sample_success_rate >= 1.0;
     let _ = writeln!(
         s,
         "| every XFlowMP sample feasible {stage} | – | {:.1} % (raw {:.1} %) | {} | – | {} |",
-        100.0 * ours.sample_success_rate,
+        100.0 * ours.metrics.sample_success_rate,
         100.0 * ours.sample_success_rate_raw,
         baselines
             .iter()
-            .map(|(m, r)| format!("{m} {:.1} %", 100.0 * r.sample_success_rate))
+            .map(|(m, r)| format!("{m} {:.1} %", 100.0 * r.metrics.sample_success_rate))
             .collect::<Vec<_>>()
             .join(", "),
         if every {
@@ -625,7 +620,7 @@ fn claims_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>, stage: &str
     s
 }
 
-/// The table and the claims for the motions before repair ([`WithoutRepair`]).
+/// The table and the claims for the motions before repair ([`MethodResult::without_repair`]).
 fn without_repair_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>) -> String {
     let mut s = String::new();
     let _ = writeln!(
@@ -652,11 +647,7 @@ fn without_repair_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>) -> 
         view.insert(
             *m,
             MethodResult {
-                mmd: w.mmd,
-                tj_mean: w.tj_mean,
-                ec_mean: w.ec_mean,
-                tasks_feasible: w.tasks_feasible,
-                sample_success_rate: w.sample_success_rate,
+                metrics: w.clone(),
                 ..r.clone()
             },
         );
@@ -720,8 +711,8 @@ fn results_markdown(
             let _ = writeln!(
                 s,
                 "| {m} | {:.3} | {:.3} ± {:.3} | {:.3} ± {:.3} | {}/{} | {:.2} ({:.2}) | {:.2} | {:.2e} | {:.3} ± {:.3} |",
-                r.mmd, r.tj_mean, r.tj_std, r.ec_mean, r.ec_std, r.tasks_feasible, r.tasks_total,
-                r.sample_success_rate, r.sample_success_rate_raw, r.sample_repaired_rate, r.goal_error_max,
+                r.metrics.mmd, r.metrics.tj_mean, r.metrics.tj_std, r.metrics.ec_mean, r.metrics.ec_std, r.metrics.tasks_feasible, r.tasks_total,
+                r.metrics.sample_success_rate, r.sample_success_rate_raw, r.sample_repaired_rate, r.goal_error_max,
                 r.plan_time_median_s, r.plan_time_std_s
             );
         }
@@ -779,12 +770,15 @@ mod tests {
 
     fn result(mmd: f64, tj: f64, ec: f64, feasible: usize, ok: f64) -> MethodResult {
         MethodResult {
-            mmd,
-            tj_mean: tj,
-            ec_mean: ec,
-            tasks_feasible: feasible,
+            metrics: StageMetrics {
+                mmd,
+                tj_mean: tj,
+                ec_mean: ec,
+                tasks_feasible: feasible,
+                sample_success_rate: ok,
+                ..StageMetrics::default()
+            },
             tasks_total: 10,
-            sample_success_rate: ok,
             ..MethodResult::default()
         }
     }
@@ -809,13 +803,13 @@ mod tests {
     #[test]
     fn the_before_repair_claims_are_computed_from_the_before_repair_metrics() {
         let with_view = |r: MethodResult, mmd: f64, feasible: usize, ok: f64| MethodResult {
-            without_repair: WithoutRepair {
+            without_repair: StageMetrics {
                 mmd,
                 tj_mean: 10.0 * mmd,
                 ec_mean: mmd,
                 tasks_feasible: feasible,
                 sample_success_rate: ok,
-                ..WithoutRepair::default()
+                ..StageMetrics::default()
             },
             ..r
         };
