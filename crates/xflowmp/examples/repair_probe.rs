@@ -1,30 +1,24 @@
 //! Diagnostic: what does the repair do to a plan's samples? Reads a `cargo xtask sample` plan
 //! JSON (RobotPointMass, physical units) and, for each sample as it left the projection
 //! (`projected_motions`, else `motions`), runs the experts' SQP from the sample, the
-//! deviation-smoothing repair SQP and the detour repair, and prints the rounds and the jerkiness TJ = Σ‖q̈‖²Δu (normalised time; the point
-//! mass's positions are already normalised) of each result.
+//! deviation-smoothing repair SQP and the detour repair, and prints the rounds and the
+//! jerkiness TJ of SPEC §9 of each result (the point mass's positions are already normalised).
 //!
 //! `cargo run --release -p xflowmp --example repair_probe -- plan.json [weight] [rounds]`
 use xflowmp_data::expert::{repair_sqp, smooth_sqp, ExpertConfig};
 use xflowmp_data::repair::repair_by_detour;
 use xflowmp_data::Env2D;
+use xflowmp_motion::{Channel, MotionLayout};
 
-/// TJ of flat positions `L × d` over u ∈ [0, 1].
-fn jerkiness(q: &[f64], d: usize) -> f64 {
-    let len = q.len() / d;
-    let du = 1.0 / (len as f64 - 1.0);
-    (1..len - 1)
-        .map(|l| {
-            (0..d)
-                .map(|j| {
-                    let a =
-                        (q[(l + 1) * d + j] - 2.0 * q[l * d + j] + q[(l - 1) * d + j]) / du / du;
-                    a * a
-                })
-                .sum::<f64>()
-                * du
-        })
-        .sum()
+/// TJ of flat positions `L × d` (normalised units), by the project's metric
+/// ([`xflowmp_eval::jerkiness`] reads only the position channel).
+fn jerkiness(q: &[f64], d: usize) -> anyhow::Result<f64> {
+    let layout = MotionLayout::new(q.len() / d, d)?;
+    let mut motion = vec![0.0f32; layout.width()];
+    for (k, &v) in q.iter().enumerate() {
+        motion[layout.index(k / d, Channel::Position, k % d)] = v as f32;
+    }
+    Ok(xflowmp_eval::jerkiness(&layout, &motion)?)
 }
 
 fn main() -> anyhow::Result<()> {
@@ -66,12 +60,15 @@ fn main() -> anyhow::Result<()> {
             .flat_map(|l| flat[l * 3 * dof..l * 3 * dof + dof].to_vec())
             .collect();
         let describe = |r: Result<(Vec<f64>, usize), _>| match r {
-            Ok((p, rounds)) => format!("{rounds:2} {:10.3e}", jerkiness(&p, dof)),
+            Ok((p, rounds)) => format!(
+                "{rounds:2} {:10.3e}",
+                jerkiness(&p, dof).unwrap_or(f64::NAN)
+            ),
             Err(_) => "    failed".to_string(),
         };
         println!(
             "{i:3} {:10.3e} | {} | {} | {}",
-            jerkiness(&q, dof),
+            jerkiness(&q, dof)?,
             describe(smooth_sqp(&env, &q, &cfg)),
             describe(repair_sqp(&env, &q, &cfg)),
             describe(repair_by_detour(&env, &q, &cfg, 0))
