@@ -35,7 +35,8 @@ pub struct HalfSpace {
 /// The smoothing QP over positions `q` (`L × d`, sample-major: entry `l·d + j`):
 ///
 /// ```text
-/// minimise   J(q) = Σ_j Σ_l ((Δ² q_j)_l)²  +  w · ‖q − q_ref‖²
+/// minimise   J(q) = Σ_j Σ_l ((Δ² q_j)_l)²  +  w · ‖q − q_ref‖²     (Δ²(q_j − q_ref,j) for
+///                                                                Smoothness::Deviation)
 /// subject to q_0 = start, q_{L−1} = goal                        (exact, eliminated)
 ///            lower ≤ q_l ≤ upper, |D₁q| ≤ v_max, |D₂q| ≤ a_max, |D₃q| ≤ j_max   (if limits)
 ///            n_k · q_{l_k} ≥ β_k  for every half-space k
