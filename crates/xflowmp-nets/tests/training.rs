@@ -184,11 +184,15 @@ fn save_load_round_trip_is_bit_exact() {
         fc.forward(x.as_ref(), &s, &t, oc.as_mut()).unwrap();
         assert!(oa == oc, "outputs after reload differ");
     }
-    // no temporary file left behind
+    // No temporary file of this save left behind. (Only this file's: the other tests of this
+    // binary save into the same folder at the same time, and their temporaries exist briefly.)
     let leftovers: Vec<_> = std::fs::read_dir(p.parent().unwrap())
         .unwrap()
         .filter_map(|e| e.ok())
-        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .filter(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            name.starts_with("model.safetensors") && name.ends_with(".tmp")
+        })
         .collect();
     assert!(leftovers.is_empty());
 }
