@@ -49,6 +49,20 @@ pub struct AblateArgs {
     /// `1e-2,1e-3,1e-4`.
     #[arg(long, value_delimiter = ',')]
     pub repair_weight: Vec<f64>,
+    /// Tasks to evaluate on: `validation` (unseen tasks, the default) or `train` (the first
+    /// tasks of the training split, with their training experts as the MMD reference). The gap
+    /// between the two separates underfitting from a failure to generalise to new tasks.
+    #[arg(long, value_enum, default_value = "validation")]
+    pub split: Split,
+}
+
+/// Which tasks `ablate` evaluates on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Split {
+    /// RobotPointMass tasks drawn with seed 1: in neither the training nor the test set.
+    Validation,
+    /// The first tasks of the training split (seen in training).
+    Train,
 }
 
 /// One row of the ablation.
@@ -79,6 +93,26 @@ pub fn validation_groups(bench: Bench, tasks: usize) -> anyhow::Result<Vec<TaskG
         .load_or_generate()
         .with_context(|| format!("validation split {}", cfg.cache_path().display()))?;
     Ok(data.test.by_task())
+}
+
+/// The first `tasks` tasks of the RobotPointMass training split, with their training experts.
+pub fn train_groups(bench: Bench, tasks: usize) -> anyhow::Result<Vec<TaskGroup>> {
+    anyhow::ensure!(
+        bench == Bench::Rpm,
+        "--split train is implemented for rpm only"
+    );
+    let cfg = rpm_config(false);
+    let data = cfg
+        .load_or_generate()
+        .with_context(|| format!("training split {}", cfg.cache_path().display()))?;
+    let mut groups = data.train.by_task();
+    anyhow::ensure!(
+        groups.len() >= tasks,
+        "the training split has {} tasks, fewer than the {tasks} asked for",
+        groups.len()
+    );
+    groups.truncate(tasks);
+    Ok(groups)
 }
 
 /// The settings compared: every solver of the integrate crate at a few budgets, both drift forms
@@ -178,7 +212,15 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
         .weights
         .clone()
         .unwrap_or_else(|| shipped_weights(args.bench, args.method));
-    let groups = validation_groups(args.bench, args.tasks)?;
+    anyhow::ensure!(
+        args.split == Split::Validation || !(args.write || args.adopt),
+        "--write and --adopt choose the planner's defaults, which must be measured on the \
+         validation split, not on training tasks"
+    );
+    let groups = match args.split {
+        Split::Validation => validation_groups(args.bench, args.tasks)?,
+        Split::Train => train_groups(args.bench, args.tasks)?,
+    };
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let mut planner = load_planner(args.bench, &weights, Some(&SamplerSettings::default()))?;
     let has_score = planner.bridge().has_score();
@@ -218,6 +260,17 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
             e.field_evals, e.result.metrics.mmd, e.mmd_raw, e.tj_raw_median, e.result.metrics.tasks_feasible,
             e.result.tasks_total, e.result.metrics.sample_success_rate, e.result.sample_success_rate_raw,
             e.result.plan_time_median_s
+        );
+        let w = &e.result.without_repair;
+        eprintln!(
+            "{:34} before repair: MMD {:7.3}  TJ {:9.3}  EC {:7.3}  feasible {}/{}  ok {:.2}",
+            "",
+            w.mmd,
+            w.tj_mean,
+            w.ec_mean,
+            w.tasks_feasible,
+            e.result.tasks_total,
+            w.sample_success_rate
         );
         rows.push(Row {
             label,

@@ -12,6 +12,7 @@ use xflowmp_data::lasa::{load_lasa, LasaConfig};
 use xflowmp_data::{CollisionChecker, Dataset, Env2D, PointMassConfig};
 use xflowmp_limits::Limits;
 use xflowmp_motion::Normaliser;
+use xflowmp_nets::ArchPreset;
 
 /// A benchmark of SPEC §8.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -53,6 +54,19 @@ impl Bench {
                 cfg.load_or_generate()
                     .with_context(|| format!("Kinova shelf dataset {}", cfg.cache_path().display()))
             }
+        }
+    }
+
+    /// The U-Net preset `train` uses unless told otherwise. RobotPointMass: `deep`, whose
+    /// receptive field (819 samples) covers its L = 256; with the default preset's 91 samples
+    /// the samples of every method cut through obstacles, and at 2000 steps FM's validation MMD
+    /// fell from 1.513 to 1.126 with `deep` (`docs/results.md`). LASA's L = 1000 allows at most
+    /// three halvings (1000 = 8 · 125), so it keeps the default; Kinova's shipped weights were
+    /// trained with the default and keep it until they are retrained.
+    pub fn default_preset(self) -> ArchPreset {
+        match self {
+            Bench::Rpm => ArchPreset::Deep,
+            Bench::Lasa | Bench::Kinova => ArchPreset::Default,
         }
     }
 

@@ -28,9 +28,10 @@ pub struct TrainArgs {
     /// Minibatch size.
     #[arg(long, default_value_t = 32)]
     pub batch: usize,
-    /// Architecture preset: tiny, default or large.
-    #[arg(long, default_value = "default")]
-    pub preset: ArchPreset,
+    /// Architecture preset: tiny, default, large or deep (default: the benchmark's, see
+    /// `Bench::default_preset`).
+    #[arg(long)]
+    pub preset: Option<ArchPreset>,
     /// XFlowMP's σ (ignored by the baselines). The SPEC's default is 1.0; 0.1 is what the shipped
     /// weights use: at σ = 1 the Brownian-bridge term σ̇_s ε of the drift target has variance
     /// ≈ 4.8 σ² per element averaged over s and dominated the field loss (batch means 1.6–11 at
@@ -113,7 +114,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         m => Bridge::preset(m),
     }
     .with_field_param(param)?;
-    let arch = UNetConfig::preset(args.preset, layout, args.bench.num_classes());
+    let preset = args.preset.unwrap_or(args.bench.default_preset());
+    let arch = UNetConfig::preset(preset, layout, args.bench.num_classes());
     let cfg = TrainConfig {
         batch_size: args.batch,
         seed: args.seed,
@@ -160,7 +162,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         "method": args.method.key(),
         "steps": trainer.step_count(),
         "batch": args.batch,
-        "preset": format!("{:?}", args.preset).to_lowercase(),
+        "preset": format!("{preset:?}").to_lowercase(),
         "sigma": args.sigma,
         "order": args.order,
         "param": args.param,

@@ -25,6 +25,10 @@ pub enum ArchPreset {
     Default,
     /// ≈ 1.6 M parameters: base width 48, levels (1, 2, 4), two blocks a level.
     Large,
+    /// ≈ 0.66 M parameters at about the default's multiply-adds: base width 32, six levels
+    /// (1, 2, 2, 2, 2, 2). Five halvings make the receptive field cover the whole horizon
+    /// (L = 256), where the default's three levels see ≈ 91 samples.
+    Deep,
 }
 
 impl std::str::FromStr for ArchPreset {
@@ -34,8 +38,9 @@ impl std::str::FromStr for ArchPreset {
             "tiny" => Ok(Self::Tiny),
             "default" => Ok(Self::Default),
             "large" => Ok(Self::Large),
+            "deep" => Ok(Self::Deep),
             other => Err(NetError::Config(format!(
-                "unknown preset `{other}` (tiny, default, large)"
+                "unknown preset `{other}` (tiny, default, large, deep)"
             ))),
         }
     }
@@ -81,6 +86,7 @@ impl UNetConfig {
             ArchPreset::Tiny => (8, vec![1, 2], 1, 16, 2),
             ArchPreset::Default => (32, vec![1, 2, 4], 1, 64, 8),
             ArchPreset::Large => (48, vec![1, 2, 4], 2, 128, 8),
+            ArchPreset::Deep => (32, vec![1, 2, 2, 2, 2, 2], 1, 64, 8),
         };
         Self {
             in_channels: c,
@@ -105,6 +111,33 @@ impl UNetConfig {
     /// Total down-sampling factor `2^(levels−1)`.
     pub fn factor(&self) -> usize {
         1usize << self.mults.len().saturating_sub(1)
+    }
+
+    /// Receptive field of the convolutions in samples: the width `1 + 2r` of the input window
+    /// that one output sample sees along the deepest path (the group norms aside: they see the
+    /// whole horizon, but only through their statistics). At sample spacing `j` a kernel-`K`
+    /// convolution adds `j (K − 1)/2` to the half-width `r`; the stride-2 down-sampling
+    /// (kernel 3) adds `j` and doubles `j`; the nearest-neighbour up-sampling halves `j`.
+    /// Default preset: 91; deep: 819. A route decision (above or below an obstacle) can only be
+    /// made coherently along the motion when this is comparable to `L`.
+    pub fn receptive_field(&self) -> usize {
+        let half = (self.kernel - 1) / 2;
+        let per_level = 2 * self.blocks_per_level * half;
+        let n = self.mults.len();
+        let (mut r, mut j) = (0, 1);
+        for i in 0..n {
+            r += per_level * j;
+            if i + 1 < n {
+                r += j;
+                j *= 2;
+            }
+        }
+        for _ in 1..n {
+            j /= 2;
+            r += per_level * j;
+        }
+        r += half; // the final convolution
+        1 + 2 * r
     }
 
     /// Checks internal consistency.
@@ -158,5 +191,24 @@ impl UNetConfig {
             return Err(NetError::Horizon { len, factor: f });
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn receptive_fields_by_hand() {
+        let layout = MotionLayout::new(256, 2).expect("layout");
+        let rf = |p| UNetConfig::preset(p, layout, 0).receptive_field();
+        // Default, half-widths along the path: level 0 convs 2 + 2, down 1, level 1 convs
+        // 4 + 4, down 2, bottom convs 8 + 8, up at spacing 2: 4 + 4, at 1: 2 + 2, final 2 → 45.
+        assert_eq!(rf(ArchPreset::Default), 91);
+        // Deep: down 4+1, 8+2, 16+4, 32+8, 64+16, bottom 128 → 283; up 64, 32, 16, 8, 4; final 2.
+        assert_eq!(rf(ArchPreset::Deep), 819);
+        // Large: two blocks a level double every convolution's share: 2·(45 − 2 − 3) + 3 + 2.
+        assert_eq!(rf(ArchPreset::Large), 1 + 2 * 85);
+        assert!(rf(ArchPreset::Deep) > layout.len);
     }
 }

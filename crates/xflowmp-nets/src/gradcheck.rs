@@ -345,3 +345,29 @@ fn whole_network_gradients() {
         15,
     );
 }
+
+#[test]
+fn deep_network_gradients() {
+    // Four levels (the deep preset's shape at a test's size): the skip stack of several
+    // halvings and doublings, where the tiny preset has only one.
+    use crate::unet::UNet;
+    use crate::{ArchPreset, UNetConfig};
+    use xflowmp_motion::{MotionLayout, Task};
+    let layout = MotionLayout::new(16, 2).unwrap();
+    let mut cfg = UNetConfig::preset(ArchPreset::Tiny, layout, 0);
+    cfg.mults = vec![1, 2, 2, 2];
+    let unet = UNet::new(&cfg).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(16);
+    let params: Vec<Vec<f64>> = unet.init_params(&mut rng);
+    let tasks = vec![Task::new(vec![0.1, -0.2], vec![0.5, 0.4]).unwrap()];
+    let s = [0.6f32];
+    let (temb, tin, ids) = unet.conditioning::<f64>(&s, &tasks).unwrap();
+    let x = rand_vec(&mut rng, 16 * 6, 1.0);
+    check(
+        params,
+        vec![(x, (1, 16, 6))],
+        move |be, a| unet.forward(be, a[0].clone(), temb.clone(), tin.clone(), ids.as_deref()),
+        6,
+        16,
+    );
+}

@@ -32,8 +32,13 @@ fn rel_err(a: &Mat<f32>, b: &Mat<f32>) -> f64 {
 #[test]
 fn fast_path_equals_tape_forward() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
-    for (preset, classes) in [(ArchPreset::Default, 0), (ArchPreset::Large, 30)] {
-        for len in [256usize, 1000] {
+    let cases: [(ArchPreset, usize, &[usize]); 3] = [
+        (ArchPreset::Default, 0, &[256, 1000]),
+        (ArchPreset::Large, 30, &[256, 1000]),
+        (ArchPreset::Deep, 0, &[256]), // 1000 is not divisible by its 32
+    ];
+    for (preset, classes, lens) in cases {
+        for &len in lens {
             let layout = MotionLayout::new(len, 2).unwrap();
             let cfg = UNetConfig::preset(preset, layout, classes);
             let net = Network::<f32>::new(&cfg, 11).unwrap();
