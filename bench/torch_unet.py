@@ -187,8 +187,10 @@ class UNet(torch.nn.Module):
                 skips.append(h)
                 h = self.downs[i](h)
         for blocks in self.ups:
-            h = torch.repeat_interleave(h, 2, dim=2)  # nearest x2: y[2l + r] = x[l]
-            h = torch.cat([h, skips.pop()], dim=1)
+            skip = skips.pop()
+            # nearest x2, y[i] = x[i // 2], cut to the skip's length (odd levels: 2l - 1)
+            h = torch.repeat_interleave(h, 2, dim=2)[:, :, : skip.shape[2]]
+            h = torch.cat([h, skip], dim=1)
             for r in blocks:
                 h = r(h, c)
         h = self.final_norm(self.final_conv(h))

@@ -26,8 +26,9 @@ pub enum ArchPreset {
     /// ≈ 1.6 M parameters: base width 48, levels (1, 2, 4), two blocks a level.
     Large,
     /// ≈ 0.66 M parameters at about the default's multiply-adds: base width 32, six levels
-    /// (1, 2, 2, 2, 2, 2). Five halvings make the receptive field cover the whole horizon
-    /// (L = 256), where the default's three levels see ≈ 91 samples.
+    /// (1, 2, 2, 2, 2, 2). Five halvings make the receptive field 819 samples: all of
+    /// RobotPointMass's and Kinova's L = 256 and most of LASA's 1000, where the default's three
+    /// levels see 91.
     Deep,
 }
 
@@ -50,7 +51,8 @@ impl std::str::FromStr for ArchPreset {
 ///
 /// Level `i` has width `base_width · mults[i]` and `blocks_per_level` residual blocks on the way
 /// down and on the way up; between levels the horizon is halved (strided convolution, kernel 3)
-/// and doubled (nearest-neighbour repeat), so `L` must be divisible by `2^(levels−1)`.
+/// and doubled (nearest-neighbour repeat, back to the skip's length), so `L ≥ 2^(levels−1)`
+/// (see [`UNetConfig::check_len`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct UNetConfig {
     /// Input channels `3d` (q, q̇, q̈).
@@ -184,10 +186,14 @@ impl UNetConfig {
         Ok(())
     }
 
-    /// Checks that a horizon `L` fits the U-Net.
+    /// Checks that a horizon `L` fits the U-Net: `L ≥ 2^(levels−1)`. Any such length works: a
+    /// halving maps `l` to `⌈l/2⌉` and the up-sampling returns to the skip's length, so with
+    /// `L` divisible by the factor every level has exactly `L/2^i` samples, and otherwise (LASA's
+    /// L = 1000 under six levels: 1000, 500, 250, 125, 63, 32) the odd levels' last sample is
+    /// repeated once only on the way up.
     pub fn check_len(&self, len: usize) -> Result<(), NetError> {
         let f = self.factor();
-        if len == 0 || !len.is_multiple_of(f) {
+        if len < f {
             return Err(NetError::Horizon { len, factor: f });
         }
         Ok(())

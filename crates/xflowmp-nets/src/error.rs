@@ -18,12 +18,14 @@ pub enum NetError {
         /// Actual size.
         got: usize,
     },
-    /// The horizon is not divisible by the U-Net's total down-sampling factor.
-    #[error("horizon L = {len} is not divisible by {factor} (2^(levels−1) of the U-Net)")]
+    /// The horizon is shorter than the U-Net's total down-sampling factor.
+    #[error(
+        "horizon L = {len} is shorter than {factor} (2^(levels−1) of the U-Net): use fewer levels"
+    )]
     Horizon {
         /// Requested horizon.
         len: usize,
-        /// Required divisor.
+        /// The factor `2^(levels−1)`.
         factor: usize,
     },
     /// A class id is out of range of the embedding table.

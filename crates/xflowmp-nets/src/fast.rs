@@ -14,7 +14,7 @@ use rayon::prelude::*;
 use xflowmp_motion::Task;
 
 use crate::kernels::{conv, elementwise as ew, linear, norm, Par};
-use crate::unet::{Backend, Conv, Lin, Norm, ParamId, UNet};
+use crate::unet::{check_upsample_len, Backend, Conv, Lin, Norm, ParamId, UNet};
 use crate::{Activation, NetError, Network, UNetConfig};
 
 /// An activation of the fast path.
@@ -216,12 +216,17 @@ impl Backend<f32> for FastBackend<'_> {
         Ok(self.wrap(out, bb, l, c))
     }
 
-    fn upsample(&mut self, x: FV) -> Result<FV, NetError> {
-        let mut out = self.pool.take(2 * x.data.len());
-        ew::upsample_forward(&x.data, x.b, x.l, x.c, &mut out);
-        let (b, l, c) = (x.b, x.l, x.c);
+    fn upsample(&mut self, x: FV, len: usize) -> Result<FV, NetError> {
+        check_upsample_len(x.l, len)?;
+        let mut out = self.pool.take(x.b * len * x.c);
+        ew::upsample_forward(&x.data, x.b, x.l, x.c, len, &mut out);
+        let (b, c) = (x.b, x.c);
         self.pool.put(x);
-        Ok(self.wrap(out, b, 2 * l, c))
+        Ok(self.wrap(out, b, len, c))
+    }
+
+    fn len_of(x: &FV) -> usize {
+        x.l
     }
 
     fn gather(&mut self, table: ParamId, e: usize, ids: &[usize]) -> Result<FV, NetError> {

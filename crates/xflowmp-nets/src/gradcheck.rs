@@ -212,9 +212,17 @@ fn elementwise_gradients() {
     check(
         vec![],
         vec![(x.clone(), s)],
-        |be, v| be.upsample(v[0].clone()),
+        |be, v| be.upsample(v[0].clone(), 2 * s.1),
         usize::MAX,
         11,
+    );
+    // to an odd length: the last input sample is repeated once only
+    check(
+        vec![],
+        vec![(x.clone(), s)],
+        |be, v| be.upsample(v[0].clone(), 2 * s.1 - 1),
+        usize::MAX,
+        12,
     );
     // an act used twice by one op and by two ops: gradients must add up
     check(

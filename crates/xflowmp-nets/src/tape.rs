@@ -559,13 +559,18 @@ where
         )
     }
 
-    fn upsample(&mut self, x: Act<E>) -> Result<Act<E>, NetError> {
+    fn upsample(&mut self, x: Act<E>, len: usize) -> Result<Act<E>, NetError> {
+        crate::unet::check_upsample_len(x.l, len)?;
         let (b, l, c) = (x.b, x.l, x.c);
-        let mut out = vec![E::ZERO; 2 * x.v.len()];
-        ew::upsample_forward(&x.v, b, l, c, &mut out);
-        self.record(out, (b, 2 * l, c), vec![(x.t, key(&x.v))], move |dy, gr| {
-            ew::upsample_backward(dy, b, l, c, &mut gr[0]);
+        let mut out = vec![E::ZERO; b * len * c];
+        ew::upsample_forward(&x.v, b, l, c, len, &mut out);
+        self.record(out, (b, len, c), vec![(x.t, key(&x.v))], move |dy, gr| {
+            ew::upsample_backward(dy, b, l, c, len, &mut gr[0]);
         })
+    }
+
+    fn len_of(x: &Act<E>) -> usize {
+        x.l
     }
 
     fn gather(&mut self, table: ParamId, e: usize, ids: &[usize]) -> Result<Act<E>, NetError> {

@@ -112,8 +112,20 @@ pub(crate) trait Backend<E: Real> {
     fn act(&mut self, x: Self::V, a: Activation) -> Result<Self::V, NetError>;
     fn add(&mut self, a: Self::V, b: Self::V) -> Result<Self::V, NetError>;
     fn concat(&mut self, a: Self::V, b: Self::V) -> Result<Self::V, NetError>;
-    fn upsample(&mut self, x: Self::V) -> Result<Self::V, NetError>;
+    /// Nearest-neighbour up-sampling to length `len ∈ {2l − 1, 2l}` (the skip's length).
+    fn upsample(&mut self, x: Self::V, len: usize) -> Result<Self::V, NetError>;
+    /// The horizon length `L` of an activation.
+    fn len_of(x: &Self::V) -> usize;
     fn gather(&mut self, table: ParamId, e: usize, ids: &[usize]) -> Result<Self::V, NetError>;
+}
+
+/// `Ok` when `len` is a length that a stride-2 halving maps to `l` (`⌈len/2⌉ = l`).
+pub(crate) fn check_upsample_len(l: usize, len: usize) -> Result<(), NetError> {
+    if len == 2 * l || len + 1 == 2 * l {
+        Ok(())
+    } else {
+        Err(NetError::shape("up-sampled length", 2 * l, len))
+    }
 }
 
 /// The layer graph of a temporal U-Net built from a [`UNetConfig`].
@@ -404,10 +416,10 @@ impl UNet {
             }
         }
         for blocks in &self.ups {
-            h = be.upsample(h)?;
             let skip = skips
                 .pop()
                 .ok_or_else(|| NetError::Config("internal: skip stack empty".into()))?;
+            h = be.upsample(h, B::len_of(&skip))?;
             h = be.concat(h, skip)?;
             for r in blocks {
                 h = self.block(be, h, &c, r, act)?;

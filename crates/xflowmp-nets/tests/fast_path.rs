@@ -32,10 +32,11 @@ fn rel_err(a: &Mat<f32>, b: &Mat<f32>) -> f64 {
 #[test]
 fn fast_path_equals_tape_forward() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
+    // 250 and 1000 have odd lengths at the deeper levels (…, 125, 63, 32)
     let cases: [(ArchPreset, usize, &[usize]); 3] = [
-        (ArchPreset::Default, 0, &[256, 1000]),
+        (ArchPreset::Default, 0, &[256, 250]),
         (ArchPreset::Large, 30, &[256, 1000]),
-        (ArchPreset::Deep, 0, &[256]), // 1000 is not divisible by its 32
+        (ArchPreset::Deep, 0, &[256, 1000]),
     ];
     for (preset, classes, lens) in cases {
         for &len in lens {
@@ -68,12 +69,12 @@ fn fast_path_rejects_bad_inputs() {
     let mut fast = FastNet::new(&net);
     let t = vec![Task::new(vec![0.0; 2], vec![0.5; 2]).unwrap()];
     let mut out = Mat::<f32>::zeros(1, layout.width());
-    // L = 15 is not divisible by 2
-    let x = Mat::<f32>::zeros(1, 15 * 6);
-    let mut out15 = Mat::<f32>::zeros(1, 15 * 6);
+    // L = 1 is shorter than the tiny preset's factor 2
+    let x = Mat::<f32>::zeros(1, 6);
+    let mut out1 = Mat::<f32>::zeros(1, 6);
     assert!(matches!(
-        fast.forward(x.as_ref(), &[0.5], &t, out15.as_mut()),
-        Err(NetError::Horizon { len: 15, factor: 2 })
+        fast.forward(x.as_ref(), &[0.5], &t, out1.as_mut()),
+        Err(NetError::Horizon { len: 1, factor: 2 })
     ));
     let x = Mat::<f32>::zeros(1, layout.width());
     assert!(matches!(

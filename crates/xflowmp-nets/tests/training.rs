@@ -335,17 +335,34 @@ fn score_term_only_where_the_method_has_one() {
         tr.step(&mut dataset(other, 3, 1.0)),
         Err(NetError::Source(_))
     ));
-    // a horizon the U-Net cannot halve is refused up front
-    let odd = MotionLayout::new(9, 2).unwrap();
-    let arch9 = UNetConfig::preset(ArchPreset::Tiny, odd, 0);
+    // a horizon shorter than the U-Net's down-sampling factor is refused up front
+    let short = MotionLayout::new(4, 2).unwrap();
+    let mut arch4 = UNetConfig::preset(ArchPreset::Tiny, short, 0);
+    arch4.mults = vec![1, 2, 2, 2];
     assert!(matches!(
         Trainer::new(
-            &arch9,
+            &arch4,
             Bridge::preset(Method::Fm),
-            odd,
+            short,
             None,
             quiet(2, 4, 1e-3)
         ),
-        Err(NetError::Horizon { len: 9, factor: 2 })
+        Err(NetError::Horizon { len: 4, factor: 8 })
     ));
+    // an odd horizon is fine: the levels have 9 and 5 samples
+    let odd = MotionLayout::new(9, 2).unwrap();
+    let arch9 = UNetConfig::preset(ArchPreset::Tiny, odd, 0);
+    let mut tr9 = Trainer::new(
+        &arch9,
+        Bridge::preset(Method::Fm),
+        odd,
+        None,
+        quiet(2, 4, 1e-3),
+    )
+    .unwrap();
+    assert!(tr9
+        .step(&mut dataset(odd, 3, 1.0))
+        .unwrap()
+        .loss
+        .is_finite());
 }

@@ -59,26 +59,35 @@ pub fn concat_backward<E: Real>(
     }
 }
 
-/// Nearest-neighbour ×2 up-sampling along the horizon: `y[b, 2l + r, c] = x[b, l, c]`.
-pub fn upsample_forward<E: Real>(x: &[E], nb: usize, l: usize, c: usize, y: &mut [E]) {
+/// Nearest-neighbour up-sampling along the horizon to length `lt ∈ {2l − 1, 2l}`:
+/// `y[b, i, c] = x[b, ⌊i/2⌋, c]` for `i < lt` (the odd case undoes a stride-2 halving of an
+/// odd length, `⌈lt/2⌉ = l`).
+pub fn upsample_forward<E: Real>(x: &[E], nb: usize, l: usize, c: usize, lt: usize, y: &mut [E]) {
     for b in 0..nb {
-        for li in 0..l {
-            let src = &x[(b * l + li) * c..(b * l + li + 1) * c];
-            let o = (b * 2 * l + 2 * li) * c;
-            y[o..o + c].copy_from_slice(src);
-            y[o + c..o + 2 * c].copy_from_slice(src);
+        for i in 0..lt {
+            let src = &x[(b * l + i / 2) * c..(b * l + i / 2 + 1) * c];
+            y[(b * lt + i) * c..(b * lt + i + 1) * c].copy_from_slice(src);
         }
     }
 }
 
-/// `∂x[b, l, c] += ∂y[b, 2l, c] + ∂y[b, 2l + 1, c]`.
-pub fn upsample_backward<E: Real>(dy: &[E], nb: usize, l: usize, c: usize, dx: &mut [E]) {
+/// `∂x[b, ⌊i/2⌋, c] += ∂y[b, i, c]` for `i < lt`.
+pub fn upsample_backward<E: Real>(
+    dy: &[E],
+    nb: usize,
+    l: usize,
+    c: usize,
+    lt: usize,
+    dx: &mut [E],
+) {
     for b in 0..nb {
-        for li in 0..l {
-            let o = (b * 2 * l + 2 * li) * c;
-            let d = &mut dx[(b * l + li) * c..(b * l + li + 1) * c];
-            for ci in 0..c {
-                d[ci] += dy[o + ci] + dy[o + c + ci];
+        for i in 0..lt {
+            let d = &mut dx[(b * l + i / 2) * c..(b * l + i / 2 + 1) * c];
+            for (di, g) in d
+                .iter_mut()
+                .zip(&dy[(b * lt + i) * c..(b * lt + i + 1) * c])
+            {
+                *di += *g;
             }
         }
     }
