@@ -21,20 +21,18 @@
 
 use std::path::PathBuf;
 
-use indicatif::{ProgressBar, ProgressStyle};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use xflowmp_kinova::{KinError, Scene};
-use xflowmp_motion::{Channel, MotionBatch, MotionLayout, Normaliser, Task};
+use xflowmp_motion::{Channel, MotionLayout, Normaliser};
 
+use crate::assemble::{check_disjoint, plan_split, task_bar, SlotResult};
 use crate::checker::first_collision;
-use crate::dataset::{cache_dir, Dataset, DatasetMeta, Split, FORMAT_VERSION};
-use crate::expert::{plan_experts, Expert, ExpertConfig, PLANNER_VERSION};
+use crate::dataset::{cache_dir, Dataset, DatasetMeta, FORMAT_VERSION};
+use crate::expert::{plan_experts, ExpertConfig, PLANNER_VERSION};
 use crate::pointmass::mix_seed;
 use crate::rrt::RrtConfig;
-use crate::timing::motion_from_positions;
 use crate::{CollisionChecker, DataError};
 
 /// Benchmark name written into the dataset metadata.
@@ -211,8 +209,6 @@ impl Default for KinovaShelfConfig {
 }
 
 /// Start, goal and experts of one task slot.
-type SlotResult = (Vec<f64>, Vec<f64>, Vec<Expert>);
-
 /// Attempts (new start and goal) per task slot before the slot is an error.
 const SLOT_ATTEMPTS: usize = 10;
 
@@ -437,69 +433,25 @@ impl KinovaShelfConfig {
         // Normalised positions are q̃ = (q − c)/r over the joint limits; the duration is fixed
         // below, once the experts are known.
         let mut normaliser = Normaliser::from_bounds(checker.lower(), checker.upper(), 1.0)?;
-        let bar = if self.progress {
-            let b = ProgressBar::new((self.train_tasks() + self.test_tasks()) as u64);
-            if let Ok(style) = ProgressStyle::with_template(
-                "{msg} [{elapsed_precise}] {wide_bar} {pos}/{len} tasks (eta {eta})",
-            ) {
-                b.set_style(style);
-            }
-            b.set_message("experts for the Gen3 shelf");
-            b
-        } else {
-            ProgressBar::hidden()
-        };
+        let bar = task_bar(
+            self.progress,
+            self.train_tasks() + self.test_tasks(),
+            "experts for the Gen3 shelf".into(),
+        );
         let mut needed: f64 = 0.0;
-        let mut run = |stream: u64, count: usize| -> Result<Split, DataError> {
-            let slots: Vec<SlotResult> = (0..count)
-                .into_par_iter()
-                .map(|k| {
-                    let r = self.plan_slot(checker, stream, k);
-                    bar.inc(1);
-                    r
-                })
-                .collect::<Result<Vec<_>, _>>()?;
-            let n = count * self.experts_per_task;
-            let mut motions = MotionBatch::zeros(layout, n);
-            let mut task_of = Vec::with_capacity(n);
-            let mut route = Vec::with_capacity(n);
-            let mut tasks = Vec::with_capacity(count);
-            let mut row = 0;
-            for (k, (s, g, experts)) in slots.into_iter().enumerate() {
-                tasks.push(Task::new(
-                    normaliser.normalise_position(&s)?,
-                    normaliser.normalise_position(&g)?,
-                )?);
-                for e in experts {
-                    let mut q = Vec::with_capacity(e.positions.len());
-                    for p in e.positions.chunks_exact(d) {
-                        q.extend(normaliser.normalise_position(p)?.into_iter().map(f64::from));
-                    }
-                    self.check_stored(checker, &normaliser, &q, k)?;
-                    let m = motion_from_positions(&layout, &q)?;
-                    needed = needed.max(required_duration(&layout, &m, &normaliser, &v_max)?);
-                    motions.set_row(row, &m)?;
-                    task_of.push(k);
-                    route.push(e.route);
-                    row += 1;
-                }
-            }
-            Split::new(motions, task_of, route, tasks)
+        let mut run = |stream: u64, count: usize| {
+            let plan = |k: usize| self.plan_slot(checker, stream, k);
+            let visit = |k: usize, q: &[f64], m: &[f32]| {
+                self.check_stored(checker, &normaliser, q, k)?;
+                needed = needed.max(required_duration(&layout, m, &normaliser, &v_max)?);
+                Ok(())
+            };
+            plan_split(count, layout, &normaliser, &bar, plan, visit)
         };
         let train = run(0, self.train_tasks())?;
         let test = run(1, self.test_tasks())?;
         bar.finish_and_clear();
-        for t in &test.tasks {
-            if train
-                .tasks
-                .iter()
-                .any(|u| u.start == t.start && u.goal == t.goal)
-            {
-                return Err(DataError::TaskSampling(
-                    "a test task equals a train task; choose another seed".into(),
-                ));
-            }
-        }
+        check_disjoint(&train, &test)?;
         normaliser.duration = self.duration_for(needed)?;
         let mut config = self.clone();
         config.progress = false;

@@ -23,6 +23,7 @@
 
 #![warn(missing_docs)]
 
+mod assemble;
 pub mod checker;
 pub mod dataset;
 mod env2d;

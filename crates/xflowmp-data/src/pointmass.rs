@@ -12,16 +12,14 @@
 
 use std::path::PathBuf;
 
-use indicatif::{ProgressBar, ProgressStyle};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use xflowmp_motion::{MotionBatch, MotionLayout, Normaliser, Task};
+use xflowmp_motion::{MotionLayout, Normaliser};
 
-use crate::dataset::{cache_dir, Dataset, DatasetMeta, Split, FORMAT_VERSION};
-use crate::expert::{plan_experts, Expert, ExpertConfig, PLANNER_VERSION};
-use crate::timing::motion_from_positions;
+use crate::assemble::{check_disjoint, plan_split, task_bar, SlotResult};
+use crate::dataset::{cache_dir, Dataset, DatasetMeta, FORMAT_VERSION};
+use crate::expert::{plan_experts, ExpertConfig, PLANNER_VERSION};
 use crate::{CollisionChecker, DataError, EnvKind};
 
 /// Settings of a RobotPointMass dataset.
@@ -118,8 +116,6 @@ pub fn sample_task<C: CollisionChecker + ?Sized, R: Rng>(
 }
 
 /// Start, goal and experts of one task slot.
-type SlotResult = (Vec<f64>, Vec<f64>, Vec<Expert>);
-
 /// The experts of one task slot, from that slot's own stream; retries with a new task when a
 /// task yields fewer than `n` experts.
 fn plan_slot<C: CollisionChecker + ?Sized>(
@@ -210,67 +206,19 @@ impl PointMassConfig {
         let layout = MotionLayout::new(self.planner.len, 2)?;
         // The workspace is [-1, 1]²: centre 0, radius 1, so normalised = physical positions.
         let normaliser = Normaliser::from_bounds(env.lower(), env.upper(), self.duration)?;
-        let total = (self.train_tasks + self.test_tasks) as u64;
-        let bar = if self.progress {
-            let b = ProgressBar::new(total);
-            if let Ok(style) = ProgressStyle::with_template(
-                "{msg} [{elapsed_precise}] {wide_bar} {pos}/{len} tasks (eta {eta})",
-            ) {
-                b.set_style(style);
-            }
-            b.set_message(format!("experts for {}", env.kind.name()));
-            b
-        } else {
-            ProgressBar::hidden()
-        };
-        let run = |stream: u64, count: usize| -> Result<Split, DataError> {
-            let slots: Vec<_> = (0..count as u64)
-                .into_par_iter()
-                .map(|k| {
-                    let r = plan_slot(&env, self, stream, k);
-                    bar.inc(1);
-                    r
-                })
-                .collect::<Result<Vec<_>, _>>()?;
-            let n = count * self.experts_per_task;
-            let mut motions = MotionBatch::zeros(layout, n);
-            let mut task_of = Vec::with_capacity(n);
-            let mut route = Vec::with_capacity(n);
-            let mut tasks = Vec::with_capacity(count);
-            let mut row = 0;
-            for (k, (s, g, experts)) in slots.into_iter().enumerate() {
-                tasks.push(Task::new(
-                    normaliser.normalise_position(&s)?,
-                    normaliser.normalise_position(&g)?,
-                )?);
-                for e in experts {
-                    let mut q = Vec::with_capacity(e.positions.len());
-                    for p in e.positions.chunks_exact(2) {
-                        q.extend(normaliser.normalise_position(p)?.into_iter().map(f64::from));
-                    }
-                    let m = motion_from_positions(&layout, &q)?;
-                    motions.set_row(row, &m)?;
-                    task_of.push(k);
-                    route.push(e.route);
-                    row += 1;
-                }
-            }
-            Split::new(motions, task_of, route, tasks)
+        let bar = task_bar(
+            self.progress,
+            self.train_tasks + self.test_tasks,
+            format!("experts for {}", env.kind.name()),
+        );
+        let run = |stream: u64, count: usize| {
+            let plan = |k: usize| plan_slot(&env, self, stream, k as u64);
+            plan_split(count, layout, &normaliser, &bar, plan, |_, _, _| Ok(()))
         };
         let train = run(0, self.train_tasks)?;
         let test = run(1, self.test_tasks)?;
         bar.finish_and_clear();
-        for t in &test.tasks {
-            if train
-                .tasks
-                .iter()
-                .any(|u| u.start == t.start && u.goal == t.goal)
-            {
-                return Err(DataError::TaskSampling(
-                    "a test task equals a train task; choose another seed".into(),
-                ));
-            }
-        }
+        check_disjoint(&train, &test)?;
         let mut config = self.clone();
         config.progress = false;
         let meta = DatasetMeta {
