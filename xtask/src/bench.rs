@@ -96,7 +96,7 @@ impl Bench {
             // The arm: link spheres against the shelf, joint limits, and the Gen3's velocity
             // limits; repair with the experts' SQP settings (linearised sphere distances).
             Bench::Kinova => {
-                let checker = ShelfChecker::gen3().context("Kinova Gen3 scene")?;
+                let checker = gen3_checker()?.clone();
                 let v_max = checker.velocity_limits()?;
                 Box::new(
                     CheckerEnvironment::new(checker, normaliser.clone(), "Kinova Gen3 shelf")
@@ -119,7 +119,7 @@ impl Bench {
         match self {
             Bench::Rpm | Bench::Lasa => Ok(None),
             Bench::Kinova => {
-                let checker = ShelfChecker::gen3().context("Kinova Gen3 scene")?;
+                let checker = gen3_checker()?;
                 let (lower, upper) = (checker.lower().to_vec(), checker.upper().to_vec());
                 let v_max = checker.velocity_limits()?;
                 let d = v_max.len();
@@ -132,6 +132,16 @@ impl Bench {
             }
         }
     }
+}
+
+/// The Gen3 shelf scene, built once per process (the environment and the limits both need it).
+fn gen3_checker() -> anyhow::Result<&'static ShelfChecker> {
+    static CHECKER: std::sync::OnceLock<ShelfChecker> = std::sync::OnceLock::new();
+    if let Some(c) = CHECKER.get() {
+        return Ok(c);
+    }
+    let built = ShelfChecker::gen3().context("Kinova Gen3 scene")?;
+    Ok(CHECKER.get_or_init(|| built))
 }
 
 /// A planner over a weights file with the benchmark's environment.

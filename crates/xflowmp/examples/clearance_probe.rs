@@ -37,6 +37,23 @@ fn low_pass(layout: &MotionLayout, m: &[f32], half: usize) -> Vec<f32> {
     out
 }
 
+/// RMS second difference of the positions over samples `range` (white noise of std ε gives
+/// ≈ 2.45 ε; the experts' is ≈ 1e-4).
+fn roughness(layout: &MotionLayout, m: &[f32], range: std::ops::Range<usize>) -> f64 {
+    let mut sum = 0.0;
+    let mut n = 0;
+    for j in 0..layout.dof {
+        let q = layout.extract_f64(m, Channel::Position, j);
+        for l in range.clone() {
+            if l >= 1 && l + 1 < q.len() {
+                sum += (q[l + 1] - 2.0 * q[l] + q[l - 1]).powi(2);
+                n += 1;
+            }
+        }
+    }
+    (sum / n.max(1) as f64).sqrt()
+}
+
 fn summary(name: &str, d: &mut [f64]) {
     d.sort_by(f64::total_cmp);
     let free = d.iter().filter(|&&v| v > 0.0).count();
@@ -80,6 +97,9 @@ fn main() -> anyhow::Result<()> {
     )))?;
     let layout = planner.layout();
     let (mut raw, mut smooth, mut proj, mut expert) = (vec![], vec![], vec![], vec![]);
+    let len = layout.len;
+    let (edge, mid) = (0..len / 16, len / 2 - len / 32..len / 2 + len / 32);
+    let (mut rough_edge, mut rough_mid) = (0.0, 0.0);
     let rows = |b: &MotionBatch| (0..b.batch()).map(|i| b.row_vec(i)).collect::<Vec<_>>();
     for (k, g) in groups.iter().take(tasks).enumerate() {
         let plan = planner.plan(&g.task, 25, g.index as u64)?;
@@ -113,6 +133,8 @@ fn main() -> anyhow::Result<()> {
         }
         for m in rows(&plan.raw) {
             raw.push(depth(&env, &layout, &m));
+            rough_edge += roughness(&layout, &m, edge.clone()) / (25 * tasks) as f64;
+            rough_mid += roughness(&layout, &m, mid.clone()) / (25 * tasks) as f64;
             smooth.push(depth(&env, &layout, &low_pass(&layout, &m, 4)));
         }
         for m in rows(&plan.projected) {
@@ -125,6 +147,11 @@ fn main() -> anyhow::Result<()> {
     println!(
         "{split} split, {tasks} tasks, {}, {:?}",
         args[1], planner.settings.solver
+    );
+    println!(
+        "raw roughness (RMS second difference): first {} samples {rough_edge:.4}, middle {} {rough_mid:.4}",
+        edge.len(),
+        mid.len()
     );
     summary("raw", &mut raw);
     summary("raw MA9", &mut smooth);
