@@ -221,7 +221,7 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
         Split::Validation => validation_groups(args.bench, args.tasks)?,
         Split::Train => train_groups(args.bench, args.tasks)?,
     };
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = rayon::current_num_threads();
     let mut planner = load_planner(args.bench, &weights, Some(&SamplerSettings::default()))?;
     let has_score = planner.bridge().has_score();
     let mut rows = Vec::new();

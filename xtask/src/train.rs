@@ -172,7 +172,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         "dataset": data.meta.generator_config,
         "dataset_seed": data.meta.seed,
         "wall_time_s": wall,
-        "threads": rayon_threads(),
+        "threads": rayon::current_num_threads(),
         "machine": machine(),
         "final_loss": trainer.log().last().map(|s| s.loss),
     });
@@ -193,14 +193,6 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Threads the kernels use (`RAYON_NUM_THREADS`, else the cores).
-fn rayon_threads() -> usize {
-    std::env::var("RAYON_NUM_THREADS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .filter(|n: &usize| *n > 0)
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-}
 
 /// The CPU model and core count.
 fn machine() -> String {

@@ -90,7 +90,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
     } else {
         args.bench.clone()
     };
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = rayon::current_num_threads();
     let mut results: BTreeMap<&str, BTreeMap<&str, MethodResult>> = BTreeMap::new();
     let mut references: BTreeMap<&str, String> = BTreeMap::new();
     let mut missing = Vec::new();
