@@ -193,7 +193,6 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-
 /// The CPU model and core count.
 fn machine() -> String {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
