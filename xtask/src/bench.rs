@@ -57,17 +57,17 @@ impl Bench {
         }
     }
 
-    /// The U-Net preset `train` uses unless told otherwise. RobotPointMass: `deep`, whose
+    /// The U-Net preset `train` uses unless told otherwise. RobotPointMass and Kinova: `deep`, whose
     /// receptive field (819 samples) covers its L = 256; with the default preset's 91 samples
     /// the samples of every method cut through obstacles, and at 2000 steps FM's validation MMD
-    /// fell from 1.513 to 1.126 with `deep` (`docs/results.md`). LASA's and Kinova's shipped
-    /// weights were trained with the default preset and these benchmarks keep it until they are
-    /// retrained (`deep` fits both: odd level lengths are allowed, see
+    /// fell from 1.513 to 1.126 with `deep` (`docs/results.md`). Kinova (L = 256) uses it too.
+    /// LASA's shipped weights were trained with the default preset and LASA keeps it until they
+    /// are retrained (`deep` fits L = 1000: odd level lengths are allowed, see
     /// `UNetConfig::check_len`).
     pub fn default_preset(self) -> ArchPreset {
         match self {
-            Bench::Rpm => ArchPreset::Deep,
-            Bench::Lasa | Bench::Kinova => ArchPreset::Default,
+            Bench::Rpm | Bench::Kinova => ArchPreset::Deep,
+            Bench::Lasa => ArchPreset::Default,
         }
     }
 
