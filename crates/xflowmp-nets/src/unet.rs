@@ -305,17 +305,19 @@ impl UNet {
                 + lin(&r.film)
         };
         let mut l = len;
+        let mut skip_lens = Vec::new();
         for lv in &self.levels {
             for r in &lv.blocks {
                 total += block(r, l);
             }
             if let Some(d) = &lv.down {
                 total += d.g.macs(b, l);
-                l /= 2;
+                skip_lens.push(l);
+                l = d.g.out_len(l); // ⌈l/2⌉
             }
         }
         for blocks in &self.ups {
-            l *= 2;
+            l = skip_lens.pop().unwrap_or(l);
             for r in blocks {
                 total += block(r, l);
             }
