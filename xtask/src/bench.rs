@@ -57,10 +57,10 @@ impl Bench {
         }
     }
 
-    /// The U-Net preset `train` uses unless told otherwise. RobotPointMass and Kinova: `deep`, whose
-    /// receptive field (819 samples) covers its L = 256; with the default preset's 91 samples
-    /// the samples of every method cut through obstacles, and at 2000 steps FM's validation MMD
-    /// fell from 1.513 to 1.126 with `deep` (`docs/results.md`). Kinova (L = 256) uses it too.
+    /// The U-Net preset `train` uses unless told otherwise. RobotPointMass and Kinova: `deep`,
+    /// whose receptive field (819 samples) covers their L = 256; with the default preset's 91
+    /// samples the samples of every method cut through obstacles, and at 2000 steps FM's
+    /// validation MMD fell from 1.513 to 1.126 with `deep` (`docs/results.md`).
     /// LASA's shipped weights were trained with the default preset and LASA keeps it until they
     /// are retrained (`deep` fits L = 1000: odd level lengths are allowed, see
     /// `UNetConfig::check_len`).

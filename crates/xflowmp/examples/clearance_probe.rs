@@ -91,7 +91,7 @@ fn main() -> anyhow::Result<()> {
         .ok_or_else(|| anyhow::anyhow!("no normaliser"))?;
     let env = Env2D::default();
     planner = planner.with_environment(Box::new(CheckerEnvironment::new(
-        Env2D::default(),
+        env.clone(),
         normaliser,
         "EnvDense2D",
     )))?;
