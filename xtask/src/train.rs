@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
-use xflowmp_bridge::{Bridge, FieldParam, Method, DATA_PARAM_GAP};
+use xflowmp_bridge::{Bridge, Coupling, CouplingScope, FieldParam, Method, DATA_PARAM_GAP};
 use xflowmp_motion::ChannelScale;
 use xflowmp_nets::{AdamConfig, ArchPreset, MemorySource, TrainConfig, Trainer, UNetConfig};
 
@@ -61,10 +61,41 @@ pub struct TrainArgs {
     /// `xflowmp_bridge::prediction`) or `velocity` (the drift itself).
     #[arg(long, default_value = "velocity")]
     pub param: String,
+    /// Override the method's coupling, as JSON: '{"kind":"independent"}', '{"kind":"exact_ot"}'
+    /// or '{"kind":"sinkhorn","reg":0.02}' (default: the method's, SPEC §3).
+    #[arg(long)]
+    pub coupling: Option<String>,
+    /// Which rows the coupling may pair: `batch` (any, as torchcfm does) or `task` (only motions
+    /// of the same task, so the training noise given a task stays N(0, I); see
+    /// `xflowmp_bridge::CouplingScope`).
+    #[arg(long, value_enum, default_value = "batch")]
+    pub coupling_scope: ScopeArg,
+    /// Draw minibatches in runs of this many motions of one task (1: uniformly over motions).
+    /// A task-scoped coupling pairs nothing unless a batch holds several motions of a task.
+    #[arg(long, default_value_t = 1)]
+    pub motions_per_task: usize,
     /// Adam learning rate (1e-3 halved the field loss at 500 steps against 2e-4 and denoised
     /// better at 1000 steps than 2e-4 at 2000: `examples/denoise_probe.rs`).
     #[arg(long, default_value_t = 1e-3)]
     pub lr: f64,
+}
+
+/// `--coupling-scope` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ScopeArg {
+    /// Pair across the whole minibatch.
+    Batch,
+    /// Pair only within a task.
+    Task,
+}
+
+impl From<ScopeArg> for CouplingScope {
+    fn from(s: ScopeArg) -> Self {
+        match s {
+            ScopeArg::Batch => CouplingScope::Batch,
+            ScopeArg::Task => CouplingScope::Task,
+        }
+    }
 }
 
 impl TrainArgs {
@@ -109,11 +140,17 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         "velocity" => FieldParam::Velocity,
         other => anyhow::bail!("--param '{other}': expected data or velocity"),
     };
-    let bridge = match args.method {
+    let mut bridge = match args.method {
         Method::XFlowMp => Bridge::xflowmp(args.sigma, args.order)?,
         m => Bridge::preset(m),
     }
-    .with_field_param(param)?;
+    .with_field_param(param)?
+    .with_coupling_scope(args.coupling_scope.into());
+    if let Some(json) = &args.coupling {
+        bridge.coupling = serde_json::from_str::<Coupling>(json)
+            .with_context(|| format!("--coupling '{json}'"))?;
+        bridge.validate()?;
+    }
     let preset = args.preset.unwrap_or(args.bench.default_preset());
     let arch = UNetConfig::preset(preset, layout, args.bench.num_classes());
     let cfg = TrainConfig {
@@ -143,7 +180,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         Trainer::new(&arch, bridge, layout, Some(normaliser.clone()), cfg)?
             .with_channel_scale(scale)
     };
-    let mut source = MemorySource::new(motions, tasks)?;
+    let mut source =
+        MemorySource::new(motions, tasks)?.with_motions_per_task(args.motions_per_task)?;
     let t0 = Instant::now();
     trainer.train_until(&mut source, args.steps, Some(&ckpt))?;
     let out = args
@@ -167,6 +205,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         "order": args.order,
         "param": args.param,
         "lr": args.lr,
+        "motions_per_task": args.motions_per_task,
         "seed": args.seed,
         "resumed": args.resume,
         "dataset": data.meta.generator_config,

@@ -6,7 +6,9 @@ use rand_distr::StandardNormal;
 use xflowmp_motion::{MotionBatch, MotionLayout};
 
 use crate::method::{preset_parts, xflowmp_parts};
-use crate::{BridgeError, Coupling, FieldParam, MeanPath, Method, NoiseSchedule, Real};
+use crate::{
+    BridgeError, Coupling, CouplingScope, FieldParam, MeanPath, Method, NoiseSchedule, Real,
+};
 
 /// How far flow time is kept from 0 and 1 where a term divides by `s(1−s)` (SPEC §3).
 pub const S_CLAMP: f64 = 1e-5;
@@ -26,6 +28,10 @@ pub struct Bridge {
     /// before this field existed read as [`FieldParam::Velocity`].
     #[serde(default)]
     pub field_param: FieldParam,
+    /// Which rows the coupling may pair: the whole minibatch, or only rows of one task (see
+    /// [`CouplingScope`]); files written before this field existed read as `Batch`.
+    #[serde(default)]
+    pub coupling_scope: CouplingScope,
 }
 
 /// What [`Bridge::sample_at`] returns for one motion at one flow time.
@@ -89,6 +95,7 @@ impl Bridge {
             noise,
             score_head,
             field_param: FieldParam::Velocity,
+            coupling_scope: CouplingScope::Batch,
         }
     }
 
@@ -97,6 +104,12 @@ impl Bridge {
         param.validate()?;
         self.field_param = param;
         Ok(self)
+    }
+
+    /// The same bridge with the coupling restricted to `scope`.
+    pub fn with_coupling_scope(mut self, scope: CouplingScope) -> Self {
+        self.coupling_scope = scope;
+        self
     }
 
     /// XFlowMP with diffusion `σ` and interpolant order `k`: Sinkhorn with reg `2σ²`,
@@ -109,6 +122,7 @@ impl Bridge {
             noise,
             score_head,
             field_param: FieldParam::Velocity,
+            coupling_scope: CouplingScope::Batch,
         };
         b.validate()?;
         Ok(b)
@@ -221,9 +235,24 @@ impl Bridge {
     /// One training minibatch from data `x1` (`B × L·3d`): draws `x0 ~ N(0, I)`, pairs it with
     /// the data by the coupling, draws `s ~ U[S_CLAMP, 1 − S_CLAMP]` and `ε ~ N(0, I)` per pair,
     /// and evaluates `x_s`, the drift target, `σ_s` and `λ(s)`.
+    ///
+    /// A task-scoped bridge needs to know which rows share a task: use
+    /// [`Bridge::training_batch_in_tasks`].
     pub fn training_batch<R: Rng + ?Sized>(
         &self,
         x1: &MotionBatch,
+        rng: &mut R,
+    ) -> Result<TrainingBatch, BridgeError> {
+        self.training_batch_in_tasks(x1, None, rng)
+    }
+
+    /// [`Bridge::training_batch`] with `tasks[i]`, the task (group) id of data row `i`: under
+    /// [`CouplingScope::Task`] noise row `i` is drawn for that task and pairs only within it
+    /// ([`Coupling::pair_in_groups`]); under [`CouplingScope::Batch`] the ids are not used.
+    pub fn training_batch_in_tasks<R: Rng + ?Sized>(
+        &self,
+        x1: &MotionBatch,
+        tasks: Option<&[usize]>,
         rng: &mut R,
     ) -> Result<TrainingBatch, BridgeError> {
         self.validate()?;
@@ -234,7 +263,13 @@ impl Bridge {
         x1.check_finite("training data x1")?;
         let w = layout.width();
         let x0 = Mat::<f32>::from_fn(b, w, |_, _| rng.sample(StandardNormal));
-        let pairs = self.coupling.pair(&x0, x1.mat(), rng)?;
+        let pairs = match (self.coupling_scope, tasks) {
+            (CouplingScope::Batch, _) => self.coupling.pair(&x0, x1.mat(), rng)?,
+            (CouplingScope::Task, Some(ids)) => {
+                self.coupling.pair_in_groups(&x0, x1.mat(), ids, rng)?
+            }
+            (CouplingScope::Task, None) => return Err(BridgeError::MissingTasks),
+        };
         let mut out = TrainingBatch {
             data_index: Vec::with_capacity(b),
             s: Vec::with_capacity(b),

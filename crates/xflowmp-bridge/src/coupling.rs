@@ -30,6 +30,25 @@ pub enum Coupling {
     },
 }
 
+/// Which rows of a minibatch a [`Coupling`] may pair.
+///
+/// The networks are conditional, `v_θ(x, s | 𝒯)`, and at sampling time the noise is drawn
+/// independently of the task: `x0 ~ N(0, I)` for every 𝒯. An OT coupling over a minibatch of
+/// *different* tasks hands each task the noise rows that lie closest to its motions, so the
+/// training noise given 𝒯 is no longer `N(0, I)` but skewed towards the task's motions, and the
+/// field learns to start from noise it never sees when planning (Cheng et al. 2025, "The curse
+/// of conditions", C²OT). Pairing only within a task keeps `p(x0 | 𝒯) = N(0, I)` exactly.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CouplingScope {
+    /// Any noise row may pair with any data row (torchcfm's minibatch OT; files written before
+    /// this setting existed read as this).
+    #[default]
+    Batch,
+    /// Noise row `i` is drawn for data row `i`'s task and pairs only with rows of that task.
+    Task,
+}
+
 /// Settings of the log-domain Sinkhorn iteration.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SinkhornSettings {
@@ -330,6 +349,47 @@ impl Coupling {
     }
 }
 
+impl Coupling {
+    /// Pairs within groups: `groups[i]` is the group (task) of data row `i`, and noise row `i`
+    /// belongs to the same group. Each group is coupled on its own by [`Coupling::pair`], so
+    /// every pair `(i, j)` has `groups[i] == groups[j]` and each group keeps as many pairs as it
+    /// has rows. Pairs come group by group, in order of each group's first row.
+    pub fn pair_in_groups<T: Real, R: Rng + ?Sized>(
+        &self,
+        x0: &Mat<T>,
+        x1: &Mat<T>,
+        groups: &[usize],
+        rng: &mut R,
+    ) -> Result<Vec<(usize, usize)>, BridgeError> {
+        if groups.len() != x1.nrows() {
+            return Err(BridgeError::ShapeMismatch {
+                what: "coupling groups (one per data row)",
+                expected: x1.nrows(),
+                got: groups.len(),
+            });
+        }
+        let mut members: Vec<(usize, Vec<usize>)> = Vec::new();
+        for (row, &g) in groups.iter().enumerate() {
+            match members.iter_mut().find(|(id, _)| *id == g) {
+                Some((_, rows)) => rows.push(row),
+                None => members.push((g, vec![row])),
+            }
+        }
+        let mut pairs = Vec::with_capacity(groups.len());
+        for (_, rows) in &members {
+            if rows.len() == 1 {
+                pairs.push((rows[0], rows[0]));
+                continue;
+            }
+            let pick =
+                |m: &Mat<T>| Mat::<T>::from_fn(rows.len(), m.ncols(), |i, j| m[(rows[i], j)]);
+            let local = self.pair(&pick(x0), &pick(x1), rng)?;
+            pairs.extend(local.into_iter().map(|(i, j)| (rows[i], rows[j])));
+        }
+        Ok(pairs)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -363,8 +423,54 @@ mod tests {
         assert!(Coupling::Sinkhorn { reg: -1.0 }.validate().is_err());
     }
 
+    #[test]
+    fn grouped_pairs_stay_in_their_group() {
+        // Rows 0, 2, 3 are task 7 and rows 1, 4 task 9. Noise row 1 (0.2, task 9) lies next to
+        // data row 0 (0.0, task 7): batch-wide OT pairs across the tasks, grouped OT may not.
+        let x1 = mat_from(5, 1, &[0.0, 50.0, 10.0, 20.0, 60.0]);
+        let x0 = mat_from(5, 1, &[20.1, 0.2, 0.1, 10.1, 50.1]);
+        let groups = [7, 9, 7, 7, 9];
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let batch = Coupling::ExactOt.pair(&x0, &x1, &mut rng).unwrap();
+        assert!(batch.iter().any(|&(i, j)| groups[i] != groups[j]));
+        let mut pairs = Coupling::ExactOt
+            .pair_in_groups(&x0, &x1, &groups, &mut rng)
+            .unwrap();
+        pairs.sort_unstable();
+        // Task 7: 20.1→20, 0.1→0, 10.1→10. Task 9: 0.2→50 and 50.1→60 (cost 49.8² + 9.9²)
+        // beats 0.2→60 and 50.1→50 (59.8² + 0.1²).
+        assert_eq!(pairs, vec![(0, 3), (1, 1), (2, 0), (3, 2), (4, 4)]);
+        let solo = Coupling::ExactOt
+            .pair_in_groups(&x0, &x1, &[0, 1, 2, 3, 4], &mut rng)
+            .unwrap();
+        assert_eq!(solo, (0..5).map(|i| (i, i)).collect::<Vec<_>>());
+        assert!(Coupling::ExactOt
+            .pair_in_groups(&x0, &x1, &[0, 1], &mut rng)
+            .is_err());
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(64))]
+        #[test]
+        fn grouped_couplings_never_cross_groups(n in 2usize..12, seed in 0u64..1000, vals in proptest::collection::vec(-3.0f64..3.0, 48)) {
+            let x0 = mat_from(n, 2, &vals[..2 * n]);
+            let x1 = mat_from(n, 2, &vals[24..24 + 2 * n]);
+            let groups: Vec<usize> = (0..n).map(|i| (i * 7 + seed as usize) % 3).collect();
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            for c in [Coupling::Independent, Coupling::ExactOt, Coupling::Sinkhorn { reg: 0.5 }] {
+                let pairs = c.pair_in_groups(&x0, &x1, &groups, &mut rng).unwrap();
+                prop_assert_eq!(pairs.len(), n);
+                for &(i, j) in &pairs {
+                    prop_assert_eq!(groups[i], groups[j]);
+                }
+                for g in 0..3 {
+                    let rows = groups.iter().filter(|&&h| h == g).count();
+                    let got = pairs.iter().filter(|&&(i, _)| groups[i] == g).count();
+                    prop_assert_eq!(got, rows);
+                }
+            }
+        }
+
         #[test]
         fn exact_ot_is_optimal(n in 2usize..9, w in 1usize..5, vals in proptest::collection::vec(-3.0f64..3.0, 64)) {
             let a = mat_from(n, w, &vals[..n * w]);

@@ -54,7 +54,7 @@ pub mod path;
 pub mod prediction;
 
 pub use bridge::{Bridge, BridgeSample, TrainingBatch, S_CLAMP};
-pub use coupling::Coupling;
+pub use coupling::{Coupling, CouplingScope};
 pub use error::BridgeError;
 pub use method::{Method, XFLOWMP_DEFAULT_ORDER, XFLOWMP_DEFAULT_SIGMA};
 pub use noise::NoiseSchedule;
@@ -94,6 +94,7 @@ impl Real for f64 {
 /// The types most users need.
 pub mod prelude {
     pub use crate::{
-        Bridge, BridgeError, BridgeSample, Coupling, MeanPath, Method, NoiseSchedule, TrainingBatch,
+        Bridge, BridgeError, BridgeSample, Coupling, CouplingScope, MeanPath, Method,
+        NoiseSchedule, TrainingBatch,
     };
 }

@@ -58,6 +58,7 @@ fn simulate(form: Form, seed: u64) -> (f64, f64) {
         noise: NoiseSchedule::BrownianBridge { sigma: G },
         score_head: true,
         field_param: xflowmp_bridge::FieldParam::Velocity,
+        coupling_scope: xflowmp_bridge::CouplingScope::Batch,
     };
     // One scalar coordinate: the smallest layout, with the other channels ignored.
     let lay = MotionLayout::new(2, 1).unwrap();

@@ -103,3 +103,74 @@ fn empty_and_nan_batches_are_errors() {
         .training_batch(&bad, &mut rng)
         .is_err());
 }
+
+#[test]
+fn task_scoped_couplings_pair_within_tasks() {
+    let x1 = data(12);
+    let tasks: Vec<usize> = (0..12).map(|i| i % 3).collect();
+    for m in [Method::OtCfm, Method::XFlowMp] {
+        let scoped = Bridge::preset(m).with_coupling_scope(CouplingScope::Task);
+        let t = scoped
+            .training_batch_in_tasks(&x1, Some(&tasks), &mut ChaCha8Rng::seed_from_u64(4))
+            .unwrap();
+        assert_eq!(t.data_index.len(), 12);
+        // Each task keeps its four rows: the conditioning task of every sample is unchanged in
+        // count, so the task distribution of training is the batch's.
+        for g in 0..3 {
+            let n = t.data_index.iter().filter(|&&j| tasks[j] == g).count();
+            assert_eq!(n, 4, "{m}: task {g}");
+        }
+        assert_eq!(
+            scoped
+                .training_batch(&x1, &mut ChaCha8Rng::seed_from_u64(4))
+                .unwrap_err(),
+            BridgeError::MissingTasks
+        );
+        // Batch scope ignores the ids.
+        let batch = Bridge::preset(m);
+        let a = batch
+            .training_batch_in_tasks(&x1, Some(&tasks), &mut ChaCha8Rng::seed_from_u64(4))
+            .unwrap();
+        let b = batch
+            .training_batch(&x1, &mut ChaCha8Rng::seed_from_u64(4))
+            .unwrap();
+        assert_eq!(a.x_s, b.x_s);
+    }
+}
+
+/// Mean projection of each paired noise row on its data row's direction, `x0_i · x1_j / ‖x1_j‖`,
+/// over `batches` minibatches of 32 Gaussian motions with all-distinct tasks.
+fn noise_shift_towards_data(scope: CouplingScope, batches: u64) -> f64 {
+    let lay = MotionLayout::new(64, 2).unwrap();
+    let (b, w) = (32, lay.width());
+    let tasks: Vec<usize> = (0..b).collect();
+    let mut total = 0.0;
+    for seed in 0..batches {
+        let mut rng = ChaCha8Rng::seed_from_u64(100 + seed);
+        let x0 = faer::Mat::<f64>::from_fn(b, w, |_, _| rng.sample(StandardNormal));
+        let x1 = faer::Mat::<f64>::from_fn(b, w, |_, _| rng.sample(StandardNormal));
+        let pairs = match scope {
+            CouplingScope::Batch => Coupling::ExactOt.pair(&x0, &x1, &mut rng),
+            CouplingScope::Task => Coupling::ExactOt.pair_in_groups(&x0, &x1, &tasks, &mut rng),
+        }
+        .unwrap();
+        for (i, j) in pairs {
+            let norm = (0..w).map(|c| x1[(j, c)] * x1[(j, c)]).sum::<f64>().sqrt();
+            total += (0..w).map(|c| x0[(i, c)] * x1[(j, c)]).sum::<f64>() / norm;
+        }
+    }
+    total / (b as f64 * batches as f64)
+}
+
+#[test]
+fn batch_wide_ot_skews_the_noise_a_task_trains_with() {
+    // Under N(0, I) noise the projection is N(0, 1). Batch-wide OT picks for each motion the
+    // noise rows leaning towards it, so the noise a task trains with is shifted along its motion
+    // (what the field never sees at sampling time); pairing within tasks keeps it at 0.
+    let batch = noise_shift_towards_data(CouplingScope::Batch, 10);
+    let task = noise_shift_towards_data(CouplingScope::Task, 10);
+    eprintln!("noise shift along the data: batch-wide OT {batch:.3}, within tasks {task:.3}");
+    assert!(batch > 0.8, "batch-wide OT shift {batch}");
+    // 320 draws of N(0, 1): the mean has sd 0.056.
+    assert!(task.abs() < 0.25, "task-scoped shift {task}");
+}

@@ -34,7 +34,7 @@ pub use io::Model;
 pub use network::Network;
 pub use optim::AdamConfig;
 pub use real::Real;
-pub use source::{BatchSource, MemorySource};
+pub use source::{task_ids, BatchSource, MemorySource};
 pub use train::{StepStats, TrainConfig, Trainer};
 
 /// The types most users need.

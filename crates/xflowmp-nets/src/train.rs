@@ -286,9 +286,10 @@ impl Trainer {
                 tasks.len(),
             ));
         }
+        let ids = crate::source::task_ids(&tasks);
         let tb = self
             .bridge
-            .training_batch(&x1, &mut self.rng)
+            .training_batch_in_tasks(&x1, Some(&ids), &mut self.rng)
             .map_err(|e| NetError::Bridge(e.to_string()))?;
         let tb_tasks: Vec<Task> = tb.data_index.iter().map(|&j| tasks[j].clone()).collect();
         let xs = rows(&tb.x_s);
