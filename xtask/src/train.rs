@@ -13,6 +13,9 @@ use crate::bench::{shipped_weights, workspace_root, Bench};
 /// Margin over the demonstrations' largest |q̃'| and |q̃''| of the recorded limits.
 pub const DEMO_LIMIT_MARGIN: f64 = 1.25;
 
+/// Runs of motions of one task per minibatch when the coupling pairs within tasks.
+pub const TASK_SCOPED_MOTIONS_PER_TASK: usize = 8;
+
 /// Options of `train`.
 #[derive(Debug, clap::Args)]
 pub struct TrainArgs {
@@ -67,13 +70,16 @@ pub struct TrainArgs {
     pub coupling: Option<String>,
     /// Which rows the coupling may pair: `batch` (any, as torchcfm does) or `task` (only motions
     /// of the same task, so the training noise given a task stays N(0, I); see
-    /// `xflowmp_bridge::CouplingScope`).
-    #[arg(long, value_enum, default_value = "batch")]
-    pub coupling_scope: ScopeArg,
+    /// `xflowmp_bridge::CouplingScope`). Default: the method's (XFlowMP `task`, baselines
+    /// `batch`).
+    #[arg(long, value_enum)]
+    pub coupling_scope: Option<ScopeArg>,
     /// Draw minibatches in runs of this many motions of one task (1: uniformly over motions).
     /// A task-scoped coupling pairs nothing unless a batch holds several motions of a task.
-    #[arg(long, default_value_t = 1)]
-    pub motions_per_task: usize,
+    /// Default: 8 for a task-scoped coupling (4 tasks a batch of 32; 4 and 8 measured alike on
+    /// validation), else 1.
+    #[arg(long)]
+    pub motions_per_task: Option<usize>,
     /// Adam learning rate (1e-3 halved the field loss at 500 steps against 2e-4 and denoised
     /// better at 1000 steps than 2e-4 at 2000: `examples/denoise_probe.rs`).
     #[arg(long, default_value_t = 1e-3)]
@@ -144,8 +150,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         Method::XFlowMp => Bridge::xflowmp(args.sigma, args.order)?,
         m => Bridge::preset(m),
     }
-    .with_field_param(param)?
-    .with_coupling_scope(args.coupling_scope.into());
+    .with_field_param(param)?;
+    if let Some(scope) = args.coupling_scope {
+        bridge = bridge.with_coupling_scope(scope.into());
+    }
     if let Some(json) = &args.coupling {
         bridge.coupling = serde_json::from_str::<Coupling>(json)
             .with_context(|| format!("--coupling '{json}'"))?;
@@ -180,8 +188,14 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         Trainer::new(&arch, bridge, layout, Some(normaliser.clone()), cfg)?
             .with_channel_scale(scale)
     };
-    let mut source =
-        MemorySource::new(motions, tasks)?.with_motions_per_task(args.motions_per_task)?;
+    // From the trainer's bridge: a resumed run keeps the checkpoint's coupling scope.
+    let motions_per_task = args
+        .motions_per_task
+        .unwrap_or(match trainer.bridge().coupling_scope {
+            CouplingScope::Task => TASK_SCOPED_MOTIONS_PER_TASK,
+            CouplingScope::Batch => 1,
+        });
+    let mut source = MemorySource::new(motions, tasks)?.with_motions_per_task(motions_per_task)?;
     let t0 = Instant::now();
     trainer.train_until(&mut source, args.steps, Some(&ckpt))?;
     let out = args
@@ -205,7 +219,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         "order": args.order,
         "param": args.param,
         "lr": args.lr,
-        "motions_per_task": args.motions_per_task,
+        "motions_per_task": motions_per_task,
         "seed": args.seed,
         "resumed": args.resume,
         "dataset": data.meta.generator_config,

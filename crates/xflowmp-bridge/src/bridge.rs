@@ -5,7 +5,7 @@ use rand::Rng;
 use rand_distr::StandardNormal;
 use xflowmp_motion::{MotionBatch, MotionLayout};
 
-use crate::method::{preset_parts, xflowmp_parts};
+use crate::method::{preset_parts, preset_scope, xflowmp_parts};
 use crate::{
     BridgeError, Coupling, CouplingScope, FieldParam, MeanPath, Method, NoiseSchedule, Real,
 };
@@ -86,7 +86,8 @@ fn check_finite<T: Real>(what: &'static str, v: &[T]) -> Result<(), BridgeError>
 }
 
 impl Bridge {
-    /// The SPEC §3 preset of a method.
+    /// The SPEC §3 preset of a method. The baselines couple batch-wide, as published;
+    /// XFlowMP couples within each task (see [`CouplingScope`] for why).
     pub fn preset(method: Method) -> Self {
         let (coupling, path, noise, score_head) = preset_parts(method);
         Self {
@@ -95,7 +96,7 @@ impl Bridge {
             noise,
             score_head,
             field_param: FieldParam::Velocity,
-            coupling_scope: CouplingScope::Batch,
+            coupling_scope: preset_scope(method),
         }
     }
 
@@ -112,8 +113,8 @@ impl Bridge {
         self
     }
 
-    /// XFlowMP with diffusion `σ` and interpolant order `k`: Sinkhorn with reg `2σ²`,
-    /// `σ_s = σ √(s(1−s))`, score head.
+    /// XFlowMP with diffusion `σ` and interpolant order `k`: Sinkhorn with reg `2σ²` within
+    /// each task, `σ_s = σ √(s(1−s))`, score head.
     pub fn xflowmp(sigma: f64, order: u8) -> Result<Self, BridgeError> {
         let (coupling, path, noise, score_head) = xflowmp_parts(sigma, order);
         let b = Self {
@@ -122,7 +123,7 @@ impl Bridge {
             noise,
             score_head,
             field_param: FieldParam::Velocity,
-            coupling_scope: CouplingScope::Batch,
+            coupling_scope: preset_scope(Method::XFlowMp),
         };
         b.validate()?;
         Ok(b)
@@ -236,8 +237,8 @@ impl Bridge {
     /// the data by the coupling, draws `s ~ U[S_CLAMP, 1 − S_CLAMP]` and `ε ~ N(0, I)` per pair,
     /// and evaluates `x_s`, the drift target, `σ_s` and `λ(s)`.
     ///
-    /// A task-scoped bridge needs to know which rows share a task: use
-    /// [`Bridge::training_batch_in_tasks`].
+    /// The rows carry no task: the batch is unconditional, one task, so a task-scoped coupling
+    /// pairs batch-wide. For conditional data use [`Bridge::training_batch_in_tasks`].
     pub fn training_batch<R: Rng + ?Sized>(
         &self,
         x1: &MotionBatch,
@@ -249,6 +250,7 @@ impl Bridge {
     /// [`Bridge::training_batch`] with `tasks[i]`, the task (group) id of data row `i`: under
     /// [`CouplingScope::Task`] noise row `i` is drawn for that task and pairs only within it
     /// ([`Coupling::pair_in_groups`]); under [`CouplingScope::Batch`] the ids are not used.
+    /// `None` means one task for the whole batch.
     pub fn training_batch_in_tasks<R: Rng + ?Sized>(
         &self,
         x1: &MotionBatch,
@@ -264,11 +266,12 @@ impl Bridge {
         let w = layout.width();
         let x0 = Mat::<f32>::from_fn(b, w, |_, _| rng.sample(StandardNormal));
         let pairs = match (self.coupling_scope, tasks) {
-            (CouplingScope::Batch, _) => self.coupling.pair(&x0, x1.mat(), rng)?,
             (CouplingScope::Task, Some(ids)) => {
                 self.coupling.pair_in_groups(&x0, x1.mat(), ids, rng)?
             }
-            (CouplingScope::Task, None) => return Err(BridgeError::MissingTasks),
+            (CouplingScope::Batch, _) | (CouplingScope::Task, None) => {
+                self.coupling.pair(&x0, x1.mat(), rng)?
+            }
         };
         let mut out = TrainingBatch {
             data_index: Vec::with_capacity(b),

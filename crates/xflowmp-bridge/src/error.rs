@@ -36,9 +36,6 @@ pub enum BridgeError {
         /// What it must satisfy.
         why: &'static str,
     },
-    /// A task-scoped coupling was asked for a batch without the rows' task ids.
-    #[error("the coupling pairs within tasks, but the batch came without task ids (use training_batch_in_tasks)")]
-    MissingTasks,
     /// The assignment solver failed (only on invalid costs; kept for completeness).
     #[error("assignment problem failed: {0}")]
     Assignment(String),

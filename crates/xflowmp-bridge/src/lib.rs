@@ -3,7 +3,8 @@
 //! The bridge mathematics of XFlowMP and of the three flow-matching baselines it is compared
 //! with (SPEC §3). A bridge is
 //!
-//! * a [`Coupling`] of noise and data minibatches `(x0, x1)`,
+//! * a [`Coupling`] of noise and data minibatches `(x0, x1)`, over the whole batch or only
+//!   within each task ([`CouplingScope`]),
 //! * a [`MeanPath`] `μ_s(x0, x1)` with `μ_0 = x0`, `μ_1 = x1`,
 //! * a [`NoiseSchedule`] `σ_s ≥ 0`,
 //! * and optionally a score head.
@@ -20,9 +21,9 @@
 //! | [`Method`] | coupling | μ_s | σ_s | score |
 //! |---|---|---|---|---|
 //! | `Fm` | independent | `(1 − (1 − σ_min)s) x0 + s x1` | 0 | no |
-//! | `OtCfm` | exact minibatch OT | linear | 0 | no |
+//! | `OtCfm` | exact minibatch OT, batch-wide | linear | 0 | no |
 //! | `Si` | independent | `cos(πs/2) x0 + sin(πs/2) x1` | 0 | no |
-//! | `XFlowMp` | Sinkhorn, reg `2σ²` | order-k motion interpolant | `σ √(s(1−s))` | yes |
+//! | `XFlowMp` | Sinkhorn, reg `2σ²`, within each task | order-k motion interpolant | `σ √(s(1−s))` | yes |
 //!
 //! Sampling uses the probability-flow ODE `dx/ds = v_θ` or the SDE
 //! `dx = [v_θ + ½ g² s_θ] ds + g dW` with `g` = [`Bridge::diffusion`]; the test

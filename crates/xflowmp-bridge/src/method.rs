@@ -3,7 +3,7 @@
 use std::fmt;
 use std::str::FromStr;
 
-use crate::{BridgeError, Coupling, MeanPath, NoiseSchedule, FM_SIGMA_MIN};
+use crate::{BridgeError, Coupling, CouplingScope, MeanPath, NoiseSchedule, FM_SIGMA_MIN};
 
 /// XFlowMP's default bridge diffusion σ (SPEC §3; tuned later on validation data).
 pub const XFLOWMP_DEFAULT_SIGMA: f64 = 1.0;
@@ -20,8 +20,8 @@ pub enum Method {
     OtCfm,
     /// Stochastic interpolant (Albergo et al. 2023), trigonometric, σ = 0.
     Si,
-    /// XFlowMP: Sinkhorn coupling with reg 2σ², order-k motion interpolant, Brownian-bridge
-    /// noise, and a score head.
+    /// XFlowMP: Sinkhorn coupling with reg 2σ² within each task, order-k motion interpolant,
+    /// Brownian-bridge noise, and a score head.
     XFlowMp,
 }
 
@@ -94,6 +94,17 @@ pub(crate) fn preset_parts(method: Method) -> (Coupling, MeanPath, NoiseSchedule
             false,
         ),
         Method::XFlowMp => xflowmp_parts(XFLOWMP_DEFAULT_SIGMA, XFLOWMP_DEFAULT_ORDER),
+    }
+}
+
+/// Which rows a method's coupling may pair: XFlowMP's entropic OT pairs within a task, so the
+/// noise each task trains with stays `N(0, I)` as at sampling time (validation split, 2000 steps,
+/// raw MMD 1.358 batch-wide against 1.272 within tasks: docs/results.md). The baselines keep
+/// the published batch-wide form.
+pub(crate) fn preset_scope(method: Method) -> CouplingScope {
+    match method {
+        Method::XFlowMp => CouplingScope::Task,
+        Method::Fm | Method::OtCfm | Method::Si => CouplingScope::Batch,
     }
 }
 

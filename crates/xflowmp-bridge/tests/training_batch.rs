@@ -105,6 +105,27 @@ fn empty_and_nan_batches_are_errors() {
 }
 
 #[test]
+fn xflowmp_couples_within_tasks_and_the_baselines_batch_wide() {
+    for m in Method::ALL {
+        let expect = if m == Method::XFlowMp {
+            CouplingScope::Task
+        } else {
+            CouplingScope::Batch
+        };
+        assert_eq!(Bridge::preset(m).coupling_scope, expect, "{m}");
+    }
+    assert_eq!(
+        Bridge::xflowmp(0.1, 3).unwrap().coupling_scope,
+        CouplingScope::Task
+    );
+    // Files written before the scope existed were trained batch-wide, and read so.
+    let mut json = serde_json::to_value(Bridge::preset(Method::XFlowMp)).unwrap();
+    json.as_object_mut().unwrap().remove("coupling_scope");
+    let old: Bridge = serde_json::from_value(json).unwrap();
+    assert_eq!(old.coupling_scope, CouplingScope::Batch);
+}
+
+#[test]
 fn task_scoped_couplings_pair_within_tasks() {
     let x1 = data(12);
     let tasks: Vec<usize> = (0..12).map(|i| i % 3).collect();
@@ -120,14 +141,11 @@ fn task_scoped_couplings_pair_within_tasks() {
             let n = t.data_index.iter().filter(|&&j| tasks[j] == g).count();
             assert_eq!(n, 4, "{m}: task {g}");
         }
-        assert_eq!(
-            scoped
-                .training_batch(&x1, &mut ChaCha8Rng::seed_from_u64(4))
-                .unwrap_err(),
-            BridgeError::MissingTasks
-        );
-        // Batch scope ignores the ids.
-        let batch = Bridge::preset(m);
+        // Batch scope ignores the ids, and a batch without ids is one task.
+        let batch = Bridge::preset(m).with_coupling_scope(CouplingScope::Batch);
+        let one_task = scoped
+            .training_batch(&x1, &mut ChaCha8Rng::seed_from_u64(4))
+            .unwrap();
         let a = batch
             .training_batch_in_tasks(&x1, Some(&tasks), &mut ChaCha8Rng::seed_from_u64(4))
             .unwrap();
@@ -135,6 +153,7 @@ fn task_scoped_couplings_pair_within_tasks() {
             .training_batch(&x1, &mut ChaCha8Rng::seed_from_u64(4))
             .unwrap();
         assert_eq!(a.x_s, b.x_s);
+        assert_eq!(one_task.x_s, b.x_s);
     }
 }
 

@@ -186,6 +186,11 @@ impl Trainer {
         self
     }
 
+    /// The bridge being trained (from the checkpoint when resumed).
+    pub fn bridge(&self) -> &Bridge {
+        &self.bridge
+    }
+
     /// Steps taken so far.
     pub fn step_count(&self) -> u64 {
         self.step
