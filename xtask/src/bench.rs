@@ -57,18 +57,14 @@ impl Bench {
         }
     }
 
-    /// The U-Net preset `train` uses unless told otherwise. RobotPointMass and Kinova: `deep`,
-    /// whose receptive field (819 samples) covers their L = 256; with the default preset's 91
-    /// samples the samples of every method cut through obstacles, and at 2000 steps FM's
-    /// validation MMD fell from 1.513 to 1.126 with `deep` (`docs/results.md`).
-    /// LASA's shipped weights were trained with the default preset and LASA keeps it until they
-    /// are retrained (`deep` fits L = 1000: odd level lengths are allowed, see
-    /// `UNetConfig::check_len`).
+    /// The U-Net preset `train` uses unless told otherwise: `deep` on every benchmark. Its
+    /// receptive field (819 samples) covers L = 256 and most of LASA's L = 1000; with the default
+    /// preset's 91 samples the samples of every method cut through obstacles, at 2000 steps FM's
+    /// RobotPointMass validation MMD fell from 1.513 to 1.126 with `deep`, and FM's LASA test
+    /// MMD from 2.474 to 1.554 (`docs/results.md`). `deep` fits L = 1000 because odd level
+    /// lengths are allowed (see `UNetConfig::check_len`).
     pub fn default_preset(self) -> ArchPreset {
-        match self {
-            Bench::Rpm | Bench::Kinova => ArchPreset::Deep,
-            Bench::Lasa => ArchPreset::Default,
-        }
+        ArchPreset::Deep
     }
 
     /// Number of task classes the networks condition on (LASA: 30 shapes).
