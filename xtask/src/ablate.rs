@@ -358,6 +358,7 @@ fn markdown(
     threads: usize,
 ) -> String {
     let mut s = String::new();
+    let plural = if threads == 1 { "" } else { "s" };
     let file = weights.file_name().map_or_else(
         || weights.display().to_string(),
         |f| f.to_string_lossy().into_owned(),
@@ -365,7 +366,7 @@ fn markdown(
     let _ = writeln!(
         s,
         "Sampler ablation of `{file}` on {tasks} validation tasks (RobotPointMass seed 1: in neither \
-         the training nor the test set), {n} samples each, {threads} threads \
+         the training nor the test set), {n} samples each, {threads} rayon thread{plural} \
          (`cargo xtask ablate --write`). \"raw\" is the network's output with endpoints set; the \
          \"before repair\" columns are after the projection; the others after projection and \
          repair. β is the projection's derivative \
