@@ -197,10 +197,13 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         });
     let mut source = MemorySource::new(motions, tasks)?.with_motions_per_task(motions_per_task)?;
     eprintln!(
-        "{} tasks; coupling {:?}, {:?}-wide; minibatches in runs of up to {motions_per_task} motions of a task",
+        "{} tasks; coupling {:?} {}; minibatches in runs of up to {motions_per_task} motions of a task",
         source.task_count(),
         trainer.bridge().coupling,
-        trainer.bridge().coupling_scope
+        match trainer.bridge().coupling_scope {
+            CouplingScope::Task => "within each task",
+            CouplingScope::Batch => "batch-wide",
+        }
     );
     let t0 = Instant::now();
     trainer.train_until(&mut source, args.steps, Some(&ckpt))?;

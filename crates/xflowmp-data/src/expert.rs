@@ -121,7 +121,7 @@ pub fn smooth_sqp<C: CollisionChecker + ?Sized>(
     q_ref: &[f64],
     cfg: &ExpertConfig,
 ) -> Result<(Vec<f64>, usize), DataError> {
-    sqp(checker, q_ref, cfg, Smoothness::Absolute)
+    sqp(checker, q_ref, cfg, Smoothness::Absolute, None)
 }
 
 /// The SQP of [`smooth_sqp`] for repairing a smooth motion `q_ref` that collides: the same
@@ -135,7 +135,27 @@ pub fn repair_sqp<C: CollisionChecker + ?Sized>(
     q_ref: &[f64],
     cfg: &ExpertConfig,
 ) -> Result<(Vec<f64>, usize), DataError> {
-    sqp(checker, q_ref, cfg, Smoothness::Deviation)
+    sqp(checker, q_ref, cfg, Smoothness::Deviation, None)
+}
+
+/// [`repair_sqp`] for a robot with velocity limits: every QP also holds `|D₁q| ≤ v_max`
+/// (one bound per coordinate, in the checker's units per unit of normalised time `u`, i.e. the
+/// physical limit times the motion's duration `T`; `D₁` has step `1/(L−1)`) and the position
+/// bounds, from the first round. Without them a repair that pushes an arm out of an obstacle
+/// over a few samples can leave it clear but too fast, and the motion stays infeasible.
+pub fn repair_sqp_within_velocity<C: CollisionChecker + ?Sized>(
+    checker: &C,
+    q_ref: &[f64],
+    cfg: &ExpertConfig,
+    v_max: &[f64],
+) -> Result<(Vec<f64>, usize), DataError> {
+    if v_max.len() != checker.dof() || v_max.iter().any(|v| v.is_nan() || *v <= 0.0) {
+        return Err(DataError::InvalidConfig(format!(
+            "repair velocity limits {v_max:?}: need {} values > 0",
+            checker.dof()
+        )));
+    }
+    sqp(checker, q_ref, cfg, Smoothness::Deviation, Some(v_max))
 }
 
 fn sqp<C: CollisionChecker + ?Sized>(
@@ -143,6 +163,7 @@ fn sqp<C: CollisionChecker + ?Sized>(
     q_ref: &[f64],
     cfg: &ExpertConfig,
     smoothness: Smoothness,
+    v_max: Option<&[f64]>,
 ) -> Result<(Vec<f64>, usize), DataError> {
     let d = checker.dof();
     let len = q_ref.len() / d;
@@ -150,7 +171,7 @@ fn sqp<C: CollisionChecker + ?Sized>(
     let limits = Limits {
         lower: checker.lower().to_vec(),
         upper: checker.upper().to_vec(),
-        v_max: vec![f64::INFINITY; d],
+        v_max: v_max.map_or_else(|| vec![f64::INFINITY; d], <[f64]>::to_vec),
         a_max: vec![f64::INFINITY; d],
         j_max: None,
     };
@@ -164,12 +185,13 @@ fn sqp<C: CollisionChecker + ?Sized>(
             start: q_ref[..d].to_vec(),
             goal: q_ref[(len - 1) * d..].to_vec(),
         },
-        // Bounds cost two rows per variable; they are added only once an iterate leaves them.
-        limits: None,
+        // Bounds cost two rows per variable; they are added only once an iterate leaves them,
+        // unless there are velocity limits to hold from the start.
+        limits: v_max.is_some().then(|| limits.clone()),
         halfspaces: Vec::new(),
         smoothness,
     };
-    let mut bounds_added = false;
+    let mut bounds_added = v_max.is_some();
     let mut grad = vec![0.0; d];
     let mut q = q_ref.to_vec();
     let mut last = String::from("no round ran");

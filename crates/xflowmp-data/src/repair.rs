@@ -225,6 +225,53 @@ mod tests {
     }
 
     #[test]
+    fn a_repair_within_velocity_limits_stays_below_them() {
+        // A straight line at y = 0.73 across EnvSimple2D, 0.101 from the centre of the circle
+        // at (0.33135, 0.62881) of radius 0.125: at w = 1e-4 the free repair bends it away
+        // over a short stretch, faster than the line's own speed 0.5 (per unit of u).
+        let env = EnvKind::Simple.build();
+        let n = 128;
+        let q = line([0.1, 0.73], [0.6, 0.73], n);
+        let cfg = ExpertConfig {
+            len: n,
+            smoothing_weight: 1e-4,
+            ..ExpertConfig::default()
+        };
+        let d1 = xflowmp_limits::DiffOperator::velocity(n, 1.0 / (n as f64 - 1.0));
+        let top_speed = |r: &[f64]| {
+            (0..2)
+                .map(|j| {
+                    let col: Vec<f64> = r.iter().skip(j).step_by(2).copied().collect();
+                    d1.apply(&col)
+                        .unwrap()
+                        .iter()
+                        .fold(0.0f64, |m, v| m.max(v.abs()))
+                })
+                .fold(0.0f64, f64::max)
+        };
+        let (free, _) = crate::expert::repair_sqp(&env, &q, &cfg).unwrap();
+        assert!(trajectory_is_free(&env, &free).unwrap());
+        let v_max = 0.6;
+        assert!(
+            top_speed(&free) > v_max,
+            "free repair speed {}",
+            top_speed(&free)
+        );
+        let (held, _) =
+            crate::expert::repair_sqp_within_velocity(&env, &q, &cfg, &[v_max, v_max]).unwrap();
+        assert!(trajectory_is_free(&env, &held).unwrap());
+        assert!(
+            top_speed(&held) <= v_max * (1.0 + 1e-6),
+            "{}",
+            top_speed(&held)
+        );
+        assert_eq!(&held[..2], &q[..2]);
+        assert_eq!(&held[2 * (n - 1)..], &q[2 * (n - 1)..]);
+        assert!(crate::expert::repair_sqp_within_velocity(&env, &q, &cfg, &[v_max]).is_err());
+        assert!(crate::expert::repair_sqp_within_velocity(&env, &q, &cfg, &[v_max, 0.0]).is_err());
+    }
+
+    #[test]
     fn arc_length_resampling_spaces_points_evenly() {
         // An L-shaped polyline of length 2: five points at arc lengths 0, ½, 1, 1½, 2.
         let poly = vec![vec![0.0, 0.0], vec![1.0, 0.0], vec![1.0, 1.0]];

@@ -1,5 +1,5 @@
 use xflowmp_data::checker::{check_endpoint, first_collision, CollisionChecker};
-use xflowmp_data::expert::{repair_sqp, ExpertConfig};
+use xflowmp_data::expert::{repair_sqp, repair_sqp_within_velocity, ExpertConfig};
 use xflowmp_data::repair::repair_by_detour;
 use xflowmp_eval::SampleChecker;
 use xflowmp_motion::{diff, Channel, MotionLayout, Normaliser};
@@ -34,6 +34,11 @@ pub const REPAIR_CLEARANCE_BUFFER: f64 = 0.005;
 
 /// RRT seeds the repair tries when a detour's SQP fails.
 const DETOUR_SEEDS: u64 = 3;
+/// Relative margin under a robot's velocity limits that the repair aims for (the check allows
+/// 1e-5 over them, for the f32 round trip).
+const REPAIR_VELOCITY_TIGHTENING: f64 = 1e-4;
+/// Multiples of the repair weight tried, in order, by the velocity-limited second repair.
+const VELOCITY_REPAIR_WEIGHT_FACTORS: [f64; 2] = [1e-2, 1.0];
 
 /// Adapts an [`Environment`] to the evaluation layer's [`SampleChecker`].
 pub struct Judge<'a>(pub &'a dyn Environment);
@@ -108,6 +113,21 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
             }
         }
         q
+    }
+
+    /// The normalised motion (positions, and derivatives by `xflowmp_motion::diff`) of
+    /// physical positions `L × d`.
+    fn motion_of(&self, layout: &MotionLayout, q: &[f64]) -> Option<Vec<f32>> {
+        let mut out = vec![0.0f32; layout.width()];
+        for l in 0..layout.len {
+            for j in 0..layout.dof {
+                let v =
+                    (q[l * layout.dof + j] - self.normaliser.center[j]) / self.normaliser.radius[j];
+                out[layout.index(l, Channel::Position, j)] = v as f32;
+            }
+        }
+        diff::fill_derivatives(layout, &mut out).ok()?;
+        Some(out)
     }
 }
 
@@ -192,16 +212,37 @@ impl<C: CollisionChecker + Send + Sync> Environment for CheckerEnvironment<C> {
                 smoothed.or(polyline)?
             }
         };
-        let mut out = vec![0.0f32; layout.width()];
-        for l in 0..layout.len {
-            for j in 0..layout.dof {
-                let v =
-                    (q[l * layout.dof + j] - self.normaliser.center[j]) / self.normaliser.radius[j];
-                out[layout.index(l, Channel::Position, j)] = v as f32;
+        let repaired = self.motion_of(layout, &q)?;
+        let Some(v_max) = &self.velocity_limits else {
+            return Some(repaired);
+        };
+        if self.is_within_limits(layout, &repaired) {
+            return Some(repaired);
+        }
+        // Too fast: a repair that pushes an arm clear of the shelf over a few samples can exceed
+        // a joint's velocity limit (on the Gen3 up to 2× the elbow's; 2–4 % of samples stayed
+        // infeasible). Repair again with the limits in every QP, in checker units per unit of
+        // normalised time (v·T), tightened so the f32 round trip stays inside the check's
+        // slack. Only then: the limits make every QP larger, and a motion that needs no speed
+        // bound keeps its unconstrained repair. The weight is first lowered 100-fold, which
+        // spreads the change over ≈ 3× as many samples ((16/w)^¼): at the planner's weight the
+        // speed bound saturates over a short stretch and the rescued motions' jerk dominated the
+        // mean TJ (Kinova FM 49.7 → 227, XFlowMP 51 → 86; with w/100: 87 and 55).
+        let v_u: Vec<f64> = v_max
+            .iter()
+            .map(|v| v * self.normaliser.duration * (1.0 - REPAIR_VELOCITY_TIGHTENING))
+            .collect();
+        for factor in VELOCITY_REPAIR_WEIGHT_FACTORS {
+            cfg.smoothing_weight = weight * factor;
+            if let Ok((q, _)) = repair_sqp_within_velocity(&self.checker, &q_ref, &cfg, &v_u) {
+                if let Some(m) = self.motion_of(layout, &q) {
+                    if self.is_within_limits(layout, &m) {
+                        return Some(m);
+                    }
+                }
             }
         }
-        diff::fill_derivatives(layout, &mut out).ok()?;
-        Some(out)
+        Some(repaired)
     }
 }
 
@@ -235,6 +276,54 @@ mod tests {
         let bad = motion_with_velocity(&layout, (2.1 / r0) as f32);
         assert!(env.is_within_limits(&layout, &ok));
         assert!(!env.is_within_limits(&layout, &bad));
+    }
+
+    #[test]
+    fn a_repair_that_would_be_too_fast_is_redone_within_the_velocity_limits() {
+        // A straight line at y = 0.73 across EnvSimple2D through the circle at
+        // (0.33135, 0.62881) of radius 0.125, at 0.5 m/s (T = 1 s): the unconstrained repair
+        // bends it away at 0.573 m/s; with a limit of 0.54 m/s the repair must stay below it.
+        let env2d = xflowmp_data::EnvKind::Simple.build();
+        let (lo, hi) = (env2d.lower().to_vec(), env2d.upper().to_vec());
+        let n = Normaliser::from_bounds(&lo, &hi, 1.0).unwrap();
+        let layout = MotionLayout::new(128, 2).unwrap();
+        let mut motion = vec![0.0f32; layout.width()];
+        for l in 0..layout.len {
+            let u = l as f64 / (layout.len - 1) as f64;
+            let p = [0.1 + 0.5 * u, 0.73];
+            for j in 0..2 {
+                motion[layout.index(l, Channel::Position, j)] =
+                    ((p[j] - n.center[j]) / n.radius[j]) as f32;
+            }
+        }
+        diff::fill_derivatives(&layout, &mut motion).unwrap();
+        let free =
+            CheckerEnvironment::new(xflowmp_data::EnvKind::Simple.build(), n.clone(), "free");
+        let limited = CheckerEnvironment::new(env2d, n, "limited")
+            .with_velocity_limits(vec![0.54, 0.54])
+            .unwrap();
+        assert!(limited.is_within_limits(&layout, &motion));
+        assert!(!limited.is_collision_free(&layout, &motion));
+        let fast = free.repair(&layout, &motion, 1e-4).unwrap();
+        assert!(free.is_collision_free(&layout, &fast));
+        let top_speed = |m: &[f32]| {
+            let mut top = 0.0f64;
+            for l in 0..layout.len {
+                for j in 0..2 {
+                    let v = m[layout.index(l, Channel::Velocity, j)] as f64;
+                    top = top.max((v * limited.normaliser.radius[j]).abs());
+                }
+            }
+            top
+        };
+        assert!(
+            !limited.is_within_limits(&layout, &fast),
+            "the test needs a fast repair: {}",
+            top_speed(&fast)
+        );
+        let held = limited.repair(&layout, &motion, 1e-4).unwrap();
+        assert!(limited.is_collision_free(&layout, &held));
+        assert!(limited.is_within_limits(&layout, &held));
     }
 
     #[test]
