@@ -212,12 +212,29 @@ fn evaluate(
     let weights: PathBuf = shipped_weights(bench, method);
     let mut planner = load_planner(bench, &weights, sampler.settings()?.as_ref())?;
     sampler.apply_overrides(&mut planner);
-    if figures && bench == Bench::Rpm {
+    if figures && matches!(bench, Bench::Rpm | Bench::Lasa) {
         let normaliser = planner
             .normaliser()
             .cloned()
             .context("weights without a normaliser")?;
-        draw_figures(&mut planner, method, groups, &normaliser)?;
+        let canvas = match bench {
+            Bench::Rpm => xflowmp_data::Env2D::default(),
+            // LASA has no obstacles: an empty canvas over the data's bounds (`kind` is unused
+            // by the plot).
+            _ => xflowmp_data::Env2D {
+                obstacles: Vec::new(),
+                lower: [
+                    normaliser.center[0] - normaliser.radius[0],
+                    normaliser.center[1] - normaliser.radius[1],
+                ],
+                upper: [
+                    normaliser.center[0] + normaliser.radius[0],
+                    normaliser.center[1] + normaliser.radius[1],
+                ],
+                ..xflowmp_data::Env2D::default()
+            },
+        };
+        draw_figures(&mut planner, bench, method, groups, &normaliser, &canvas)?;
     }
     if figures && bench == Bench::Kinova {
         draw_arm_figure(&mut planner, method, groups)?;
@@ -398,22 +415,25 @@ fn draw_arm_figure(
     Ok(())
 }
 
-/// The paper's Figures 3 and 2 for RobotPointMass: samples of the first three test tasks over
-/// the environment with their experts, and (XFlowMP) the evolution from noise over flow time.
+/// The paper's Figures 3 and 2 for a 2-D benchmark (RobotPointMass, LASA): samples of the first
+/// three test tasks over `canvas` (the environment) with their experts, and (XFlowMP) the
+/// evolution from noise over flow time.
 fn draw_figures(
     planner: &mut Planner,
+    bench: Bench,
     method: Method,
     groups: &[xflowmp_data::TaskGroup],
     normaliser: &xflowmp_motion::Normaliser,
+    canvas: &xflowmp_data::Env2D,
 ) -> anyhow::Result<()> {
-    use xflowmp_data::{save_motions_svg, Env2D, Layer};
+    use xflowmp_data::{save_motions_svg, Layer};
     let dir = workspace_root().join("docs/img");
     std::fs::create_dir_all(&dir)?;
     for (k, g) in groups.iter().take(3).enumerate() {
         let plan = planner.plan(&g.task, 25, 1000 + k as u64)?;
         save_motions_svg(
-            &dir.join(format!("rpm-{}-task{k}.svg", method.key())),
-            &Env2D::default(),
+            &dir.join(format!("{}-{}-task{k}.svg", bench.key(), method.key())),
+            canvas,
             normaliser,
             &[
                 Layer {
@@ -447,8 +467,12 @@ fn draw_figures(
                 .collect();
             let batch = xflowmp_motion::MotionBatch::from_rows(layout, &rows)?;
             save_motions_svg(
-                &dir.join(format!("rpm-xflowmp-evolution-s{:.2}.svg", snap.s)),
-                &Env2D::default(),
+                &dir.join(format!(
+                    "{}-xflowmp-evolution-s{:.2}.svg",
+                    bench.key(),
+                    snap.s
+                )),
+                canvas,
                 normaliser,
                 &[Layer {
                     motions: &batch,
