@@ -72,8 +72,8 @@ pub struct TrainArgs {
     /// of the same task, so the training noise given a task stays N(0, I); see
     /// `xflowmp_bridge::CouplingScope`). Default: the method's (XFlowMP `task`, baselines
     /// `batch`).
-    #[arg(long, value_enum)]
-    pub coupling_scope: Option<ScopeArg>,
+    #[arg(long)]
+    pub coupling_scope: Option<CouplingScope>,
     /// Draw minibatches in runs of this many motions of one task (1: uniformly over motions).
     /// A task-scoped coupling pairs nothing unless a batch holds several motions of a task.
     /// Default: 8 for a task-scoped coupling (4 tasks a batch of 32; 4 and 8 measured alike on
@@ -84,24 +84,6 @@ pub struct TrainArgs {
     /// better at 1000 steps than 2e-4 at 2000: `examples/denoise_probe.rs`).
     #[arg(long, default_value_t = 1e-3)]
     pub lr: f64,
-}
-
-/// `--coupling-scope` values.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum ScopeArg {
-    /// Pair across the whole minibatch.
-    Batch,
-    /// Pair only within a task.
-    Task,
-}
-
-impl From<ScopeArg> for CouplingScope {
-    fn from(s: ScopeArg) -> Self {
-        match s {
-            ScopeArg::Batch => CouplingScope::Batch,
-            ScopeArg::Task => CouplingScope::Task,
-        }
-    }
 }
 
 impl TrainArgs {
@@ -152,7 +134,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     }
     .with_field_param(param)?;
     if let Some(scope) = args.coupling_scope {
-        bridge = bridge.with_coupling_scope(scope.into());
+        bridge = bridge.with_coupling_scope(scope);
     }
     if let Some(json) = &args.coupling {
         bridge.coupling = serde_json::from_str::<Coupling>(json)

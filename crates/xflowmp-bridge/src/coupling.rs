@@ -49,6 +49,22 @@ pub enum CouplingScope {
     Task,
 }
 
+impl std::str::FromStr for CouplingScope {
+    type Err = BridgeError;
+    /// `batch` or `task` (case-insensitive), the serde names.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.to_ascii_lowercase().as_str() {
+            "batch" => Ok(CouplingScope::Batch),
+            "task" => Ok(CouplingScope::Task),
+            _ => Err(BridgeError::InvalidParameter {
+                name: "coupling scope",
+                value: f64::NAN,
+                why: "expected batch or task",
+            }),
+        }
+    }
+}
+
 /// Settings of the log-domain Sinkhorn iteration.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SinkhornSettings {
@@ -421,6 +437,16 @@ mod tests {
         assert!(exact_assignment(&c).is_err());
         assert!(squared_distances(&Mat::<f64>::zeros(2, 3), &Mat::<f64>::zeros(2, 4)).is_err());
         assert!(Coupling::Sinkhorn { reg: -1.0 }.validate().is_err());
+    }
+
+    #[test]
+    fn scopes_parse_by_their_serde_names() {
+        for scope in [CouplingScope::Batch, CouplingScope::Task] {
+            let name = serde_json::to_value(scope).unwrap();
+            assert_eq!(name.as_str().unwrap().parse::<CouplingScope>(), Ok(scope));
+        }
+        assert_eq!("TASK".parse::<CouplingScope>(), Ok(CouplingScope::Task));
+        assert!("tasks".parse::<CouplingScope>().is_err());
     }
 
     #[test]
