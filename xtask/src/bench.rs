@@ -67,6 +67,27 @@ impl Bench {
         ArchPreset::Deep
     }
 
+    /// The 2-D canvas a plan or the data is drawn over: EnvDense2D for RobotPointMass, for LASA
+    /// (no obstacles) an empty box over the data's bounds `[c − r, c + r]`; `None` for the arm.
+    pub fn canvas(self, normaliser: &Normaliser) -> Option<Env2D> {
+        match self {
+            Bench::Rpm => Some(Env2D::default()),
+            Bench::Lasa if normaliser.dof() == 2 => Some(Env2D {
+                obstacles: Vec::new(),
+                lower: [
+                    normaliser.center[0] - normaliser.radius[0],
+                    normaliser.center[1] - normaliser.radius[1],
+                ],
+                upper: [
+                    normaliser.center[0] + normaliser.radius[0],
+                    normaliser.center[1] + normaliser.radius[1],
+                ],
+                ..Env2D::default()
+            }),
+            Bench::Lasa | Bench::Kinova => None,
+        }
+    }
+
     /// Number of task classes the networks condition on (LASA: 30 shapes).
     pub fn num_classes(self) -> usize {
         match self {

@@ -4,6 +4,7 @@
 mod ablate;
 mod bench;
 mod perf;
+mod plot;
 mod sample;
 mod train;
 mod verify;
@@ -44,6 +45,8 @@ enum Command {
     Sample(sample::SampleArgs),
     /// Evaluate every method with weights on the held-out test tasks (SPEC §9).
     Verify(verify::VerifyArgs),
+    /// Draw a plan file, a benchmark's experts, or training curves (SVG).
+    Plot(plot::PlotArgs),
     /// Compare sampler settings on the validation split (chooses the planner's defaults).
     Ablate(ablate::AblateArgs),
     /// Opt-in benchmark against a PyTorch re-implementation of the U-Net on the same weights
@@ -69,6 +72,7 @@ fn main() -> anyhow::Result<()> {
         Command::Train(args) => train::run(args),
         Command::Sample(args) => sample::run(args),
         Command::Verify(args) => verify::run(args),
+        Command::Plot(args) => plot::run(args),
         Command::Ablate(args) => ablate::run(args),
         Command::Bench(args) => perf::run(args),
     }

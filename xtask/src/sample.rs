@@ -6,10 +6,10 @@ use std::path::PathBuf;
 use anyhow::{bail, Context};
 use serde_json::json;
 use xflowmp_bridge::Method;
-use xflowmp_data::{save_motions_svg, Env2D, Layer};
 use xflowmp_motion::Task;
 
 use crate::bench::{load_planner, parse_point, shipped_weights, Bench, SamplerArgs};
+use crate::plot::{draw_plan, plan_title, PlanView};
 
 /// Options of `sample`.
 #[derive(Debug, clap::Args)]
@@ -41,7 +41,8 @@ pub struct SampleArgs {
     /// Plan file (JSON).
     #[arg(long, default_value = "plan.json")]
     pub out: PathBuf,
-    /// Picture (SVG): RobotPointMass samples over the obstacles, or the arm over the shelf.
+    /// Picture (SVG): 2-D samples over the environment (RobotPointMass's obstacles, LASA's
+    /// bounds), or the arm over the shelf; `cargo xtask plot plan` redraws it from the plan file.
     #[arg(long, default_value = "plan.svg")]
     pub plot: PathBuf,
     #[command(flatten)]
@@ -89,6 +90,12 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
     let plan = planner.plan(&task, args.n, args.seed)?;
     let physical = plan.physical(&normaliser)?;
     let layout = plan.motions.layout();
+    // Without an environment there are no verdicts: every sample counts as drawn, not judged.
+    let feasible: Vec<bool> = if plan.verdicts.is_empty() {
+        vec![false; plan.motions.batch()]
+    } else {
+        plan.verdicts.iter().map(|v| v.success()).collect()
+    };
     let doc = json!({
         "bench": args.bench.key(),
         "method": args.method.key(),
@@ -99,6 +106,8 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
         "dof": layout.dof,
         "start": start,
         "goal": goal,
+        "shape": args.shape,
+        "normaliser": normaliser,
         "seed": args.seed,
         "samples": plan.motions.batch(),
         "successes": plan.successes(),
@@ -107,45 +116,31 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
         "timing": plan.timing,
         "field_evaluations": plan.solver.field_evals,
         "verdicts": plan.verdicts,
+        "feasible": feasible,
         "motions": physical,
         "projected_motions": xflowmp::Plan::to_physical(&plan.projected, &normaliser)?,
+        "raw_motions": xflowmp::Plan::to_physical(&plan.raw, &normaliser)?,
     });
     write_atomic(&args.out, serde_json::to_string_pretty(&doc)?.as_bytes())?;
-    if args.bench == Bench::Rpm {
-        save_motions_svg(
-            &args.plot,
-            &Env2D::default(),
-            &normaliser,
-            &[
-                Layer {
-                    motions: &plan.raw,
-                    rgb: [150, 150, 150],
-                    opacity: 0.5,
-                },
-                Layer {
-                    motions: &plan.projected,
-                    rgb: [255, 127, 14],
-                    opacity: 0.7,
-                },
-                Layer {
-                    motions: &plan.motions,
-                    rgb: [31, 119, 180],
-                    opacity: 0.9,
-                },
-            ],
-            std::slice::from_ref(&task),
-            &format!(
-                "{} on {}: {} of {} samples feasible (grey: integrated, orange: projected, blue: final)",
-                args.method,
-                args.bench.key(),
-                plan.successes(),
-                args.n
-            ),
-        )?;
-        eprintln!("picture → {}", args.plot.display());
+    let shown = draw_plan(
+        &PlanView {
+            bench: args.bench,
+            title: plan_title(args.method.key(), args.bench, plan.successes(), args.n),
+            normaliser: &normaliser,
+            task: &task,
+            raw: &plan.raw,
+            projected: &plan.projected,
+            motions: &plan.motions,
+            feasible: &feasible,
+        },
+        &args.plot,
+    )?;
+    match shown {
+        Some(best) => eprintln!("picture (sample {best}) → {}", args.plot.display()),
+        None => eprintln!("picture → {}", args.plot.display()),
     }
     if args.bench == Bench::Kinova {
-        write_arm_outputs(&args, &plan, &normaliser)?;
+        write_ros_trajectory(&args, &plan, &normaliser)?;
     }
     eprintln!(
         "{} of {} samples feasible ({} as integrated, {} repaired) in {:.3} s; plan → {}",
@@ -159,9 +154,9 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The arm's picture (SVG of the best sample over the shelf) and its ROS `JointTrajectory`
-/// (`<out>.ros.json`): the first feasible sample, else the first sample.
-fn write_arm_outputs(
+/// The arm's ROS `JointTrajectory` (`<out>.ros.json`): the first feasible sample, else the
+/// first, as in the picture.
+fn write_ros_trajectory(
     args: &SampleArgs,
     plan: &xflowmp::Plan,
     normaliser: &xflowmp_motion::Normaliser,
@@ -169,8 +164,6 @@ fn write_arm_outputs(
     use xflowmp_kinova::{JointTrajectory, Scene};
     let (best, motion) = best_arm_motion(plan, normaliser)?;
     let scene = Scene::gen3_shelf()?;
-    xflowmp_kinova::plot::write_motion_svg(&scene, &motion, &args.plot)?;
-    eprintln!("picture (sample {best}) → {}", args.plot.display());
     let ros = JointTrajectory::from_motion(&scene.chain().joint_names(), &motion, "base_link")?;
     let path = args.out.with_extension("ros.json");
     write_atomic(&path, ros.to_json()?.as_bytes())?;

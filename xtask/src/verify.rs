@@ -217,23 +217,9 @@ fn evaluate(
             .normaliser()
             .cloned()
             .context("weights without a normaliser")?;
-        let canvas = match bench {
-            Bench::Rpm => xflowmp_data::Env2D::default(),
-            // LASA has no obstacles: an empty canvas over the data's bounds (`kind` is unused
-            // by the plot).
-            _ => xflowmp_data::Env2D {
-                obstacles: Vec::new(),
-                lower: [
-                    normaliser.center[0] - normaliser.radius[0],
-                    normaliser.center[1] - normaliser.radius[1],
-                ],
-                upper: [
-                    normaliser.center[0] + normaliser.radius[0],
-                    normaliser.center[1] + normaliser.radius[1],
-                ],
-                ..xflowmp_data::Env2D::default()
-            },
-        };
+        let canvas = bench
+            .canvas(&normaliser)
+            .context("a 2-D benchmark with a non-2-D normaliser")?;
         draw_figures(&mut planner, bench, method, groups, &normaliser, &canvas)?;
     }
     if figures && bench == Bench::Kinova {
