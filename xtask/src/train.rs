@@ -6,7 +6,9 @@ use std::time::Instant;
 use anyhow::Context;
 use xflowmp_bridge::{Bridge, Coupling, CouplingScope, FieldParam, Method, DATA_PARAM_GAP};
 use xflowmp_motion::ChannelScale;
-use xflowmp_nets::{AdamConfig, ArchPreset, MemorySource, TrainConfig, Trainer, UNetConfig};
+use xflowmp_nets::{
+    AdamConfig, ArchPreset, LrSchedule, MemorySource, TrainConfig, Trainer, UNetConfig,
+};
 
 use crate::bench::{shipped_weights, workspace_root, Bench};
 
@@ -84,6 +86,11 @@ pub struct TrainArgs {
     /// better at 1000 steps than 2e-4 at 2000: `examples/denoise_probe.rs`).
     #[arg(long, default_value_t = 1e-3)]
     pub lr: f64,
+    /// Cool the learning rate down linearly from this step to zero at `--steps` (the
+    /// warm-up–stable–decay schedule without warm-up; `xflowmp_nets::LrSchedule`). With
+    /// `--resume`, a constant-rate checkpoint is cooled down from where it stands.
+    #[arg(long)]
+    pub lr_cooldown_from: Option<u64>,
 }
 
 impl TrainArgs {
@@ -170,6 +177,12 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         Trainer::new(&arch, bridge, layout, Some(normaliser.clone()), cfg)?
             .with_channel_scale(scale)
     };
+    if let Some(from) = args.lr_cooldown_from {
+        trainer = trainer.with_lr_schedule(LrSchedule::Cooldown {
+            from,
+            to: args.steps,
+        })?;
+    }
     // From the trainer's bridge: a resumed run keeps the checkpoint's coupling scope.
     let motions_per_task = args
         .motions_per_task
@@ -209,7 +222,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         "sigma": args.sigma,
         "order": args.order,
         "param": args.param,
-        "lr": args.lr,
+        "lr": trainer.config().adam.lr,
+        "lr_schedule": trainer.config().lr_schedule,
         "motions_per_task": motions_per_task,
         "seed": args.seed,
         "resumed": args.resume,

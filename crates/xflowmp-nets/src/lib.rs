@@ -32,7 +32,7 @@ pub use error::NetError;
 pub use fast::FastNet;
 pub use io::Model;
 pub use network::Network;
-pub use optim::AdamConfig;
+pub use optim::{AdamConfig, LrSchedule};
 pub use real::Real;
 pub use source::{task_ids, BatchSource, MemorySource};
 pub use train::{StepStats, TrainConfig, Trainer};
@@ -40,8 +40,8 @@ pub use train::{StepStats, TrainConfig, Trainer};
 /// The types most users need.
 pub mod prelude {
     pub use crate::{
-        Activation, ArchPreset, BatchSource, FastNet, MemorySource, Model, NetError, Network,
-        StepStats, TrainConfig, Trainer, UNetConfig,
+        Activation, ArchPreset, BatchSource, FastNet, LrSchedule, MemorySource, Model, NetError,
+        Network, StepStats, TrainConfig, Trainer, UNetConfig,
     };
 }
 #[cfg(test)]

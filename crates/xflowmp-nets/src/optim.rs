@@ -29,6 +29,57 @@ impl Default for AdamConfig {
     }
 }
 
+/// The learning rate over training, as a factor of Adam's `η`.
+///
+/// `Cooldown` is the warm-up–stable–decay form without the warm-up (Hägele et al. 2024, "Scaling
+/// laws and compute-optimal training beyond fixed training durations"): constant until step
+/// `from`, then linear to zero at step `to`. Because the constant phase does not depend on the
+/// length of the run, a run can be trained at constant rate, checkpointed, and cooled down
+/// later by resuming with a schedule.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum LrSchedule {
+    /// `η` throughout.
+    #[default]
+    Constant,
+    /// `η` for the steps before `from`; then the `t`-th step (0-based, `from ≤ t < to`) uses
+    /// `η (to − t)/(to − from)`; after `to`, 0.
+    Cooldown {
+        /// First step of the decay (0-based count of the steps already taken).
+        from: u64,
+        /// Step count at which the rate reaches 0.
+        to: u64,
+    },
+}
+
+impl LrSchedule {
+    /// The factor of `η` for the step taken after `t` steps.
+    pub fn factor(self, t: u64) -> f64 {
+        match self {
+            LrSchedule::Constant => 1.0,
+            LrSchedule::Cooldown { from, to } => {
+                if t < from {
+                    1.0
+                } else if t >= to {
+                    0.0
+                } else {
+                    (to - t) as f64 / (to - from) as f64
+                }
+            }
+        }
+    }
+
+    /// Checks that a cooldown ends after it starts.
+    pub fn validate(self) -> Result<(), String> {
+        match self {
+            LrSchedule::Cooldown { from, to } if to <= from => Err(format!(
+                "a learning-rate cooldown must end after it starts (from {from}, to {to})"
+            )),
+            _ => Ok(()),
+        }
+    }
+}
+
 /// Adam state: step `t`, first and second moments `m`, `v` (one buffer per parameter tensor).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Adam {
@@ -57,12 +108,18 @@ impl Adam {
     /// One step: `m ← β₁m + (1−β₁)g`, `v ← β₂v + (1−β₂)g²`,
     /// `θ ← θ − η m̂ / (√v̂ + ε)` with `m̂ = m/(1−β₁ᵗ)`, `v̂ = v/(1−β₂ᵗ)`.
     pub fn step(&mut self, params: &mut [Vec<f32>], grads: &[Vec<f32>]) {
+        self.step_scaled(params, grads, 1.0);
+    }
+
+    /// [`Adam::step`] with the learning rate `η · factor` (a schedule's factor, see
+    /// [`LrSchedule`]); the moments update as always.
+    pub fn step_scaled(&mut self, params: &mut [Vec<f32>], grads: &[Vec<f32>], factor: f64) {
         self.t += 1;
         let c = self.cfg;
         let bc1 = 1.0 - c.beta1.powi(self.t as i32);
         let bc2 = 1.0 - c.beta2.powi(self.t as i32);
         let (b1, b2) = (c.beta1 as f32, c.beta2 as f32);
-        let step = (c.lr / bc1) as f32;
+        let step = (c.lr * factor / bc1) as f32;
         let inv_bc2 = (1.0 / bc2) as f32;
         let eps = c.eps as f32;
         for (((p, g), m), v) in params
@@ -147,6 +204,31 @@ mod tests {
         assert!((f - 0.2).abs() < 1e-12);
         assert!((global_norm(&[&a, &b]) - 1.0).abs() < 1e-6);
         assert_eq!(clip(&mut [&mut a], 10.0, 0.6), 1.0);
+    }
+
+    #[test]
+    fn cooldown_is_constant_then_linear_to_zero() {
+        let c = LrSchedule::Cooldown { from: 10, to: 14 };
+        let f: Vec<f64> = (8..16).map(|t| c.factor(t)).collect();
+        assert_eq!(f, vec![1.0, 1.0, 1.0, 0.75, 0.5, 0.25, 0.0, 0.0]);
+        assert_eq!(LrSchedule::Constant.factor(1_000_000), 1.0);
+        assert!(LrSchedule::Cooldown { from: 5, to: 5 }.validate().is_err());
+        assert!(c.validate().is_ok());
+    }
+
+    #[test]
+    fn a_scaled_step_moves_by_the_scaled_rate_and_a_zero_factor_not_at_all() {
+        let cfg = AdamConfig {
+            lr: 0.1,
+            ..AdamConfig::default()
+        };
+        let mut p = vec![vec![1.0f32]];
+        let mut adam = Adam::new(cfg, &p);
+        adam.step_scaled(&mut p, &[vec![2.0]], 0.5);
+        assert!((p[0][0] - 0.95).abs() < 1e-6, "{}", p[0][0]);
+        adam.step_scaled(&mut p, &[vec![2.0]], 0.0);
+        assert!((p[0][0] - 0.95).abs() < 1e-6);
+        assert_eq!(adam.t, 2, "the moments advance even at rate 0");
     }
 
     #[test]

@@ -15,7 +15,7 @@ use xflowmp_bridge::{Bridge, FieldParam};
 use xflowmp_motion::{ChannelScale, MotionLayout, Normaliser, Task};
 
 use crate::io::{push_net, write_atomic, write_file, Model, NamedTensor, Parsed};
-use crate::optim::{clip, ema_update, global_norm, Adam, AdamConfig};
+use crate::optim::{clip, ema_update, global_norm, Adam, AdamConfig, LrSchedule};
 use crate::source::BatchSource;
 use crate::tape::{Scratch, TapeBackend};
 use crate::unet::Backend;
@@ -38,6 +38,9 @@ pub struct TrainConfig {
     pub checkpoint_every: u64,
     /// Show a progress bar.
     pub progress: bool,
+    /// Learning rate over the steps (checkpoints before it existed read as constant).
+    #[serde(default)]
+    pub lr_schedule: LrSchedule,
 }
 
 impl Default for TrainConfig {
@@ -50,6 +53,7 @@ impl Default for TrainConfig {
             seed: 0,
             checkpoint_every: 1000,
             progress: true,
+            lr_schedule: LrSchedule::Constant,
         }
     }
 }
@@ -184,6 +188,18 @@ impl Trainer {
     pub fn with_channel_scale(mut self, scale: ChannelScale) -> Self {
         self.channel_scale = scale;
         self
+    }
+
+    /// Replaces the learning-rate schedule, e.g. to cool a resumed constant-rate run down.
+    pub fn with_lr_schedule(mut self, schedule: LrSchedule) -> Result<Self, NetError> {
+        schedule.validate().map_err(NetError::Config)?;
+        self.cfg.lr_schedule = schedule;
+        Ok(self)
+    }
+
+    /// The training settings (from the checkpoint when resumed).
+    pub fn config(&self) -> &TrainConfig {
+        &self.cfg
     }
 
     /// The bridge being trained (from the checkpoint when resumed).
@@ -352,7 +368,9 @@ impl Trainer {
             Some(g) => clip(&mut [&mut gf, g], self.cfg.grad_clip, norm),
             None => clip(&mut [&mut gf], self.cfg.grad_clip, norm),
         };
-        self.adam_field.step(self.field.params_mut(), &gf);
+        let lr_factor = self.cfg.lr_schedule.factor(self.step);
+        self.adam_field
+            .step_scaled(self.field.params_mut(), &gf, lr_factor);
         ema_update(
             &mut self.ema_field,
             self.field.params(),
@@ -365,7 +383,7 @@ impl Trainer {
             &gs,
             &mut self.ema_score,
         ) {
-            a.step(sn.params_mut(), g);
+            a.step_scaled(sn.params_mut(), g, lr_factor);
             ema_update(e, sn.params(), self.cfg.ema_decay, self.step);
         }
         self.step += 1;

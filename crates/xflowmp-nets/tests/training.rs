@@ -122,6 +122,44 @@ fn resume_continues_exactly() {
     assert_eq!(m.field.params(), ec.field.params());
 }
 
+#[test]
+fn a_resumed_cooldown_reaches_rate_zero_and_then_leaves_the_weights_alone() {
+    let layout = MotionLayout::new(8, 2).unwrap();
+    let arch = UNetConfig::preset(ArchPreset::Tiny, layout, 0);
+    let bridge = Bridge::preset(Method::XFlowMp);
+    let ckpt = tmp("cooldown.safetensors");
+    let mut src = dataset(layout, 5, 1.0);
+    let mut a = Trainer::new(&arch, bridge, layout, None, quiet(3, 6, 1e-3)).unwrap();
+    a.train_until(&mut src, 3, Some(&ckpt)).unwrap();
+    assert_eq!(a.config().lr_schedule, LrSchedule::Constant);
+    drop(a);
+    // Cool down over steps 3..5: rates 1 · η, ½ η, then 0 for steps 5 and 6.
+    let schedule = LrSchedule::Cooldown { from: 3, to: 5 };
+    let mut b = Trainer::resume(&ckpt)
+        .unwrap()
+        .with_lr_schedule(schedule)
+        .unwrap();
+    b.train_until(&mut src, 4, None).unwrap();
+    let after_4 = b.model().field.params().to_vec();
+    b.train_until(&mut src, 5, Some(&ckpt)).unwrap();
+    let after_5 = b.model().field.params().to_vec();
+    assert_ne!(after_4, after_5, "step 5 runs at η/2");
+    drop(b);
+    // The schedule is in the checkpoint: resuming again keeps rate 0.
+    let mut c = Trainer::resume(&ckpt).unwrap();
+    assert_eq!(c.config().lr_schedule, schedule);
+    c.train_until(&mut src, 7, None).unwrap();
+    assert_eq!(
+        c.model().field.params(),
+        &after_5[..],
+        "rate 0 moved the weights"
+    );
+    assert!(Trainer::resume(&ckpt)
+        .unwrap()
+        .with_lr_schedule(LrSchedule::Cooldown { from: 9, to: 9 })
+        .is_err());
+}
+
 fn sample_model() -> Model {
     let layout = MotionLayout::new(16, 2).unwrap();
     let arch = UNetConfig::preset(ArchPreset::Tiny, layout, 4);
