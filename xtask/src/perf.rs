@@ -29,9 +29,7 @@ use xflowmp_integrate::SolverConfig;
 use xflowmp_motion::{ChannelScale, MotionBatch, MotionLayout, Task};
 use xflowmp_nets::kernels::matmul::{matmul, View};
 use xflowmp_nets::kernels::Par;
-use xflowmp_nets::{
-    ArchPreset, FastNet, MemorySource, Model, Network, TrainConfig, Trainer, UNetConfig,
-};
+use xflowmp_nets::{FastNet, MemorySource, Model, Network, TrainConfig, Trainer, UNetConfig};
 
 use crate::bench::{shipped_weights, workspace_root, Bench};
 
@@ -502,9 +500,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let torch_peak = tpeak["gflops"].as_f64().unwrap_or(f64::NAN);
     eprintln!("f32 matmul 1024³, {threads} threads: ours (gemm) {peak:.0} GFLOP/s, torch {torch_peak:.0} GFLOP/s");
 
-    // the L = 1000 net: the default preset, random weights, through our own writer
+    // the L = 1000 net: LASA's preset, random weights, through our own writer
     let l1000 = MotionLayout::new(1000, layout.dof)?;
-    let cfg1000 = UNetConfig::preset(ArchPreset::Default, l1000, 0);
+    let cfg1000 = UNetConfig::preset(Bench::Lasa.default_preset(), l1000, 0);
     let m1000 = Model {
         field: Network::new(&cfg1000, 11)?,
         score: None,

@@ -77,6 +77,41 @@ pub struct StageMetrics {
     pub ec_std: f64,
     pub tasks_feasible: usize,
     pub sample_success_rate: f64,
+    /// Per test task (in order): MMD and the mean TJ and EC of its samples. Every method is
+    /// evaluated on the same tasks, so the claims compare methods task by task (paired).
+    pub per_task: PerTask,
+}
+
+/// Per-task values of one stage's metrics (beyond the issue's schema).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct PerTask {
+    pub mmd: Vec<f64>,
+    pub tj_mean: Vec<f64>,
+    pub ec_mean: Vec<f64>,
+}
+
+/// Two-sided 5 % critical values of Student's t for 1..=30 degrees of freedom (beyond: the
+/// normal 1.96). A table of 30 numbers rather than a statistics crate for one quantile.
+const T_975: [f64; 30] = [
+    12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+    2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+    2.052, 2.048, 2.045, 2.042,
+];
+
+/// Paired comparison over tasks: the differences `d_k = a_k − b_k`, their mean, and the t
+/// statistic `d̄ / (s_d/√K)` with the 5 % two-sided critical value for `K − 1` degrees of
+/// freedom. `None` when fewer than two tasks are paired or the lengths differ.
+pub fn paired_t(a: &[f64], b: &[f64]) -> Option<(f64, f64, f64)> {
+    let k = a.len();
+    if k < 2 || b.len() != k {
+        return None;
+    }
+    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+    let mean = d.iter().sum::<f64>() / k as f64;
+    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (k - 1) as f64;
+    let t = mean / (var / k as f64).sqrt();
+    let critical = T_975.get(k - 2).copied().unwrap_or(1.96);
+    Some((mean, t, critical))
 }
 
 pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
@@ -269,6 +304,7 @@ struct Tally {
     mmds: Vec<f64>,
     tjs: Vec<f64>,
     ecs: Vec<f64>,
+    per_task: PerTask,
     ok: usize,
     tasks_feasible: usize,
     total: usize,
@@ -283,11 +319,17 @@ impl Tally {
         experts: &[Vec<f32>],
     ) -> anyhow::Result<()> {
         let rows: Vec<Vec<f32>> = (0..motions.batch()).map(|i| motions.row_vec(i)).collect();
-        self.mmds.push(mmd(layout, &rows, experts)?);
+        let task_mmd = mmd(layout, &rows, experts)?;
+        self.mmds.push(task_mmd);
+        let (tj0, ec0) = (self.tjs.len(), self.ecs.len());
         for m in &rows {
             self.tjs.push(jerkiness(layout, m)?);
             self.ecs.push(energy(layout, m)?);
         }
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+        self.per_task.mmd.push(task_mmd);
+        self.per_task.tj_mean.push(mean(&self.tjs[tj0..]));
+        self.per_task.ec_mean.push(mean(&self.ecs[ec0..]));
         let ok = verdicts.iter().filter(|v| v.success()).count();
         self.ok += ok;
         self.tasks_feasible += usize::from(ok > 0);
@@ -317,6 +359,7 @@ impl Tally {
             ec_std: ec.std,
             tasks_feasible: self.tasks_feasible,
             sample_success_rate: self.success_rate(),
+            per_task: self.per_task.clone(),
         })
     }
 }
@@ -546,9 +589,11 @@ const PAPER_LASA: [(&str, &str, &str, &str, &str, &str); 4] = [
     ),
 ];
 
-/// The paper's claims checked against one benchmark's results: per metric, who wins here and
+/// The paper's claims checked against one benchmark's results: per metric, who wins here,
 /// XFlowMP's gain over the best baseline `(best baseline − XFlowMP)/best baseline` (positive:
-/// XFlowMP better); then feasibility. Empty when XFlowMP or every baseline is missing.
+/// XFlowMP better) and whether that difference is significant, paired over the test tasks
+/// ([`paired_t`]; a verdict whose difference is not is marked a tie); then feasibility. Empty
+/// when XFlowMP or every baseline is missing.
 fn claims_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>, stage: &str) -> String {
     let mut s = String::new();
     let Some(ours) = rows.get("xflowmp") else {
@@ -565,29 +610,44 @@ fn claims_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>, stage: &str
     let _ = writeln!(
         s,
         "\nThe paper's claims on {bench}, checked on the motions {stage} (computed by `verify` from the table above):\n\n\
-         | claim | winner here | XFlowMP | best baseline | XFlowMP's gain | verdict |\n|---|---|---|---|---|---|"
+         | claim | winner here | XFlowMP | best baseline | XFlowMP's gain | paired t over tasks (5 % critical) | verdict |\n|---|---|---|---|---|---|---|"
     );
     type Metric = fn(&MethodResult) -> f64;
-    let metrics: [(&str, Metric); 3] = [
-        ("lowest MMD", |r| r.metrics.mmd),
-        ("lowest TJ", |r| r.metrics.tj_mean),
-        ("lowest EC", |r| r.metrics.ec_mean),
+    type PerTaskMetric = fn(&MethodResult) -> &[f64];
+    let metrics: [(&str, Metric, PerTaskMetric); 3] = [
+        ("lowest MMD", |r| r.metrics.mmd, |r| &r.metrics.per_task.mmd),
+        (
+            "lowest TJ",
+            |r| r.metrics.tj_mean,
+            |r| &r.metrics.per_task.tj_mean,
+        ),
+        (
+            "lowest EC",
+            |r| r.metrics.ec_mean,
+            |r| &r.metrics.per_task.ec_mean,
+        ),
     ];
-    for (claim, f) in metrics {
+    for (claim, f, per_task) in metrics {
         let winner = rows.iter().min_by(|a, b| f(a.1).total_cmp(&f(b.1)));
         let best = baselines.iter().min_by(|a, b| f(a.1).total_cmp(&f(b.1)));
         let (Some((winner, _)), Some((best_name, best))) = (winner, best) else {
             continue;
         };
         let gain = (f(best) - f(ours)) / f(best);
-        let verdict = if *winner == "xflowmp" {
-            "reproduced"
-        } else {
-            "**not reproduced**"
+        let paired = paired_t(per_task(best), per_task(ours));
+        let (t_cell, tie) = match paired {
+            Some((_, t, critical)) => (format!("{t:+.2} (±{critical:.2})"), t.abs() < critical),
+            None => ("–".to_string(), false),
+        };
+        let verdict = match (*winner == "xflowmp", tie) {
+            (true, false) => "reproduced",
+            (true, true) => "reproduced, but a tie (not significant)",
+            (false, false) => "**not reproduced**",
+            (false, true) => "**not reproduced**, but a tie (not significant)",
         };
         let _ = writeln!(
             s,
-            "| XFlowMP has the {claim} | {winner} | {:.4} | {:.4} ({best_name}) | {:+.1} % | {verdict} |",
+            "| XFlowMP has the {claim} | {winner} | {:.4} | {:.4} ({best_name}) | {:+.1} % | {t_cell} | {verdict} |",
             f(ours),
             f(best),
             100.0 * gain
@@ -596,7 +656,7 @@ fn claims_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>, stage: &str
     let all = ours.metrics.tasks_feasible == ours.tasks_total;
     let _ = writeln!(
         s,
-        "| XFlowMP feasible on every test task | – | {}/{} | {} | – | {} |",
+        "| XFlowMP feasible on every test task | – | {}/{} | {} | – | – | {} |",
         ours.metrics.tasks_feasible,
         ours.tasks_total,
         baselines
@@ -613,7 +673,7 @@ fn claims_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>, stage: &str
     let every = ours.metrics.sample_success_rate >= 1.0;
     let _ = writeln!(
         s,
-        "| every XFlowMP sample feasible {stage} | – | {:.1} % (raw {:.1} %) | {} | – | {} |",
+        "| every XFlowMP sample feasible {stage} | – | {:.1} % (raw {:.1} %) | {} | – | – | {} |",
         100.0 * ours.metrics.sample_success_rate,
         100.0 * ours.sample_success_rate_raw,
         baselines
@@ -801,13 +861,57 @@ mod tests {
         rows.insert("xflowmp", result(1.5, 50.0, 4.0, 10, 1.0));
         let md = claims_markdown("rpm", &rows, "after projection and repair");
         // MMD: SI wins; XFlowMP is 50 % worse than the best baseline.
-        assert!(md.contains("| XFlowMP has the lowest MMD | si | 1.5000 | 1.0000 (si) | -50.0 % | **not reproduced** |"), "{md}");
+        assert!(md.contains("| XFlowMP has the lowest MMD | si | 1.5000 | 1.0000 (si) | -50.0 % | – | **not reproduced** |"), "{md}");
         // TJ: XFlowMP wins by (100 − 50)/100 = 50 %.
-        assert!(md.contains("| XFlowMP has the lowest TJ | xflowmp | 50.0000 | 100.0000 (fm) | +50.0 % | reproduced |"), "{md}");
-        assert!(md.contains("| XFlowMP feasible on every test task | – | 10/10 | fm 10/10, si 9/10 | – | reproduced |"), "{md}");
+        assert!(md.contains("| XFlowMP has the lowest TJ | xflowmp | 50.0000 | 100.0000 (fm) | +50.0 % | – | reproduced |"), "{md}");
+        assert!(md.contains("| XFlowMP feasible on every test task | – | 10/10 | fm 10/10, si 9/10 | – | – | reproduced |"), "{md}");
         assert!(md.contains("100.0 % (raw 0.0 %)"), "{md}");
         rows.remove("xflowmp");
         assert!(claims_markdown("rpm", &rows, "after projection and repair").is_empty());
+    }
+
+    #[test]
+    fn paired_t_by_hand() {
+        // d = (1, 2, 3): mean 2, s_d = 1, t = 2/(1/√3) = 2√3; 2 degrees of freedom → 4.303.
+        let (mean, t, critical) = paired_t(&[2.0, 4.0, 6.0], &[1.0, 2.0, 3.0]).unwrap();
+        assert!((mean - 2.0).abs() < 1e-12);
+        assert!((t - 2.0 * 3f64.sqrt()).abs() < 1e-12, "{t}");
+        assert_eq!(critical, 4.303);
+        assert!(paired_t(&[1.0], &[2.0]).is_none());
+        assert!(paired_t(&[1.0, 2.0], &[2.0]).is_none());
+        // 40 tasks: beyond the table, the normal quantile.
+        let a: Vec<f64> = (0..40).map(f64::from).collect();
+        let b: Vec<f64> = a.iter().map(|x| x - 1.0 + 0.01 * (x % 3.0)).collect();
+        assert_eq!(paired_t(&a, &b).unwrap().2, 1.96);
+    }
+
+    #[test]
+    fn a_win_within_the_task_to_task_spread_is_called_a_tie() {
+        let with_tasks = |mmd: Vec<f64>| {
+            let mut r = result(
+                mmd.iter().sum::<f64>() / mmd.len() as f64,
+                1.0,
+                1.0,
+                10,
+                1.0,
+            );
+            r.metrics.per_task.mmd = mmd;
+            r
+        };
+        let mut rows = BTreeMap::new();
+        // XFlowMP lower on average (1.0 against 1.1) but not task by task: d = (−0.3, 0.5, −0.3,
+        // 0.5), s_d = 0.462, t = 0.1/(0.462/2) = 0.43.
+        rows.insert("fm", with_tasks(vec![1.0, 1.2, 0.8, 1.4]));
+        rows.insert("xflowmp", with_tasks(vec![1.3, 0.7, 1.1, 0.9]));
+        let md = claims_markdown("rpm", &rows, "after projection and repair");
+        assert!(
+            md.contains("| XFlowMP has the lowest MMD | xflowmp | 1.0000 | 1.1000 (fm) | +9.1 % | +0.43 (±3.18) | reproduced, but a tie (not significant) |"),
+            "{md}"
+        );
+        // Consistently lower on every task: significant.
+        rows.insert("xflowmp", with_tasks(vec![0.9, 1.1, 0.7, 1.3]));
+        let md = claims_markdown("rpm", &rows, "after projection and repair");
+        assert!(md.contains("| reproduced |"), "{md}");
     }
 
     #[test]
@@ -836,8 +940,8 @@ mod tests {
             "{md}"
         );
         // (3 − 2)/3 = 33.3 % better than FM.
-        assert!(md.contains("| XFlowMP has the lowest MMD | xflowmp | 2.0000 | 3.0000 (fm) | +33.3 % | reproduced |"), "{md}");
-        assert!(md.contains("| XFlowMP feasible on every test task | – | 4/10 | fm 2/10 | – | **not reproduced** |"), "{md}");
+        assert!(md.contains("| XFlowMP has the lowest MMD | xflowmp | 2.0000 | 3.0000 (fm) | +33.3 % | – | reproduced |"), "{md}");
+        assert!(md.contains("| XFlowMP feasible on every test task | – | 4/10 | fm 2/10 | – | – | **not reproduced** |"), "{md}");
         assert!(
             md.contains(
                 "every XFlowMP sample feasible after projection, before repair | – | 25.0 %"
