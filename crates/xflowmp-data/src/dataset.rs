@@ -370,6 +370,24 @@ impl Dataset {
         let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
         Self::from_bytes(&bytes)
     }
+
+    /// The cached dataset at `path`, or, when it is missing or does not parse, the one
+    /// `generate` makes, saved there first.
+    pub fn load_or_generate(
+        path: &Path,
+        generate: impl FnOnce() -> Result<Self, DataError>,
+    ) -> Result<Self, DataError> {
+        if path.exists() {
+            match Self::load(path) {
+                Ok(d) => return Ok(d),
+                Err(DataError::Malformed { .. }) => {}
+                Err(e) => return Err(e),
+            }
+        }
+        let d = generate()?;
+        d.save(path)?;
+        Ok(d)
+    }
 }
 
 /// Writes `bytes` to `path` atomically: a temporary sibling file, flushed, then renamed over

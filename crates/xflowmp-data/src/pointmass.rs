@@ -243,16 +243,6 @@ impl PointMassConfig {
     /// Loads this configuration's dataset from the cache, generating and saving it first if
     /// it is missing (a file that does not parse is regenerated).
     pub fn load_or_generate(&self) -> Result<Dataset, DataError> {
-        let path = self.cache_path();
-        if path.exists() {
-            match Dataset::load(&path) {
-                Ok(d) => return Ok(d),
-                Err(DataError::Malformed { .. }) => {}
-                Err(e) => return Err(e),
-            }
-        }
-        let d = self.generate()?;
-        d.save(&path)?;
-        Ok(d)
+        Dataset::load_or_generate(&self.cache_path(), || self.generate())
     }
 }

@@ -162,6 +162,23 @@ fn dataset_round_trip_and_views() {
         Dataset::from_bytes(b"hello"),
         Err(DataError::Malformed { .. })
     ));
+    // The cache: a good file is read without generating; a malformed one is regenerated and
+    // replaced; a generator's error comes back as it is.
+    let cached = Dataset::load_or_generate(&path, || panic!("the cached file was not used"));
+    assert_eq!(cached.unwrap().to_bytes().unwrap(), bytes);
+    std::fs::write(&path, b"hello").unwrap();
+    let mut calls = 0;
+    let fresh = Dataset::load_or_generate(&path, || {
+        calls += 1;
+        Ok(ds.clone())
+    })
+    .unwrap();
+    assert_eq!((calls, fresh.to_bytes().unwrap()), (1, bytes.clone()));
+    assert_eq!(std::fs::read(&path).unwrap(), bytes);
+    let missing = dir.join("missing.safetensors");
+    let err = Dataset::load_or_generate(&missing, || Err(DataError::InvalidConfig("no".into())));
+    assert!(matches!(err, Err(DataError::InvalidConfig(_))));
+    assert!(!missing.exists());
     std::fs::remove_dir_all(&dir).ok();
 }
 
