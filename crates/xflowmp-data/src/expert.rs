@@ -190,6 +190,8 @@ fn sqp<C: CollisionChecker + ?Sized>(
         limits: v_max.is_some().then(|| limits.clone()),
         halfspaces: Vec::new(),
         smoothness,
+        // The repair's QP has no acceleration limit to stop a zigzag under the velocity bound.
+        forward_velocity: v_max.is_some(),
     };
     let mut bounds_added = v_max.is_some();
     let mut grad = vec![0.0; d];

@@ -103,6 +103,7 @@ fn bench(c: &mut Criterion) {
         limits: Some(Limits::uniform(2, -1.0, 1.0, 4.0, 60.0).unwrap()),
         halfspaces,
         smoothness: Smoothness::Absolute,
+        forward_velocity: false,
     };
     let mut g = c.benchmark_group("smoothing");
     g.sample_size(20);

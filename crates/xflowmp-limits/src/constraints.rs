@@ -136,8 +136,16 @@ impl Inequalities {
     }
 
     /// Adds every limit of coordinate `j` (positions on free samples only; the endpoints are
-    /// checked by [`check_endpoints`]), with difference step `h`.
-    pub fn push_limits(&mut self, idx: &Indexer, j: usize, limits: &Limits, h: f64) {
+    /// checked by [`check_endpoints`]), with difference step `h`; `forward_velocity` also
+    /// bounds the forward differences ([`DiffOperator::forward_velocity`]).
+    pub fn push_limits(
+        &mut self,
+        idx: &Indexer,
+        j: usize,
+        limits: &Limits,
+        h: f64,
+        forward_velocity: bool,
+    ) {
         let len = idx.len;
         for l in 1..len.saturating_sub(1) {
             if limits.upper[j] < f64::INFINITY {
@@ -149,6 +157,10 @@ impl Inequalities {
         }
         let v = DiffOperator::velocity(len, h);
         self.push_two_sided(idx, j, &v, limits.v_max[j], LimitKind::Velocity);
+        if forward_velocity {
+            let f = DiffOperator::forward_velocity(len, h);
+            self.push_two_sided(idx, j, &f, limits.v_max[j], LimitKind::Velocity);
+        }
         let a = DiffOperator::acceleration(len, h);
         self.push_two_sided(idx, j, &a, limits.a_max[j], LimitKind::Acceleration);
         if let Some(jm) = &limits.j_max {

@@ -91,6 +91,7 @@
 //!     limits: Some(Limits::uniform(dof, -1.0, 1.0, 5.0, 100.0)?),
 //!     halfspaces: halfspaces.clone(),
 //!     smoothness: Smoothness::Absolute,
+//!     forward_velocity: false,
 //! };
 //! let q = problem.solve()?; // L·d positions, sample-major
 //! assert_eq!(&q[..2], &[-0.8, 0.0]); // endpoints are exact

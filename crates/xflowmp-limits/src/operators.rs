@@ -64,6 +64,17 @@ impl DiffOperator {
         Self { len, rows }
     }
 
+    /// Forward first differences `(f_{l+1} − f_l)/h`, `l = 0 … L−2`: `L − 1` rows. Bounding them
+    /// bounds every stencil of [`DiffOperator::velocity`] inside the horizon (a central
+    /// difference is the mean of two forward ones) and, unlike the central difference, sees the
+    /// alternating mode `f_l = (−1)^l`, which the central rows leave free.
+    pub fn forward_velocity(len: usize, h: f64) -> Self {
+        let rows = (0..len.saturating_sub(1))
+            .map(|l| vec![(l, -1.0 / h), (l + 1, 1.0 / h)])
+            .collect();
+        Self { len, rows }
+    }
+
     /// `D₃`, forward third difference `(f_{l+3} − 3f_{l+2} + 3f_{l+1} − f_l)/h³`: `L − 3` rows
     /// (none for `L < 4`).
     pub fn jerk(len: usize, h: f64) -> Self {
@@ -133,6 +144,20 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
     use xflowmp_motion::diff;
+
+    #[test]
+    fn only_the_forward_rows_see_the_alternating_mode() {
+        let zigzag: Vec<f64> = (0..8)
+            .map(|l| if l % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
+        let central = DiffOperator::velocity(8, 0.5).apply(&zigzag).unwrap();
+        assert!(central[1..7].iter().all(|v| *v == 0.0), "{central:?}");
+        let forward = DiffOperator::forward_velocity(8, 0.5)
+            .apply(&zigzag)
+            .unwrap();
+        assert_eq!(forward.len(), 7);
+        assert!(forward.iter().all(|v| v.abs() == 4.0), "{forward:?}");
+    }
 
     proptest! {
         #[test]

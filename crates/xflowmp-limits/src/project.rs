@@ -152,7 +152,7 @@ impl Projector {
         let coords = (0..layout.dof)
             .map(|j| {
                 let mut ineq = Inequalities::new(nf);
-                ineq.push_limits(&idx, 0, &limits.coordinate(j), layout.du());
+                ineq.push_limits(&idx, 0, &limits.coordinate(j), layout.du(), false);
                 CoordinateQp {
                     qp: PreparedQp::new(CscMatrix::identity(nf), ineq.matrix(), ineq.kinds()),
                     ineq,

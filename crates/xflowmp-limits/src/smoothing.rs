@@ -68,6 +68,12 @@ pub struct SmoothingProblem {
     /// What the smoothness term penalises.
     #[serde(default)]
     pub smoothness: Smoothness,
+    /// With `limits`, also bound the forward differences `|q_{l+1} − q_l|/dt ≤ v_max`. The
+    /// velocity rows otherwise use the motion's central differences, which cannot see an
+    /// odd–even zigzag: without an acceleration limit a velocity-bound QP can put one into its
+    /// solution (a Gen3 repair came out at TJ ≈ 4000 from a sample at 94).
+    #[serde(default)]
+    pub forward_velocity: bool,
 }
 
 /// The smoothness term of a [`SmoothingProblem`].
@@ -223,7 +229,7 @@ impl SmoothingProblem {
         let mut ineq = Inequalities::new(n);
         if let Some(l) = &self.limits {
             for j in 0..d {
-                ineq.push_limits(&idx, j, l, self.dt);
+                ineq.push_limits(&idx, j, l, self.dt, self.forward_velocity);
             }
         }
         for h in &self.halfspaces {

@@ -22,6 +22,7 @@ fn problem(len: usize, q_ref: Vec<f64>, weight: f64) -> SmoothingProblem {
         limits: None,
         halfspaces: vec![],
         smoothness: Smoothness::Absolute,
+        forward_velocity: false,
     }
 }
 
@@ -79,6 +80,7 @@ fn halfspace_couples_coordinates() {
         },
         limits: Some(Limits::uniform(2, -2.0, 2.0, 50.0, 1e3).unwrap()),
         smoothness: Smoothness::Absolute,
+        forward_velocity: false,
         halfspaces: vec![HalfSpace {
             sample: 4,
             normal: vec![1.0, 1.0],
@@ -269,4 +271,51 @@ fn deviation_smoothness_spreads_a_forced_change_over_about_the_predicted_width()
         .sum();
     let track: f64 = wide.iter().map(|a| a * a).sum();
     assert!((p.objective(&q) - (d2 + 1e-6 * track)).abs() < 1e-12);
+}
+
+#[test]
+fn forward_velocity_rows_bound_every_step_where_the_central_rows_let_steps_through() {
+    // A smoothstep from 0 to 1 over 65 samples (peak speed 1.5), speeds bounded by 1.1,
+    // samples 21..32 pushed 0.03 above it, deviation smoothing. The central rows bound the
+    // mean of two steps, so single steps exceed 1.1 (by 2 % here; an arm's repair reached
+    // 25 %, an odd–even zigzag with TJ ≈ 4000); the forward rows bound every step.
+    let len = 65;
+    let q_ref: Vec<f64> = line(len, 0.0, 1.0)
+        .iter()
+        .map(|u| u * u * (3.0 - 2.0 * u))
+        .collect();
+    let mut p = problem(len, q_ref.clone(), 0.1);
+    p.smoothness = Smoothness::Deviation;
+    p.limits = Some(Limits::uniform(1, -2.0, 2.0, 1.1, f64::INFINITY).unwrap());
+    p.halfspaces = (len / 3..len / 2)
+        .map(|l| HalfSpace {
+            sample: l,
+            normal: vec![1.0],
+            offset: q_ref[l] + 0.03,
+        })
+        .collect();
+    let fastest_step = |q: &[f64]| {
+        q.windows(2)
+            .map(|w| (w[1] - w[0]).abs() / p.dt)
+            .fold(0.0f64, f64::max)
+    };
+    let central_only = p.solve().unwrap();
+    assert!(
+        fastest_step(&central_only) > 1.1 * 1.01,
+        "the central rows alone kept every step within the bound: {}",
+        fastest_step(&central_only)
+    );
+    p.forward_velocity = true;
+    let q = p.solve().unwrap();
+    assert!(
+        fastest_step(&q) <= 1.1 * (1.0 + 1e-6),
+        "a step at {}",
+        fastest_step(&q)
+    );
+    for h in &p.halfspaces {
+        assert!(q[h.sample] >= h.offset - 1e-7, "half-space at {}", h.sample);
+    }
+    // The motion's own (central and end) velocity stencils hold as well.
+    let v = DiffOperator::velocity(len, p.dt).apply(&q).unwrap();
+    assert!(v.iter().all(|x| x.abs() <= 1.1 * (1.0 + 1e-6)), "{v:?}");
 }

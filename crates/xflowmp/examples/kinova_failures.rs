@@ -17,7 +17,8 @@
 //!
 //! The summary gives the successes, the failures by cause, and the trajectory jerkiness
 //! (`xflowmp_eval::jerkiness`, median and max) of every motion the repair replaced, next to the
-//! same samples before repair and to the samples that needed none.
+//! same samples before repair and to the samples that needed none, and the repairs' TJ by the
+//! route that made them (`xflowmp::RepairRoute`).
 //!
 //! `RAYON_NUM_THREADS=1 cargo run --release -p xflowmp --example kinova_failures -- fixtures/weights/kinova-xflowmp.safetensors [tasks=10] [samples=25] ['{"solver":"euler","steps":10}']`
 use std::collections::BTreeMap;
@@ -129,6 +130,31 @@ struct Detail {
     /// Largest `|q̇_j|/v_j`, its joint and sample.
     velocity_ratio: f64,
     velocity_at: (usize, usize),
+}
+
+/// Where a motion's position second difference peaks (normalised units): the sample, the joint,
+/// and the joint's positions and first differences around it.
+fn print_acceleration_peak(layout: &MotionLayout, m: &[f32]) {
+    let (len, h) = (layout.len, layout.du());
+    let mut best = (0.0f64, 0usize, 0usize);
+    for j in 0..layout.dof {
+        let q = layout.extract_f64(m, Channel::Position, j);
+        for l in 1..len - 1 {
+            let a = ((q[l + 1] - 2.0 * q[l] + q[l - 1]) / (h * h)).abs();
+            if a > best.0 {
+                best = (a, l, j);
+            }
+        }
+    }
+    let (a, l, j) = best;
+    let q = layout.extract_f64(m, Channel::Position, j);
+    let window = l.saturating_sub(4)..(l + 5).min(len);
+    let qs: Vec<String> = window.clone().map(|i| format!("{:.4}", q[i])).collect();
+    let vs: Vec<String> = window
+        .skip(1)
+        .map(|i| format!("{:.3}", (q[i] - q[i - 1]) / h))
+        .collect();
+    println!("    |q̈| peaks at {a:.0} (sample {l}, joint {j}); q {qs:?}; Δq/h {vs:?}");
 }
 
 /// The [`Detail`] of normalised motion `m`, in the environment's physical units.
@@ -273,6 +299,9 @@ fn main() -> anyhow::Result<()> {
     let mut causes = BTreeMap::<String, usize>::new();
     // TJ of the repaired motions, of the same samples before repair, of the samples not repaired.
     let (mut tj_repaired, mut tj_before, mut tj_other) = (vec![], vec![], vec![]);
+    // TJ of the kept repairs by the route that made them (the repair is deterministic, so it is
+    // re-run here to learn its route).
+    let mut tj_by_route = BTreeMap::<String, Vec<f64>>::new();
     let t0 = std::time::Instant::now();
     for (k, g) in groups.iter().enumerate() {
         let plan = planner.plan(&g.task, n, k as u64)?;
@@ -296,8 +325,31 @@ fn main() -> anyhow::Result<()> {
             let tried = pv.is_some_and(|p| !p.collision_free);
             attempted += usize::from(tried);
             if plan.repaired[i] {
-                tj_repaired.push(jerkiness(&layout, &m)?);
+                let tj = jerkiness(&layout, &m)?;
+                tj_repaired.push(tj);
                 tj_before.push(jerkiness(&layout, &projected)?);
+                // The planner projects a repaired motion once more, so the final motion is not
+                // the repair's output; the route is the re-run's.
+                let route = match env.repair_with_route(
+                    &layout,
+                    &projected,
+                    planner.settings.repair_weight,
+                ) {
+                    Some((r, route)) => {
+                        if tj > 1000.0 {
+                            print_acceleration_peak(&layout, &r);
+                            println!(
+                                "  task {k} sample {i}: {route:?}, TJ {tj:.0} final, {:.0} as \
+                                 repaired, {:.0} before",
+                                jerkiness(&layout, &r)?,
+                                jerkiness(&layout, &projected)?
+                            );
+                        }
+                        format!("{route:?}")
+                    }
+                    None => "(re-run found none)".into(),
+                };
+                tj_by_route.entry(route).or_default().push(tj);
             } else {
                 tj_other.push(jerkiness(&layout, &m)?);
             }
@@ -341,5 +393,11 @@ fn main() -> anyhow::Result<()> {
         tj_repaired.len(),
         tj_other.len()
     );
+    for (route, tjs) in &mut tj_by_route {
+        let count = tjs.len();
+        let mean = tjs.iter().sum::<f64>() / count as f64;
+        let (m, x) = median_max(tjs);
+        println!("  {route}: {count} repairs, TJ mean {mean:.1}, median {m:.1}, max {x:.1}");
+    }
     Ok(())
 }

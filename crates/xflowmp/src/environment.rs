@@ -183,6 +183,41 @@ impl<C: CollisionChecker + Send + Sync> Environment for CheckerEnvironment<C> {
     }
 
     fn repair(&self, layout: &MotionLayout, motion: &[f32], weight: f64) -> Option<Vec<f32>> {
+        self.repair_with_route(layout, motion, weight)
+            .map(|(m, _)| m)
+    }
+}
+
+/// Which way [`CheckerEnvironment::repair_with_route`] found its motion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RepairRoute {
+    /// The SQP from the sample (deviation smoothing) cleared it, within any velocity limits.
+    Sqp,
+    /// The SQP cleared it too fast; the velocity-limited SQP at this multiple of the weight did
+    /// it within the limits.
+    VelocityLimited {
+        /// Multiple of the repair weight that succeeded.
+        weight_factor: f64,
+    },
+    /// The SQP cleared it too fast and no velocity-limited SQP did better: the too-fast motion.
+    TooFast,
+    /// The SQP stalled; an RRT detour of the colliding stretches, smoothed by the SQP
+    /// (`smoothed`), or its kinked polyline when no seed's SQP succeeded.
+    Detour {
+        /// Whether the detour's SQP succeeded.
+        smoothed: bool,
+    },
+}
+
+impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
+    /// [`Environment::repair`], also saying which route produced the motion (for diagnostics:
+    /// the routes differ in how much they change a sample).
+    pub fn repair_with_route(
+        &self,
+        layout: &MotionLayout,
+        motion: &[f32],
+        weight: f64,
+    ) -> Option<(Vec<f32>, RepairRoute)> {
         let q_ref = self.physical_positions(layout, motion);
         let mut cfg = self.repair_config.clone();
         cfg.smoothing_weight = weight;
@@ -192,8 +227,8 @@ impl<C: CollisionChecker + Send + Sync> Environment for CheckerEnvironment<C> {
         // SQP fails comes back as its kinked polyline (0 rounds, TJ ~1e4 on RobotPointMass),
         // so a few other RRT seeds are tried before settling for the first polyline. Fixed
         // seeds: the repair is a function of the motion.
-        let q = match repair_sqp(&self.checker, &q_ref, &cfg) {
-            Ok((q, _)) => q,
+        let (q, route) = match repair_sqp(&self.checker, &q_ref, &cfg) {
+            Ok((q, _)) => (q, RepairRoute::Sqp),
             Err(_) => {
                 let mut polyline = None;
                 let mut smoothed = None;
@@ -209,15 +244,19 @@ impl<C: CollisionChecker + Send + Sync> Environment for CheckerEnvironment<C> {
                         Err(_) => {}
                     }
                 }
-                smoothed.or(polyline)?
+                match (smoothed, polyline) {
+                    (Some(q), _) => (q, RepairRoute::Detour { smoothed: true }),
+                    (None, Some(q)) => (q, RepairRoute::Detour { smoothed: false }),
+                    (None, None) => return None,
+                }
             }
         };
         let repaired = self.motion_of(layout, &q)?;
         let Some(v_max) = &self.velocity_limits else {
-            return Some(repaired);
+            return Some((repaired, route));
         };
         if self.is_within_limits(layout, &repaired) {
-            return Some(repaired);
+            return Some((repaired, route));
         }
         // Too fast: a repair that pushes an arm clear of the shelf over a few samples can exceed
         // a joint's velocity limit (on the Gen3 up to 2× the elbow's; 2–4 % of samples stayed
@@ -237,12 +276,13 @@ impl<C: CollisionChecker + Send + Sync> Environment for CheckerEnvironment<C> {
             if let Ok((q, _)) = repair_sqp_within_velocity(&self.checker, &q_ref, &cfg, &v_u) {
                 if let Some(m) = self.motion_of(layout, &q) {
                     if self.is_within_limits(layout, &m) {
-                        return Some(m);
+                        let weight_factor = factor;
+                        return Some((m, RepairRoute::VelocityLimited { weight_factor }));
                     }
                 }
             }
         }
-        Some(repaired)
+        Some((repaired, RepairRoute::TooFast))
     }
 }
 

@@ -22,7 +22,9 @@ mod error;
 mod planner;
 mod settings;
 
-pub use environment::{CheckerEnvironment, Environment, Judge, REPAIR_CLEARANCE_BUFFER};
+pub use environment::{
+    CheckerEnvironment, Environment, Judge, RepairRoute, REPAIR_CLEARANCE_BUFFER,
+};
 pub use error::PlanError;
 pub use planner::{
     recorded_limits, recorded_settings, Plan, PlanTiming, Planner, LIMITS_INFO_KEY,
