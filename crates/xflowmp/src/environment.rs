@@ -193,13 +193,14 @@ impl<C: CollisionChecker + Send + Sync> Environment for CheckerEnvironment<C> {
 pub enum RepairRoute {
     /// The SQP from the sample (deviation smoothing) cleared it, within any velocity limits.
     Sqp,
-    /// The SQP cleared it too fast; the velocity-limited SQP at this multiple of the weight did
-    /// it within the limits.
+    /// The first repair (SQP or detour) was too fast; the velocity-limited SQP at this multiple
+    /// of the weight cleared it within the limits.
     VelocityLimited {
         /// Multiple of the repair weight that succeeded.
         weight_factor: f64,
     },
-    /// The SQP cleared it too fast and no velocity-limited SQP did better: the too-fast motion.
+    /// The first repair was too fast and no velocity-limited SQP did better: the too-fast
+    /// motion (which the limits check then rejects).
     TooFast,
     /// The SQP stalled; an RRT detour of the colliding stretches, smoothed by the SQP
     /// (`smoothed`), or its kinked polyline when no seed's SQP succeeded.
@@ -276,8 +277,10 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
             if let Ok((q, _)) = repair_sqp_within_velocity(&self.checker, &q_ref, &cfg, &v_u) {
                 if let Some(m) = self.motion_of(layout, &q) {
                     if self.is_within_limits(layout, &m) {
-                        let weight_factor = factor;
-                        return Some((m, RepairRoute::VelocityLimited { weight_factor }));
+                        let route = RepairRoute::VelocityLimited {
+                            weight_factor: factor,
+                        };
+                        return Some((m, route));
                     }
                 }
             }
@@ -364,6 +367,15 @@ mod tests {
         let held = limited.repair(&layout, &motion, 1e-4).unwrap();
         assert!(limited.is_collision_free(&layout, &held));
         assert!(limited.is_within_limits(&layout, &held));
+        // The routes: the plain SQP without limits, a velocity-limited SQP with them.
+        let (m, route) = free.repair_with_route(&layout, &motion, 1e-4).unwrap();
+        assert_eq!((m, route), (fast, RepairRoute::Sqp));
+        let (m, route) = limited.repair_with_route(&layout, &motion, 1e-4).unwrap();
+        assert_eq!(m, held);
+        assert!(
+            matches!(route, RepairRoute::VelocityLimited { .. }),
+            "{route:?}"
+        );
     }
 
     #[test]
