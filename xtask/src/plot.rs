@@ -173,14 +173,25 @@ pub fn draw_plan(view: &PlanView<'_>, path: &Path) -> anyhow::Result<Option<usiz
         bail!("the plan has no samples to draw");
     }
     let best = view.feasible.iter().position(|f| *f).unwrap_or(0);
+    write_arm_svg(view.normaliser, view.motions, best, path)?;
+    Ok(Some(best))
+}
+
+/// The Gen3 along motion `index` of a normalised batch, over the shelf.
+fn write_arm_svg(
+    normaliser: &Normaliser,
+    motions: &MotionBatch,
+    index: usize,
+    path: &Path,
+) -> anyhow::Result<()> {
     let motion = xflowmp_kinova::JointMotion::from_normalised(
-        view.normaliser,
-        &view.motions.layout(),
-        &view.motions.row_vec(best),
+        normaliser,
+        &motions.layout(),
+        &motions.row_vec(index),
     )?;
     let scene = xflowmp_kinova::Scene::gen3_shelf()?;
     xflowmp_kinova::plot::write_motion_svg(&scene, &motion, path)?;
-    Ok(Some(best))
+    Ok(())
 }
 
 /// The fields of a plan file (`sample --out`) a picture needs. The motions are in physical
@@ -342,16 +353,7 @@ fn draw_experts(
                 ),
             )?;
         }
-        None => {
-            let g = &chosen[0];
-            let motion = xflowmp_kinova::JointMotion::from_normalised(
-                &normaliser,
-                &g.experts.layout(),
-                &g.experts.row_vec(0),
-            )?;
-            let scene = xflowmp_kinova::Scene::gen3_shelf()?;
-            xflowmp_kinova::plot::write_motion_svg(&scene, &motion, out)?;
-        }
+        None => write_arm_svg(&normaliser, &chosen[0].experts, 0, out)?,
     }
     Ok(())
 }

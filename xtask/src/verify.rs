@@ -432,14 +432,22 @@ fn draw_arm_figure(
         .cloned()
         .context("weights without a normaliser")?;
     let plan = planner.plan(&groups[0].task, 25, 1000)?;
-    let (_, motion) = crate::sample::best_arm_motion(&plan, &normaliser)?;
-    let scene = xflowmp_kinova::Scene::gen3_shelf()?;
+    let feasible: Vec<bool> = plan.verdicts.iter().map(|v| v.success()).collect();
     let dir = workspace_root().join("docs/img");
     std::fs::create_dir_all(&dir)?;
-    xflowmp_kinova::plot::write_motion_svg(
-        &scene,
-        &motion,
-        dir.join(format!("kinova-{}-task0.svg", method.key())),
+    let view = crate::plot::PlanView {
+        bench: Bench::Kinova,
+        title: String::new(),
+        normaliser: &normaliser,
+        task: &plan.task,
+        raw: &plan.raw,
+        projected: &plan.projected,
+        motions: &plan.motions,
+        feasible: &feasible,
+    };
+    crate::plot::draw_plan(
+        &view,
+        &dir.join(format!("kinova-{}-task0.svg", method.key())),
     )?;
     Ok(())
 }
