@@ -297,11 +297,10 @@ pub struct Evaluation {
     pub mmd_se: f64,
 }
 
-/// Per-task MMDs and per-sample TJ, EC and verdict counts of one view of the plans (raw,
-/// before repair, final).
+/// Per-sample TJ, EC and verdict counts, and per-task MMD, TJ and EC, of one view of the plans
+/// (raw, before repair, final).
 #[derive(Default)]
 struct Tally {
-    mmds: Vec<f64>,
     tjs: Vec<f64>,
     ecs: Vec<f64>,
     per_task: PerTask,
@@ -320,7 +319,6 @@ impl Tally {
     ) -> anyhow::Result<()> {
         let rows: Vec<Vec<f32>> = (0..motions.batch()).map(|i| motions.row_vec(i)).collect();
         let task_mmd = mmd(layout, &rows, experts)?;
-        self.mmds.push(task_mmd);
         let (tj0, ec0) = (self.tjs.len(), self.ecs.len());
         for m in &rows {
             self.tjs.push(jerkiness(layout, m)?);
@@ -338,7 +336,7 @@ impl Tally {
     }
 
     fn mmd(&self) -> anyhow::Result<Stats> {
-        Stats::of(&self.mmds).context("no tasks")
+        Stats::of(&self.per_task.mmd).context("no tasks")
     }
     fn tj(&self) -> anyhow::Result<Stats> {
         Stats::of(&self.tjs).context("no samples")
@@ -415,7 +413,7 @@ pub fn evaluate_planner(
             without_repair: projected.metrics()?,
         },
         mmd_raw: raw.mmd()?.mean,
-        mmd_se: fin.mmd()?.std / (fin.mmds.len() as f64).sqrt(),
+        mmd_se: fin.mmd()?.std / (fin.per_task.mmd.len() as f64).sqrt(),
         tj_raw_median: raw.tj()?.median,
         field_evals: evals as f64 / groups.len() as f64,
     })
