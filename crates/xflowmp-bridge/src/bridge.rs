@@ -3,7 +3,7 @@
 use faer::Mat;
 use rand::Rng;
 use rand_distr::StandardNormal;
-use xflowmp_motion::{MotionBatch, MotionLayout};
+use xflowmp_motion::{Channel, MotionBatch, MotionLayout};
 
 use crate::method::{preset_parts, preset_scope, xflowmp_parts};
 use crate::{
@@ -148,6 +148,50 @@ impl Bridge {
     /// Whether this bridge trains a score network.
     pub fn has_score(&self) -> bool {
         self.score_head
+    }
+
+    /// The lowest score loss `E‖σ_s s_θ + ε‖²` (per coordinate, as the trainer averages it)
+    /// that any score network can reach at flow time `s` when the task fixes the data `x1` and
+    /// the noise `x0 ~ N(0, I)` is independent of it. `None` without a score head or at
+    /// `σ_s = 0`.
+    ///
+    /// At one sample and coordinate, with `x1` known, `x_s − b(s)x1 = M z + σ_s ε` where
+    /// `z ~ N(0, I₃)` are x0's position, velocity and acceleration channels and `M` holds the
+    /// path's noise weights (row q: `a, e, f` of [`crate::PathCoefficients`]; rows q̇, q̈: their `a`).
+    /// The best score is `σ_s s* = −E[ε | x_s] = −σ_s C⁻¹(x_s − b x1)` with
+    /// `C = MMᵀ + σ_s² I`, and the loss it leaves is
+    ///
+    /// `floor(s) = 1 − σ_s² tr(C⁻¹) / 3`.
+    ///
+    /// When `σ_s` is small against the noise still in `x_s`, `ε` is almost unidentifiable and
+    /// the floor is near 1: a score loss near 1 is then what a perfect network reaches, not a
+    /// failure to learn. Uncertainty in `x1` (several experts per task) only raises the floor.
+    pub fn score_loss_floor(&self, s: f64) -> Option<f64> {
+        let sigma = self.noise.sigma(s);
+        if !self.score_head || sigma <= 0.0 || !(0.0..=1.0).contains(&s) {
+            return None;
+        }
+        let mut m = [[0.0f64; 3]; 3];
+        for (row, channel) in Channel::ALL.into_iter().enumerate() {
+            let c = self.path.coefficients(s, channel);
+            m[row][row] += c.x0;
+            m[row][Channel::Velocity as usize] += c.x0_vel;
+            m[row][Channel::Acceleration as usize] += c.x0_acc;
+        }
+        let mut cov = [[0.0f64; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                cov[i][j] = (0..3).map(|k| m[i][k] * m[j][k]).sum::<f64>();
+            }
+            cov[i][i] += sigma * sigma;
+        }
+        // tr(C⁻¹) = (sum of the diagonal cofactors) / det C, for a 3 × 3 C.
+        let minor =
+            |i: usize, j: usize, k: usize, l: usize| cov[i][k] * cov[j][l] - cov[i][l] * cov[j][k];
+        let det = cov[0][0] * minor(1, 2, 1, 2) - cov[0][1] * minor(1, 2, 0, 2)
+            + cov[0][2] * minor(1, 2, 0, 1);
+        let trace_inv = (minor(1, 2, 1, 2) + minor(0, 2, 0, 2) + minor(0, 1, 0, 1)) / det;
+        Some(1.0 - sigma * sigma * trace_inv / 3.0)
     }
 
     /// Diffusion `g` of the sampling SDE `dx = [v_θ + ½ g² s_θ] ds + g dW`.

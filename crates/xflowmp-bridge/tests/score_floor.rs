@@ -1,0 +1,108 @@
+//! `Bridge::score_loss_floor`: a hand-computed value, its order in σ, and agreement with the
+//! best linear score fitted to the bridge's own samples (Monte Carlo).
+
+use approx::assert_relative_eq;
+use proptest::prelude::*;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use xflowmp_bridge::prelude::*;
+use xflowmp_motion::{Channel, MotionLayout};
+
+#[test]
+fn linear_order_one_by_hand() {
+    // k = 1, σ = 1, s = ½: every channel is y = ½ z + ½ ε, so E[ε|y] = y and the loss left is
+    // 1 − (¼)/(¼ + ¼) = ½.
+    let b = Bridge::xflowmp(1.0, 1).unwrap();
+    assert_relative_eq!(b.score_loss_floor(0.5).unwrap(), 0.5, epsilon = 1e-12);
+}
+
+#[test]
+fn no_floor_without_a_score_head() {
+    for m in [Method::Fm, Method::OtCfm, Method::Si] {
+        assert_eq!(Bridge::preset(m).score_loss_floor(0.5), None, "{m:?}");
+    }
+    let b = Bridge::xflowmp(0.1, 3).unwrap();
+    assert_eq!(b.score_loss_floor(0.0), None, "σ_0 = 0");
+    assert_eq!(b.score_loss_floor(1.5), None, "outside [0, 1]");
+}
+
+/// Solves `A x = r` for a 3 × 3 `A` by Gaussian elimination with partial pivoting.
+fn solve3(mut a: [[f64; 3]; 3], mut r: [f64; 3]) -> [f64; 3] {
+    for c in 0..3 {
+        let p = (c..3)
+            .max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))
+            .unwrap();
+        a.swap(c, p);
+        r.swap(c, p);
+        for i in c + 1..3 {
+            let (f, pivot) = (a[i][c] / a[c][c], a[c]);
+            for (x, p) in a[i].iter_mut().zip(pivot).skip(c) {
+                *x -= f * p;
+            }
+            r[i] -= f * r[c];
+        }
+    }
+    let mut x = [0.0; 3];
+    for i in (0..3).rev() {
+        x[i] = (r[i] - (i + 1..3).map(|j| a[i][j] * x[j]).sum::<f64>()) / a[i][i];
+    }
+    x
+}
+
+#[test]
+fn floor_matches_the_best_linear_score_on_bridge_samples() {
+    // x1 = 0, so x_s = M z + σ_s ε exactly as the bridge builds it. Estimate Cov(x_s) and
+    // Cov(ε, x_s) per channel triple from its samples, fit E[ε | x_s] linearly (optimal for
+    // Gaussians), and compare the loss it leaves with the closed form.
+    let len = 80_000;
+    let lay = MotionLayout::new(len, 1).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    for (sigma, order, s) in [(0.1, 3, 0.5), (1.0, 3, 0.3), (1.0, 1, 0.8), (0.3, 2, 0.9)] {
+        let b = Bridge::xflowmp(sigma, order).unwrap();
+        let draw = |rng: &mut ChaCha8Rng| -> Vec<f64> {
+            (0..lay.width())
+                .map(|_| StandardNormal.sample(rng))
+                .collect()
+        };
+        let (x0, eps) = (draw(&mut rng), draw(&mut rng));
+        let x1 = vec![0.0; lay.width()];
+        let out = b.sample_at(&lay, s, &x0, &x1, &eps).unwrap();
+        let at = |v: &[f64], l: usize| -> [f64; 3] { Channel::ALL.map(|c| v[lay.index(l, c, 0)]) };
+        let (mut cyy, mut cey) = ([[0.0; 3]; 3], [[0.0; 3]; 3]);
+        for l in 0..len {
+            let (y, e) = (at(&out.x_s, l), at(&eps, l));
+            for i in 0..3 {
+                for j in 0..3 {
+                    cyy[i][j] += y[i] * y[j] / len as f64;
+                    cey[i][j] += e[i] * y[j] / len as f64;
+                }
+            }
+        }
+        // Explained variance tr(Σ_εy Σ_yy⁻¹ Σ_yε), one channel of ε at a time.
+        let explained: f64 = (0..3)
+            .map(|c| {
+                let w = solve3(cyy, cey[c]);
+                (0..3).map(|j| w[j] * cey[c][j]).sum::<f64>()
+            })
+            .sum();
+        let monte_carlo = 1.0 - explained / 3.0;
+        let floor = b.score_loss_floor(s).unwrap();
+        assert!(
+            (monte_carlo - floor).abs() < 0.01,
+            "σ {sigma} k {order} s {s}: Monte Carlo {monte_carlo:.4} against floor {floor:.4}"
+        );
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    #[test]
+    fn more_noise_is_easier_to_identify(s in 0.01f64..0.99, lo in 0.05f64..2.0, factor in 1.01f64..4.0, order in 1u8..=3) {
+        let small = Bridge::xflowmp(lo, order).unwrap().score_loss_floor(s).unwrap();
+        let large = Bridge::xflowmp(lo * factor, order).unwrap().score_loss_floor(s).unwrap();
+        prop_assert!(small > 0.0 && small <= 1.0 && large > 0.0 && large <= 1.0);
+        prop_assert!(large < small, "σ {lo} → {}: floor {small} → {large}", lo * factor);
+    }
+}
