@@ -21,9 +21,11 @@ pub struct VerifyArgs {
     /// a run of some writes its table to target/verify/results.md.
     #[arg(long, value_enum)]
     pub bench: Vec<Bench>,
-    /// Test tasks per benchmark.
-    #[arg(long, default_value_t = 10)]
-    pub tasks: usize,
+    /// Test tasks per benchmark (default: every held-out test task: RobotPointMass 20, LASA 30,
+    /// Kinova 12). Ten tasks could not tell most methods apart (session 7: FM's lead over
+    /// XFlowMP on RobotPointMass was a tie over 10 and significant over 20).
+    #[arg(long)]
+    pub tasks: Option<usize>,
     /// Samples per task.
     #[arg(long, default_value_t = 25)]
     pub n: usize,
@@ -116,7 +118,7 @@ pub fn paired_t(a: &[f64], b: &[f64]) -> Option<(f64, f64, f64)> {
 
 pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
     let (tasks, n) = if args.quick {
-        (3, 8)
+        (Some(3), 8)
     } else {
         (args.tasks, args.n)
     };
@@ -160,7 +162,9 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
         }
         let data = bench.dataset(false)?;
         let mut groups = data.test.by_task();
-        groups.truncate(tasks.min(groups.len()));
+        if let Some(tasks) = tasks {
+            groups.truncate(tasks);
+        }
         if bench == Bench::Lasa {
             // One test demonstration per task is too few for an MMD reference: compare with all
             // demonstrations of the task's shape (train and test), as the issue asks.
@@ -227,8 +231,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
         });
         write_atomic(
             &md,
-            results_markdown(&results, &references, &missing, tasks, n, threads, &sampler)
-                .as_bytes(),
+            results_markdown(&results, &references, &missing, n, threads, &sampler).as_bytes(),
         )?;
         eprintln!("table → {}", md.display());
     }
@@ -762,16 +765,20 @@ fn results_markdown(
     results: &BTreeMap<&str, BTreeMap<&str, MethodResult>>,
     references: &BTreeMap<&str, String>,
     missing: &[String],
-    tasks: usize,
     n: usize,
     threads: usize,
     sampler: &str,
 ) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# Results\n");
+    let tasks = results
+        .iter()
+        .filter_map(|(bench, rows)| Some(format!("{bench} {}", rows.values().next()?.tasks_total)))
+        .collect::<Vec<_>>()
+        .join(", ");
     let _ = writeln!(
         s,
-        "Written by `cargo xtask verify` ({tasks} held-out test tasks per benchmark, {n} samples each, \
+        "Written by `cargo xtask verify` ({tasks} held-out test tasks, {n} samples each, \
          {threads} threads, CPU; {sampler}; then projection and repair). All metrics in the normalised units of SPEC §2 (positions in [-1, 1], \
          time u ∈ [0, 1]); the paper's numbers are from an RTX 4090 with an unknown MMD scale, so \
          compare orderings, not values.\n"
