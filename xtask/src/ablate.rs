@@ -10,7 +10,7 @@ use serde::Serialize;
 use xflowmp::{DriftForm, SamplerSettings};
 use xflowmp_bridge::Method;
 use xflowmp_data::TaskGroup;
-use xflowmp_integrate::{AdaptiveSdeSettings, SolverConfig, Tsit45Settings};
+use xflowmp_integrate::{AdaptiveSdeSettings, SolverConfig, TimeGrid, Tsit45Settings};
 
 use crate::bench::{load_planner, rpm_config, shipped_weights, workspace_root, Bench};
 use crate::sample::write_atomic;
@@ -49,6 +49,13 @@ pub struct AblateArgs {
     /// `1e-2,1e-3,1e-4`.
     #[arg(long, value_delimiter = ',')]
     pub repair_weight: Vec<f64>,
+    /// With `--single`: this solver (JSON, as `sample --solver`) instead of the recorded one,
+    /// with the probability-flow drift for an ODE solver and the SDE drift for a stochastic one.
+    #[arg(long)]
+    pub solver: Option<String>,
+    /// With `--single`: this time grid (JSON, as `sample --time-grid`).
+    #[arg(long, value_parser = crate::bench::parse_time_grid)]
+    pub time_grid: Option<TimeGrid>,
     /// Tasks to evaluate on: `validation` (unseen tasks, the default) or `train` (the first
     /// tasks of the training split, with their training experts as the MMD reference). The gap
     /// between the two separates underfitting from a failure to generalise to new tasks.
@@ -140,6 +147,27 @@ fn grid(has_score: bool) -> Vec<(String, SamplerSettings)> {
         ("ODE rk4 ×10".into(), ode(SolverConfig::Rk4 { steps: 10 })),
         ("ODE rk4 ×25".into(), ode(SolverConfig::Rk4 { steps: 25 })),
         (
+            "ODE euler ×10, grid ρ 2".into(),
+            SamplerSettings {
+                time_grid: TimeGrid::Power { rho: 2.0 },
+                ..ode(SolverConfig::Euler { steps: 10 })
+            },
+        ),
+        (
+            "ODE euler ×10, grid ρ 3".into(),
+            SamplerSettings {
+                time_grid: TimeGrid::Power { rho: 3.0 },
+                ..ode(SolverConfig::Euler { steps: 10 })
+            },
+        ),
+        (
+            "ODE rk4 ×5, grid ρ 2".into(),
+            SamplerSettings {
+                time_grid: TimeGrid::Power { rho: 2.0 },
+                ..ode(SolverConfig::Rk4 { steps: 5 })
+            },
+        ),
+        (
             "ODE tsit45 rtol 1e-3".into(),
             ode(SolverConfig::Tsit45(Tsit45Settings {
                 rtol: 1e-3,
@@ -217,6 +245,10 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
         "--write and --adopt choose the planner's defaults, which must be measured on the \
          validation split, not on training tasks"
     );
+    anyhow::ensure!(
+        args.single || (args.solver.is_none() && args.time_grid.is_none()),
+        "--solver and --time-grid choose the row of --single; the full grid has its own rows"
+    );
     let groups = match args.split {
         Split::Validation => validation_groups(args.bench, args.tasks)?,
         Split::Train => train_groups(args.bench, args.tasks)?,
@@ -233,7 +265,21 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
         } else {
             "default settings"
         };
-        let settings = recorded.unwrap_or_default();
+        let mut settings = recorded.unwrap_or_default();
+        let mut label = label.to_string();
+        if let Some(j) = &args.solver {
+            settings.solver = serde_json::from_str(j).with_context(|| format!("--solver '{j}'"))?;
+            settings.form = if settings.solver.is_stochastic() {
+                DriftForm::Sde
+            } else {
+                DriftForm::ProbabilityFlow
+            };
+            label = format!("{label}, solver {j}");
+        }
+        if let Some(g) = args.time_grid {
+            settings.time_grid = g;
+            label = format!("{label}, grid {}", serde_json::to_string(&g)?);
+        }
         if args.repair_weight.is_empty() {
             vec![(label.to_string(), settings)]
         } else {

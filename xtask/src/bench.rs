@@ -269,6 +269,19 @@ pub struct SamplerArgs {
     /// (`SamplerSettings::repair_weight`). Overrides the recorded or chosen settings' value.
     #[arg(long)]
     pub repair_weight: Option<f64>,
+    /// Where the fixed-step solvers put their steps, as JSON: '{"kind":"uniform"}' or
+    /// '{"kind":"power","rho":3}' (steps shrinking towards the data end;
+    /// `SamplerSettings::time_grid`). Overrides the recorded or chosen settings' value.
+    #[arg(long, value_parser = parse_time_grid)]
+    pub time_grid: Option<xflowmp_integrate::TimeGrid>,
+}
+
+/// Parses and checks a `--time-grid` JSON value.
+pub fn parse_time_grid(s: &str) -> anyhow::Result<xflowmp_integrate::TimeGrid> {
+    let g: xflowmp_integrate::TimeGrid =
+        serde_json::from_str(s).with_context(|| format!("--time-grid '{s}'"))?;
+    g.validate()?;
+    Ok(g)
 }
 
 impl SamplerArgs {
@@ -298,6 +311,9 @@ impl SamplerArgs {
         }
         if let Some(w) = self.repair_weight {
             planner.settings.repair_weight = w;
+        }
+        if let Some(g) = self.time_grid {
+            planner.settings.time_grid = g;
         }
     }
 }

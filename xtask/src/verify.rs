@@ -209,7 +209,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
     write_atomic(&out, serde_json::to_string_pretty(&results)?.as_bytes())?;
     eprintln!("results → {}", out.display());
     if !args.quick {
-        let sampler = match (args.sampler.settings()?, args.sampler.tracking) {
+        let mut sampler = match (args.sampler.settings()?, args.sampler.tracking) {
             (Some(s), beta) => format!(
                 "every method sampled with `{}` ({:?} form, projection β {})",
                 serde_json::to_string(&s.solver)?,
@@ -221,6 +221,9 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
                 "each weights file's recorded sampler settings (else RK4 × 10), projection β {beta}"
             ),
         };
+        if let Some(g) = args.sampler.time_grid {
+            sampler += &format!(", time grid `{}`", serde_json::to_string(&g)?);
+        }
         // docs/results.md is the record of a whole run; a run of some benchmarks only must not
         // replace it with a table that lacks the others.
         let all = results.len() == Bench::ALL.len();

@@ -309,6 +309,7 @@ fn report() {
         let opts = RunOptions {
             snapshots_at: &[0.25, 0.5, 0.75],
             hook: Some(&mut pin),
+            ..Default::default()
         };
         solve_tsit45(&tsit(), f, &x, (0.0, 1.0), opts)
             .unwrap()

@@ -48,6 +48,7 @@ fn main() -> Result<(), IntegrateError> {
         let opts = RunOptions {
             snapshots_at: &[0.5],
             hook: None,
+            ..Default::default()
         };
         let sol = integrate(&cfg, &mut field, diffusion, &x0, (0.0, 1.0), 42, opts)?;
         let err = sol

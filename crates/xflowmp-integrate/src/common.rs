@@ -2,14 +2,15 @@
 
 use crate::{
     all_finite, Diffusion, IntegrateError, Real, RunOptions, Snapshot, SolveStats, StepHook,
-    VectorField,
+    TimeGrid, VectorField,
 };
 
-/// A validated flow-time range `s0 < s1`.
+/// A validated flow-time range `s0 < s1` and the fixed-step grid over it.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Span {
     pub s0: f64,
     pub s1: f64,
+    pub time_grid: TimeGrid,
 }
 
 impl Span {
@@ -17,16 +18,16 @@ impl Span {
         if !(s0.is_finite() && s1.is_finite() && s0 < s1) {
             return Err(IntegrateError::InvalidRange { s0, s1 });
         }
-        Ok(Self { s0, s1 })
+        Ok(Self {
+            s0,
+            s1,
+            time_grid: TimeGrid::Uniform,
+        })
     }
 
-    /// Grid point `i` of `n` equal steps; the last one is exactly `s1`.
+    /// Grid point `i` of `n` steps ([`TimeGrid::point`]); the last one is exactly `s1`.
     pub fn grid(&self, i: usize, n: usize) -> f64 {
-        if i == n {
-            self.s1
-        } else {
-            self.s0 + (self.s1 - self.s0) * (i as f64 / n as f64)
-        }
+        self.time_grid.point(self.s0, self.s1, i, n)
     }
 }
 
@@ -217,8 +218,22 @@ pub(crate) fn prepare<T: Real>(
     s_range: (f64, f64),
     opts: &RunOptions<'_, T>,
 ) -> Result<(Span, Recorder<T>), IntegrateError> {
-    let span = Span::new(s_range)?;
+    let mut span = Span::new(s_range)?;
+    opts.time_grid.validate()?;
+    span.time_grid = opts.time_grid;
     check_state(x0)?;
     let rec = Recorder::new(opts.snapshots_at, span)?;
     Ok((span, rec))
+}
+
+/// Rejects a non-uniform grid for a solver that chooses its own steps.
+pub(crate) fn require_uniform_grid<T: Real>(
+    solver: &'static str,
+    opts: &RunOptions<'_, T>,
+) -> Result<(), IntegrateError> {
+    if opts.time_grid == TimeGrid::Uniform {
+        Ok(())
+    } else {
+        Err(IntegrateError::GridOfAdaptiveSolver { solver })
+    }
 }

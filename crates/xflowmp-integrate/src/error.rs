@@ -25,6 +25,12 @@ pub enum IntegrateError {
         /// What it must satisfy.
         why: &'static str,
     },
+    /// A non-uniform [`crate::TimeGrid`] was given to a solver that chooses its own steps.
+    #[error("{solver} chooses its own steps: a time grid applies to the fixed-step solvers only")]
+    GridOfAdaptiveSolver {
+        /// The adaptive solver's name.
+        solver: &'static str,
+    },
     /// The initial state has no entries.
     #[error("the initial state is empty")]
     EmptyState,

@@ -14,7 +14,8 @@
 //! * Every solver returns the final state and [`SolveStats`] (field calls, accepted and rejected
 //!   steps), optional [`Snapshot`]s at requested `s`, and takes an optional [`StepHook`] applied
 //!   after every step (inpainting of start and goal), off by default ([`RunOptions`]).
-//! * [`SolverConfig`] (serde) names a solver and its settings; [`integrate`] runs it.
+//! * [`SolverConfig`] (serde) names a solver and its settings; [`integrate`] runs it. The
+//!   fixed-step solvers take equal steps or a [`TimeGrid`] that shrinks them towards `s1`.
 //!
 //! Bad arguments (zero steps, reversed range, NaN state, bad tolerances) and failing or
 //! non-finite fields give an [`IntegrateError`]; step caps bound every loop.
@@ -31,6 +32,7 @@ mod config;
 mod error;
 mod field;
 mod fixed;
+mod grid;
 mod real;
 mod sde;
 mod solution;
@@ -41,6 +43,7 @@ pub use config::{integrate, SolverConfig};
 pub use error::IntegrateError;
 pub use field::{Diffusion, FieldError, ScalarDiffusion, StepHook, VectorField};
 pub use fixed::{solve_fixed, FixedMethod};
+pub use grid::TimeGrid;
 pub use real::{all_finite, Real};
 pub use sde::{solve_euler_maruyama, solve_stochastic_heun, AdaptiveSdeSettings};
 pub use solution::{RunOptions, Snapshot, Solution, SolveStats};
@@ -51,6 +54,6 @@ pub mod prelude {
     pub use crate::{
         integrate, AdaptiveSdeSettings, BrownianPath, Diffusion, FieldError, FixedMethod,
         IntegrateError, Real, RunOptions, ScalarDiffusion, Snapshot, Solution, SolveStats,
-        SolverConfig, StepHook, Tsit45Settings, VectorField,
+        SolverConfig, StepHook, TimeGrid, Tsit45Settings, VectorField,
     };
 }

@@ -6,6 +6,7 @@
 
 use crate::common::{
     call_diffusion, call_field, call_hook, check_cap, check_positive, check_step, prepare,
+    require_uniform_grid,
 };
 use crate::{
     BrownianPath, Diffusion, IntegrateError, Real, RunOptions, Solution, SolveStats, VectorField,
@@ -205,6 +206,7 @@ where
     if !diffusion.is_additive() {
         return Err(IntegrateError::NonAdditiveNoise);
     }
+    require_uniform_grid("stochastic_heun", &opts)?;
     let (span, mut rec) = prepare(x0, s_range, &opts)?;
     let n = x0.len();
     check_path(path, n, span.s0)?;

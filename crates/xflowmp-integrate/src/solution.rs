@@ -1,6 +1,6 @@
 //! What every solver returns, and the options every solver accepts.
 
-use crate::{Real, StepHook};
+use crate::{Real, StepHook, TimeGrid};
 
 /// Counters of one solve.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -49,6 +49,9 @@ pub struct RunOptions<'a, T: Real> {
     pub snapshots_at: &'a [f64],
     /// A constraint applied after every accepted step; `None` (the default) applies none.
     pub hook: Option<&'a mut dyn StepHook<T>>,
+    /// Where the fixed-step solvers (ODE and Euler–Maruyama) put their steps; the adaptive
+    /// ones reject anything but the default [`TimeGrid::Uniform`].
+    pub time_grid: TimeGrid,
 }
 
 impl<T: Real> Default for RunOptions<'_, T> {
@@ -56,6 +59,7 @@ impl<T: Real> Default for RunOptions<'_, T> {
         Self {
             snapshots_at: &[],
             hook: None,
+            time_grid: TimeGrid::Uniform,
         }
     }
 }
@@ -65,6 +69,7 @@ impl<T: Real> std::fmt::Debug for RunOptions<'_, T> {
         f.debug_struct("RunOptions")
             .field("snapshots_at", &self.snapshots_at)
             .field("hook", &self.hook.is_some())
+            .field("time_grid", &self.time_grid)
             .finish()
     }
 }

@@ -15,7 +15,10 @@ use diffsol::{
     NalgebraMat, OdeBuilder, OdeSolverMethod, OdeSolverStopReason, Vector, VectorCommon,
 };
 
-use crate::common::{call_field, call_hook, check_cap, check_nonnegative, check_positive, prepare};
+use crate::common::{
+    call_field, call_hook, check_cap, check_nonnegative, check_positive, prepare,
+    require_uniform_grid,
+};
 use crate::{all_finite, IntegrateError, Real, RunOptions, Solution, SolveStats, VectorField};
 
 type M<T> = NalgebraMat<T>;
@@ -100,6 +103,7 @@ pub fn solve_tsit45<T: Real, F: VectorField<T> + ?Sized>(
     mut opts: RunOptions<'_, T>,
 ) -> Result<Solution<T>, IntegrateError> {
     settings.validate()?;
+    require_uniform_grid("tsit45", &opts)?;
     let (span, mut rec) = prepare(x0, s_range, &opts)?;
     let n = x0.len();
     let shared = RefCell::new(Shared {

@@ -384,6 +384,7 @@ fn bad_snapshot_times_and_failing_hooks() {
             let opts = RunOptions {
                 snapshots_at: &at,
                 hook: None,
+                ..Default::default()
             };
             let e = run(&cfg, &mut decay, &[1.0], (0.0, 1.0), opts).unwrap_err();
             assert!(
@@ -397,6 +398,7 @@ fn bad_snapshot_times_and_failing_hooks() {
         let opts = RunOptions {
             snapshots_at: &[],
             hook: Some(&mut hook),
+            ..Default::default()
         };
         let e = run(&cfg, &mut decay, &[1.0], (0.0, 1.0), opts).unwrap_err();
         assert!(matches!(e, IntegrateError::Hook { .. }), "{cfg:?}: {e}");
@@ -407,6 +409,7 @@ fn bad_snapshot_times_and_failing_hooks() {
         let opts = RunOptions {
             snapshots_at: &[],
             hook: Some(&mut nan_hook),
+            ..Default::default()
         };
         let e = run(&cfg, &mut decay, &[1.0], (0.0, 1.0), opts).unwrap_err();
         assert!(matches!(e, IntegrateError::Diverged { .. }), "{cfg:?}: {e}");

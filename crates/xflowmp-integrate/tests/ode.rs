@@ -206,6 +206,7 @@ fn snapshots_follow_the_solution() {
         let opts = RunOptions {
             snapshots_at: &at,
             hook: None,
+            ..Default::default()
         };
         let sol = integrate(&config, &mut rotation, None, &x0, (0.0, 1.0), 0, opts).unwrap();
         let times: Vec<f64> = sol.snapshots.iter().map(|s| s.s).collect();
@@ -224,6 +225,7 @@ fn snapshots_between_grid_points_are_linear_interpolants() {
     let opts = RunOptions {
         snapshots_at: &[0.3],
         hook: None,
+        ..Default::default()
     };
     let sol = solve_fixed(FixedMethod::Euler, 2, &mut growth, &x0, (0.0, 1.0), opts).unwrap();
     // grid 0, 0.5, 1: x(0.5) = 1 + 0.5 = 1.5; snapshot at 0.3 = 0.4·1 + 0.6·1.5
@@ -253,6 +255,7 @@ fn hook_constrains_every_step() {
         RunOptions {
             snapshots_at: &[],
             hook: Some(&mut hook),
+            ..Default::default()
         },
     )
     .unwrap();
@@ -283,6 +286,7 @@ fn hook_constrains_every_step() {
         RunOptions {
             snapshots_at: &[],
             hook: Some(&mut hook),
+            ..Default::default()
         },
     )
     .unwrap();
@@ -321,6 +325,7 @@ fn a_hook_that_changes_nothing_changes_nothing() {
         RunOptions {
             snapshots_at: &[],
             hook: Some(&mut noop),
+            ..Default::default()
         },
     )
     .unwrap();

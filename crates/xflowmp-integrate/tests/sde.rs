@@ -296,6 +296,7 @@ fn seeds_reproduce_bit_for_bit() {
                 RunOptions {
                     snapshots_at: &at,
                     hook: None,
+                    ..Default::default()
                 },
             )
             .unwrap()
@@ -334,6 +335,7 @@ fn sde_hook_and_snapshots() {
         RunOptions {
             snapshots_at: &at,
             hook: Some(&mut hook),
+            ..Default::default()
         },
     )
     .unwrap();

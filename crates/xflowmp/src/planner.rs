@@ -368,6 +368,7 @@ impl Planner {
             } else {
                 None
             },
+            time_grid: settings.time_grid,
         };
         let solution = integrate(
             &settings.solver,

@@ -1,4 +1,4 @@
-use xflowmp_integrate::SolverConfig;
+use xflowmp_integrate::{SolverConfig, TimeGrid};
 
 /// Which drift the sampler integrates (SPEC §3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -43,6 +43,13 @@ pub struct SamplerSettings {
     /// β = 0.1 and 10 were worse on MMD). Files recorded before this field existed read it as `0`.
     #[serde(default)]
     pub derivative_tracking: f64,
+    /// Where a fixed-step solver puts its steps ([`TimeGrid`]). An order-k interpolant's noise
+    /// weight `1 − s^k` falls fastest near `s = 1`: there one Euler step from `s` leaves
+    /// `(1 − s)²(1 + 2s)` of the noise (k = 3) even with the exact conditional field, where the
+    /// linear path leaves none, and a grid with `ρ > 1` shrinks those last steps. Files
+    /// recorded before this field existed read it as uniform.
+    #[serde(default)]
+    pub time_grid: TimeGrid,
 }
 
 impl Default for SamplerSettings {
@@ -56,6 +63,7 @@ impl Default for SamplerSettings {
             repair: true,
             repair_weight: 1e-3,
             derivative_tracking: 1.0,
+            time_grid: TimeGrid::Uniform,
         }
     }
 }

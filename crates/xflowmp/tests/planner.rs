@@ -8,7 +8,7 @@ use xflowmp::prelude::*;
 use xflowmp_bridge::{Bridge, Method};
 use xflowmp_data::{Env2D, PointMassConfig};
 use xflowmp_eval::{energy, jerkiness, mmd};
-use xflowmp_integrate::{AdaptiveSdeSettings, SolverConfig};
+use xflowmp_integrate::{AdaptiveSdeSettings, IntegrateError, SolverConfig, TimeGrid};
 use xflowmp_motion::{Channel, ChannelScale, MotionLayout, Normaliser};
 use xflowmp_nets::{ArchPreset, MemorySource, Model, TrainConfig, Trainer, UNetConfig};
 
@@ -360,4 +360,43 @@ fn derivative_tracking_smooths_the_projection_and_old_records_read_as_euclidean(
     old.as_object_mut().unwrap().remove("derivative_tracking");
     let read: SamplerSettings = serde_json::from_value(old).unwrap();
     assert_eq!(read.derivative_tracking, 0.0);
+}
+
+#[test]
+fn a_power_time_grid_moves_the_steps_and_old_records_read_as_uniform() {
+    let f = fixture();
+    let euler = |time_grid| SamplerSettings {
+        solver: SolverConfig::Euler { steps: 6 },
+        time_grid,
+        ..SamplerSettings::default()
+    };
+    let a = planner(euler(TimeGrid::Uniform))
+        .plan(&f.tasks[1], 4, 5)
+        .unwrap();
+    let b = planner(euler(TimeGrid::Power { rho: 3.0 }))
+        .plan(&f.tasks[1], 4, 5)
+        .unwrap();
+    assert_eq!(a.solver.field_evals, 6);
+    assert_eq!(b.solver.field_evals, 6);
+    assert_ne!(
+        a.raw.mat(),
+        b.raw.mat(),
+        "the field is called at other flow times"
+    );
+    // An adaptive solver chooses its own steps: a grid there is a typed error, not ignored.
+    let mut p = planner(SamplerSettings {
+        solver: SolverConfig::Tsit45(Default::default()),
+        time_grid: TimeGrid::Power { rho: 2.0 },
+        ..SamplerSettings::default()
+    });
+    assert!(matches!(
+        p.plan(&f.tasks[1], 2, 0),
+        Err(PlanError::Integrate(
+            IntegrateError::GridOfAdaptiveSolver { .. }
+        ))
+    ));
+    let mut old = serde_json::to_value(SamplerSettings::default()).unwrap();
+    old.as_object_mut().unwrap().remove("time_grid");
+    let read: SamplerSettings = serde_json::from_value(old).unwrap();
+    assert_eq!(read.time_grid, TimeGrid::Uniform);
 }
