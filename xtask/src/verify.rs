@@ -781,7 +781,7 @@ fn results_markdown(
         .join(", ");
     let _ = writeln!(
         s,
-        "Written by `cargo xtask verify` ({tasks} held-out test tasks, {n} samples each, \
+        "Written by `cargo xtask verify` (held-out test tasks: {tasks}; {n} samples each, \
          {threads} threads, CPU; {sampler}; then projection and repair). All metrics in the normalised units of SPEC §2 (positions in [-1, 1], \
          time u ∈ [0, 1]); the paper's numbers are from an RTX 4090 with an unknown MMD scale, so \
          compare orderings, not values.\n"
