@@ -43,8 +43,12 @@ pub struct TrainArgs {
     /// 9000 steps); σ = 0.1 reached in 2000 steps the raw-sample TJ that σ = 1 had at 9000.
     #[arg(long, default_value_t = 0.1)]
     pub sigma: f64,
-    /// XFlowMP's interpolant order k (ignored by the baselines).
-    #[arg(long, default_value_t = xflowmp_bridge::XFLOWMP_DEFAULT_ORDER)]
+    /// XFlowMP's interpolant order k (ignored by the baselines). The paper's is 3
+    /// (`xflowmp_bridge::XFLOWMP_DEFAULT_ORDER`); 1 is what the shipped weights use: at 20000
+    /// RobotPointMass steps it had validation MMD 0.837 against k = 3's 0.912 (raw 0.994
+    /// against 1.093; `docs/results.md`), and its linear position path is exact for a
+    /// fixed-step Euler step where order 3's is stiff near s = 1.
+    #[arg(long, default_value_t = 1)]
     pub order: u8,
     /// Seed of initialisation and batches.
     #[arg(long, default_value_t = 0)]

@@ -42,7 +42,7 @@ fn shipped_xflowmp_weights_plan_the_default_task_feasibly() {
     let mut planner = planner(Method::XFlowMp);
     let bridge = *planner.bridge();
     assert!(bridge.has_score());
-    assert_eq!(bridge.path, MeanPath::Motion { order: 3 });
+    assert_eq!(bridge.path, MeanPath::Motion { order: 1 });
     let normaliser = planner.normaliser().cloned().unwrap();
     let layout = planner.layout();
     assert_eq!((layout.len, layout.dof), (256, 2));
