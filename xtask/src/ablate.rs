@@ -268,12 +268,8 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
         let mut settings = recorded.unwrap_or_default();
         let mut label = label.to_string();
         if let Some(j) = &args.solver {
-            settings.solver = serde_json::from_str(j).with_context(|| format!("--solver '{j}'"))?;
-            settings.form = if settings.solver.is_stochastic() {
-                DriftForm::Sde
-            } else {
-                DriftForm::ProbabilityFlow
-            };
+            settings.solver = crate::bench::parse_solver(j)?;
+            settings.form = crate::bench::default_form(&settings.solver);
             label = format!("{label}, solver {j}");
         }
         if let Some(g) = args.time_grid {

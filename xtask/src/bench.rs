@@ -276,6 +276,21 @@ pub struct SamplerArgs {
     pub time_grid: Option<xflowmp_integrate::TimeGrid>,
 }
 
+/// Parses a `--solver` JSON value.
+pub fn parse_solver(j: &str) -> anyhow::Result<xflowmp_integrate::SolverConfig> {
+    serde_json::from_str(j).with_context(|| format!("--solver '{j}'"))
+}
+
+/// The drift a solver gets when no `--form` is given: the SDE for a stochastic solver, else the
+/// probability flow.
+pub fn default_form(solver: &xflowmp_integrate::SolverConfig) -> xflowmp::DriftForm {
+    if solver.is_stochastic() {
+        xflowmp::DriftForm::Sde
+    } else {
+        xflowmp::DriftForm::ProbabilityFlow
+    }
+}
+
 /// Parses and checks a `--time-grid` JSON value.
 pub fn parse_time_grid(s: &str) -> anyhow::Result<xflowmp_integrate::TimeGrid> {
     let g: xflowmp_integrate::TimeGrid =
@@ -293,13 +308,12 @@ impl SamplerArgs {
         }
         let mut s = xflowmp::SamplerSettings::default();
         if let Some(j) = &self.solver {
-            s.solver = serde_json::from_str(j).with_context(|| format!("--solver '{j}'"))?;
+            s.solver = parse_solver(j)?;
         }
         s.form = match &self.form {
             Some(f) => serde_json::from_value(serde_json::Value::String(f.clone()))
                 .with_context(|| format!("--form '{f}'"))?,
-            None if s.solver.is_stochastic() => xflowmp::DriftForm::Sde,
-            None => xflowmp::DriftForm::ProbabilityFlow,
+            None => default_form(&s.solver),
         };
         Ok(Some(s))
     }
