@@ -14,15 +14,12 @@ pub(crate) struct Span {
 }
 
 impl Span {
-    pub fn new((s0, s1): (f64, f64)) -> Result<Self, IntegrateError> {
+    pub fn new((s0, s1): (f64, f64), time_grid: TimeGrid) -> Result<Self, IntegrateError> {
         if !(s0.is_finite() && s1.is_finite() && s0 < s1) {
             return Err(IntegrateError::InvalidRange { s0, s1 });
         }
-        Ok(Self {
-            s0,
-            s1,
-            time_grid: TimeGrid::Uniform,
-        })
+        time_grid.validate()?;
+        Ok(Self { s0, s1, time_grid })
     }
 
     /// Grid point `i` of `n` steps ([`TimeGrid::point`]); the last one is exactly `s1`.
@@ -218,9 +215,7 @@ pub(crate) fn prepare<T: Real>(
     s_range: (f64, f64),
     opts: &RunOptions<'_, T>,
 ) -> Result<(Span, Recorder<T>), IntegrateError> {
-    let mut span = Span::new(s_range)?;
-    opts.time_grid.validate()?;
-    span.time_grid = opts.time_grid;
+    let span = Span::new(s_range, opts.time_grid)?;
     check_state(x0)?;
     let rec = Recorder::new(opts.snapshots_at, span)?;
     Ok((span, rec))
