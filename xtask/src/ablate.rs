@@ -80,6 +80,7 @@ struct Row {
     field_evals: f64,
     mmd_raw: f64,
     mmd_se: f64,
+    mmd_before_repair_se: f64,
     tj_raw_median: f64,
     #[serde(flatten)]
     result: MethodResult,
@@ -320,6 +321,7 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
             field_evals: e.field_evals,
             mmd_raw: e.mmd_raw,
             mmd_se: e.mmd_se,
+            mmd_before_repair_se: e.mmd_before_repair_se,
             tj_raw_median: e.tj_raw_median,
             result: e.result,
         });
@@ -332,9 +334,10 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
     let mut md = markdown(&rows, &weights, args.tasks, args.n, threads);
     let _ = writeln!(
         md,
-        "\nChosen (one-standard-error rule, twice: the rows within one binomial standard error of \
-         the highest share of samples feasible after projection and repair tie, and among them \
-         those within one standard error (over tasks) of the lowest MMD; then the most feasible \
+        "\nChosen (one-standard-error rule, three times: the rows within one binomial standard \
+         error of the highest share of samples feasible after projection and repair tie; among \
+         them those within one standard error (over tasks) of the lowest MMD; among those the \
+         ones within one standard error of the lowest MMD before repair; then the most feasible \
          tasks, the fewest field evaluations, the lowest MMD): **{}**.",
         rows[best].label
     );
@@ -356,12 +359,15 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Index of the best row, by the one-standard-error rule applied twice. Quality first: the rows
-/// whose sample success rate is within one binomial standard error `√(p(1−p)/N)` of the best
-/// rate `p` (`N` samples drawn) tie, since differences that size are noise; among them, the
-/// rows whose MMD is within one standard error (over tasks) of the lowest MMD tie again. Among
-/// those, the most feasible tasks, then the fewest field evaluations (the cost, deterministic
-/// unlike wall time), then the lowest MMD win.
+/// Index of the best row, by the one-standard-error rule applied three times. Quality first:
+/// the rows whose sample success rate is within one binomial standard error `√(p(1−p)/N)` of
+/// the best rate `p` (`N` samples drawn) tie, since differences that size are noise; among
+/// them, the rows whose MMD after repair is within one standard error (over tasks) of the
+/// lowest tie again; among those, the rows whose MMD before repair (after the projection alone)
+/// is within one standard error of their lowest. The last step keeps the planner from choosing
+/// a sampler whose samples only the repair makes look good: the network's motions should tie
+/// too. Among what is left, the most feasible tasks, then the fewest field evaluations (the
+/// cost, deterministic unlike wall time), then the lowest MMD win.
 fn best_row(rows: &[Row], samples: usize) -> Option<usize> {
     let best = rows
         .iter()
@@ -371,10 +377,15 @@ fn best_row(rows: &[Row], samples: usize) -> Option<usize> {
     let successful: Vec<usize> = (0..rows.len())
         .filter(|&i| rows[i].result.metrics.sample_success_rate >= best - se)
         .collect();
-    let (lowest, mmd_se) = successful
-        .iter()
-        .map(|&i| (rows[i].result.metrics.mmd, rows[i].mmd_se))
-        .fold((f64::INFINITY, 0.0), |a, b| if b.0 < a.0 { b } else { a });
+    let after_repair = within_one_se_of_lowest(&successful, |i| {
+        (rows[i].result.metrics.mmd, rows[i].mmd_se)
+    });
+    let before_repair = within_one_se_of_lowest(&after_repair, |i| {
+        (
+            rows[i].result.without_repair.mmd,
+            rows[i].mmd_before_repair_se,
+        )
+    });
     let key = |r: &Row| {
         (
             -(r.result.metrics.tasks_feasible as f64),
@@ -382,14 +393,28 @@ fn best_row(rows: &[Row], samples: usize) -> Option<usize> {
             r.result.metrics.mmd,
         )
     };
-    successful
-        .into_iter()
-        .filter(|&i| rows[i].result.metrics.mmd <= lowest + mmd_se)
-        .min_by(|&a, &b| {
-            key(&rows[a])
-                .partial_cmp(&key(&rows[b]))
-                .unwrap_or(std::cmp::Ordering::Equal)
-        })
+    before_repair.into_iter().min_by(|&a, &b| {
+        key(&rows[a])
+            .partial_cmp(&key(&rows[b]))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    })
+}
+
+/// The candidates whose value is at most the lowest value plus that row's standard error
+/// (`value_and_se(i) = (value, se)`).
+fn within_one_se_of_lowest(
+    candidates: &[usize],
+    value_and_se: impl Fn(usize) -> (f64, f64),
+) -> Vec<usize> {
+    let (lowest, se) = candidates
+        .iter()
+        .map(|&i| value_and_se(i))
+        .fold((f64::INFINITY, 0.0), |a, b| if b.0 < a.0 { b } else { a });
+    candidates
+        .iter()
+        .copied()
+        .filter(|&i| value_and_se(i).0 <= lowest + se)
+        .collect()
 }
 
 fn markdown(
@@ -455,6 +480,7 @@ mod tests {
             field_evals: evals,
             mmd_raw: mmd,
             mmd_se: 0.02,
+            mmd_before_repair_se: 0.02,
             tj_raw_median: 0.0,
             result: MethodResult {
                 metrics: StageMetrics {
@@ -464,9 +490,19 @@ mod tests {
                     ..StageMetrics::default()
                 },
                 tasks_total: 10,
+                // Unless a test says otherwise, the repair leaves the MMD alone.
+                without_repair: StageMetrics {
+                    mmd,
+                    ..StageMetrics::default()
+                },
                 ..MethodResult::default()
             },
         }
+    }
+
+    fn before_repair(mut r: Row, mmd: f64) -> Row {
+        r.result.without_repair.mmd = mmd;
+        r
     }
 
     #[test]
@@ -484,5 +520,37 @@ mod tests {
         // With ten times the samples the SE shrinks to 0.009 and only the best remains.
         assert_eq!(best_row(&rows, 2500), Some(0));
         assert_eq!(best_row(&[], 250), None);
+    }
+
+    #[test]
+    fn a_sampler_that_only_ties_after_the_repair_loses() {
+        // After repair all three tie (1.34 … 1.35, SE 0.02); before repair the cheapest is
+        // 0.08 above the lowest (beyond its SE), so the next-cheapest wins.
+        let rows = vec![
+            before_repair(row("accurate", 1.0, 10, 40.0, 1.34), 1.40),
+            before_repair(row("cheap", 1.0, 10, 20.0, 1.35), 1.41),
+            before_repair(
+                row("cheapest, repaired into shape", 1.0, 10, 10.0, 1.34),
+                1.48,
+            ),
+        ];
+        assert_eq!(best_row(&rows, 250), Some(1));
+        // Before-repair values within the SE of each other change nothing: the cheapest wins.
+        let rows = vec![
+            before_repair(row("accurate", 1.0, 10, 40.0, 1.34), 1.40),
+            before_repair(row("cheapest", 1.0, 10, 10.0, 1.35), 1.415),
+        ];
+        assert_eq!(best_row(&rows, 250), Some(1));
+    }
+
+    #[test]
+    fn within_one_se_uses_the_lowest_rows_error() {
+        let values = [(1.0, 0.1), (1.09, 0.5), (1.11, 0.0)];
+        assert_eq!(
+            within_one_se_of_lowest(&[0, 1, 2], |i| values[i]),
+            vec![0, 1]
+        );
+        assert_eq!(within_one_se_of_lowest(&[2], |i| values[i]), vec![2]);
+        assert!(within_one_se_of_lowest(&[], |i| values[i]).is_empty());
     }
 }

@@ -301,6 +301,8 @@ pub struct Evaluation {
     pub field_evals: f64,
     /// Standard error of the MMD over tasks, `std/√tasks`.
     pub mmd_se: f64,
+    /// The same for the MMD before repair (after the projection).
+    pub mmd_before_repair_se: f64,
 }
 
 /// Per-sample TJ, EC and verdict counts, and per-task MMD, TJ and EC, of one view of the plans
@@ -420,6 +422,7 @@ pub fn evaluate_planner(
         },
         mmd_raw: raw.mmd()?.mean,
         mmd_se: fin.mmd()?.std / (fin.per_task.mmd.len() as f64).sqrt(),
+        mmd_before_repair_se: projected.mmd()?.std / (projected.per_task.mmd.len() as f64).sqrt(),
         tj_raw_median: raw.tj()?.median,
         field_evals: evals as f64 / groups.len() as f64,
     })
