@@ -158,6 +158,20 @@ pub fn repair_sqp_within_velocity<C: CollisionChecker + ?Sized>(
     sqp(checker, q_ref, cfg, Smoothness::Deviation, Some(v_max))
 }
 
+/// [`smooth_sqp`] (objective `Σ‖Δ²q‖² + w‖q − q_ref‖²`) with the velocity limits and position
+/// bounds of [`repair_sqp_within_velocity`] in every QP: slowing down a free but too-fast motion
+/// `q_ref`. Smoothing the motion itself, rather than its deviation, rounds off the fast
+/// stretch's sharp bend instead of clipping its speed at the bound, which would leave the bend
+/// and add a jerk at every corner of the clipped stretch.
+pub fn smooth_sqp_within_velocity<C: CollisionChecker + ?Sized>(
+    checker: &C,
+    q_ref: &[f64],
+    cfg: &ExpertConfig,
+    v_max: &[f64],
+) -> Result<(Vec<f64>, usize), DataError> {
+    sqp(checker, q_ref, cfg, Smoothness::Absolute, Some(v_max))
+}
+
 fn sqp<C: CollisionChecker + ?Sized>(
     checker: &C,
     q_ref: &[f64],

@@ -13,7 +13,9 @@
 //!   self-collision pair, there; the number of colliding segments (and final waypoint);
 //! * the largest joint-limit excess (rad) and velocity ratio `max |q̇_j|/v_j` (joint, sample);
 //! * for a sample the planner tried to repair, the same for what `CheckerEnvironment::repair`
-//!   returns on its projected motion (the planner keeps a repair only when it is a success).
+//!   returns on its projected motion (the planner keeps a repair only when it is a success),
+//!   and how the velocity-limited SQP fares from the sample and from that repair at weights
+//!   `w × 1e-4 … 1e2` (an infeasible QP names the binding constraints).
 //!
 //! The summary gives the successes, the failures by cause, and the trajectory jerkiness
 //! (`xflowmp_eval::jerkiness`, median and max) of every motion the repair replaced, next to the
@@ -27,6 +29,7 @@ use std::path::Path;
 use anyhow::Context;
 use xflowmp::{CheckerEnvironment, DriftForm, Environment, Judge, Planner, SamplerSettings};
 use xflowmp_data::checker::INTERPOLATED_POINTS;
+use xflowmp_data::expert::{repair_sqp_within_velocity, smooth_sqp_within_velocity};
 use xflowmp_data::kinova_shelf::{shelf_expert_config, KinovaShelfConfig, ShelfChecker};
 use xflowmp_data::CollisionChecker;
 use xflowmp_eval::{jerkiness, judge_sample, SampleVerdict, GOAL_TOLERANCE};
@@ -39,6 +42,43 @@ const USAGE: &str =
 
 const DEFAULT_SOLVER: &str = r#"{"solver":"euler","steps":10}"#;
 type Env = CheckerEnvironment<ShelfChecker>;
+
+/// Why the velocity-limited repair did not rescue a sample: the outcome of the velocity-limited
+/// SQP from `start` (the projected sample, deviation objective; or the too-fast repair,
+/// `smooth`: the motion's own smoothness, as the planner's second attempt) at several weights.
+fn probe_velocity_limited(
+    env: &Env,
+    layout: &MotionLayout,
+    start: &[f32],
+    weight: f64,
+    smooth: bool,
+) {
+    let Some(v_max) = &env.velocity_limits else {
+        return;
+    };
+    let q_ref = env.physical_positions(layout, start);
+    let v_u: Vec<f64> = v_max.iter().map(|v| v * env.normaliser.duration).collect();
+    let from = if smooth {
+        "the too-fast repair, smoothed"
+    } else {
+        "the sample"
+    };
+    for factor in [1e-4, 1e-2, 1.0, 1e2] {
+        let mut cfg = env.repair_config.clone();
+        cfg.smoothing_weight = weight * factor;
+        let attempt = if smooth {
+            smooth_sqp_within_velocity(&env.checker, &q_ref, &cfg, &v_u)
+        } else {
+            repair_sqp_within_velocity(&env.checker, &q_ref, &cfg, &v_u)
+        };
+        match attempt {
+            Ok((_, rounds)) => {
+                println!("      velocity-limited SQP from {from}, w × {factor:e}: clear in {rounds} rounds")
+            }
+            Err(e) => println!("      velocity-limited SQP from {from}, w × {factor:e}: {e}"),
+        }
+    }
+}
 
 /// The Kinova environment of `bench::Bench::environment`.
 fn environment(c: &ShelfChecker, n: &Normaliser) -> anyhow::Result<Env> {
@@ -374,6 +414,9 @@ fn main() -> anyhow::Result<()> {
                     let rv = judge_sample(&Judge(&env), &layout, &plan.task, &r)?;
                     println!("    repair     {} (rejected)", verdict_str(Some(&rv)));
                     print_detail("      ", &detail(&checker, &layout, &normaliser, &r)?);
+                    let w = planner.settings.repair_weight;
+                    probe_velocity_limited(&env, &layout, &projected, w, false);
+                    probe_velocity_limited(&env, &layout, &r, w, true);
                 }
             }
         }

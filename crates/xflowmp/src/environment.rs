@@ -1,5 +1,7 @@
 use xflowmp_data::checker::{check_endpoint, first_collision, CollisionChecker};
-use xflowmp_data::expert::{repair_sqp, repair_sqp_within_velocity, ExpertConfig};
+use xflowmp_data::expert::{
+    repair_sqp, repair_sqp_within_velocity, smooth_sqp_within_velocity, ExpertConfig,
+};
 use xflowmp_data::repair::repair_by_detour;
 use xflowmp_eval::SampleChecker;
 use xflowmp_motion::{diff, Channel, MotionLayout, Normaliser};
@@ -104,7 +106,7 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
     }
 
     /// Physical positions (`L × d`, flat) of a normalised motion.
-    fn physical_positions(&self, layout: &MotionLayout, motion: &[f32]) -> Vec<f64> {
+    pub fn physical_positions(&self, layout: &MotionLayout, motion: &[f32]) -> Vec<f64> {
         let mut q = Vec::with_capacity(layout.len * layout.dof);
         for l in 0..layout.len {
             for j in 0..layout.dof {
@@ -198,6 +200,9 @@ pub enum RepairRoute {
     VelocityLimited {
         /// Multiple of the repair weight that succeeded.
         weight_factor: f64,
+        /// Whether no velocity-limited repair of the sample existed, and this is the too-fast
+        /// repair smoothed within the limits (objective `Σ‖Δ²q‖² + w‖q − q_fast‖²`).
+        from_fast_repair: bool,
     },
     /// The first repair was too fast and no velocity-limited SQP did better: the too-fast
     /// motion (which the limits check then rejects).
@@ -272,15 +277,33 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
             .iter()
             .map(|v| v * self.normaliser.duration * (1.0 - REPAIR_VELOCITY_TIGHTENING))
             .collect();
-        for factor in VELOCITY_REPAIR_WEIGHT_FACTORS {
-            cfg.smoothing_weight = weight * factor;
-            if let Ok((q, _)) = repair_sqp_within_velocity(&self.checker, &q_ref, &cfg, &v_u) {
-                if let Some(m) = self.motion_of(layout, &q) {
-                    if self.is_within_limits(layout, &m) {
-                        let route = RepairRoute::VelocityLimited {
-                            weight_factor: factor,
-                        };
-                        return Some((m, route));
+        // From the sample first (its shape), then from the too-fast repair itself. A sample deep
+        // inside a thin obstacle (a Gen3 wrist sphere 5–6 cm into a 2 cm shelf board) gets
+        // half-spaces towards the nearest face, which flips from one side of the board to the
+        // other along the stretch; adjacent samples must then jump across the board, which no
+        // motion within the limits can: the QP is infeasible at every weight. The repair is
+        // free, so every half-space built from it faces the same way, and slowing it down is
+        // feasible (all six such Kinova XFlowMP test samples cleared in 1–2 rounds:
+        // `kinova_failures`). That second start smooths the motion itself (`smooth_sqp_…`):
+        // keeping the fast repair's shape (the deviation objective) clipped its speed at the
+        // bound and left TJ 700–11000 on those six; smoothing gave 126 on average.
+        for (start, from_fast_repair) in [(&q_ref, false), (&q, true)] {
+            for factor in VELOCITY_REPAIR_WEIGHT_FACTORS {
+                cfg.smoothing_weight = weight * factor;
+                let attempt = if from_fast_repair {
+                    smooth_sqp_within_velocity(&self.checker, start, &cfg, &v_u)
+                } else {
+                    repair_sqp_within_velocity(&self.checker, start, &cfg, &v_u)
+                };
+                if let Ok((q, _)) = attempt {
+                    if let Some(m) = self.motion_of(layout, &q) {
+                        if self.is_within_limits(layout, &m) {
+                            let route = RepairRoute::VelocityLimited {
+                                weight_factor: factor,
+                                from_fast_repair,
+                            };
+                            return Some((m, route));
+                        }
                     }
                 }
             }
@@ -326,43 +349,20 @@ mod tests {
         // A straight line at y = 0.73 across EnvSimple2D through the circle at
         // (0.33135, 0.62881) of radius 0.125, at 0.5 m/s (T = 1 s): the unconstrained repair
         // bends it away at 0.573 m/s; with a limit of 0.54 m/s the repair must stay below it.
-        let env2d = xflowmp_data::EnvKind::Simple.build();
-        let (lo, hi) = (env2d.lower().to_vec(), env2d.upper().to_vec());
-        let n = Normaliser::from_bounds(&lo, &hi, 1.0).unwrap();
-        let layout = MotionLayout::new(128, 2).unwrap();
-        let mut motion = vec![0.0f32; layout.width()];
-        for l in 0..layout.len {
-            let u = l as f64 / (layout.len - 1) as f64;
-            let p = [0.1 + 0.5 * u, 0.73];
-            for j in 0..2 {
-                motion[layout.index(l, Channel::Position, j)] =
-                    ((p[j] - n.center[j]) / n.radius[j]) as f32;
-            }
-        }
-        diff::fill_derivatives(&layout, &mut motion).unwrap();
+        let (layout, n, motion) = line_across_simple(0.73);
         let free =
             CheckerEnvironment::new(xflowmp_data::EnvKind::Simple.build(), n.clone(), "free");
-        let limited = CheckerEnvironment::new(env2d, n, "limited")
+        let limited = CheckerEnvironment::new(xflowmp_data::EnvKind::Simple.build(), n, "limited")
             .with_velocity_limits(vec![0.54, 0.54])
             .unwrap();
         assert!(limited.is_within_limits(&layout, &motion));
         assert!(!limited.is_collision_free(&layout, &motion));
         let fast = free.repair(&layout, &motion, 1e-4).unwrap();
         assert!(free.is_collision_free(&layout, &fast));
-        let top_speed = |m: &[f32]| {
-            let mut top = 0.0f64;
-            for l in 0..layout.len {
-                for j in 0..2 {
-                    let v = m[layout.index(l, Channel::Velocity, j)] as f64;
-                    top = top.max((v * limited.normaliser.radius[j]).abs());
-                }
-            }
-            top
-        };
         assert!(
             !limited.is_within_limits(&layout, &fast),
             "the test needs a fast repair: {}",
-            top_speed(&fast)
+            top_speed(&layout, &limited.normaliser, &fast)
         );
         let held = limited.repair(&layout, &motion, 1e-4).unwrap();
         assert!(limited.is_collision_free(&layout, &held));
@@ -375,6 +375,73 @@ mod tests {
         assert!(
             matches!(route, RepairRoute::VelocityLimited { .. }),
             "{route:?}"
+        );
+    }
+
+    /// A line across EnvSimple2D at height `y`, from x = 0.1 to 0.6 over T = 1 s.
+    fn line_across_simple(y: f64) -> (MotionLayout, Normaliser, Vec<f32>) {
+        let env2d = xflowmp_data::EnvKind::Simple.build();
+        let (lo, hi) = (env2d.lower().to_vec(), env2d.upper().to_vec());
+        let n = Normaliser::from_bounds(&lo, &hi, 1.0).unwrap();
+        let layout = MotionLayout::new(128, 2).unwrap();
+        let mut motion = vec![0.0f32; layout.width()];
+        for l in 0..layout.len {
+            let u = l as f64 / (layout.len - 1) as f64;
+            let p = [0.1 + 0.5 * u, y];
+            for j in 0..2 {
+                motion[layout.index(l, Channel::Position, j)] =
+                    ((p[j] - n.center[j]) / n.radius[j]) as f32;
+            }
+        }
+        diff::fill_derivatives(&layout, &mut motion).unwrap();
+        (layout, n, motion)
+    }
+
+    fn top_speed(layout: &MotionLayout, n: &Normaliser, m: &[f32]) -> f64 {
+        let mut top = 0.0f64;
+        for l in 0..layout.len {
+            for j in 0..2 {
+                let v = m[layout.index(l, Channel::Velocity, j)] as f64;
+                top = top.max((v * n.radius[j] / n.duration).abs());
+            }
+        }
+        top
+    }
+
+    #[test]
+    fn a_sample_through_an_obstacles_middle_is_slowed_from_its_fast_repair() {
+        // Through the circle 0.005 m above its centre: the samples inside are pushed out
+        // radially, backwards before the centre and forwards after it, so the free repair jumps
+        // (2.8 m/s). Within 0.8 m/s no motion from the sample's half-spaces exists (the QP is
+        // infeasible); from the free repair's it does.
+        let (layout, n, motion) = line_across_simple(0.62881 + 0.005);
+        let free = CheckerEnvironment::new(xflowmp_data::EnvKind::Simple.build(), n.clone(), "f");
+        let limited = CheckerEnvironment::new(xflowmp_data::EnvKind::Simple.build(), n, "l")
+            .with_velocity_limits(vec![0.8, 0.8])
+            .unwrap();
+        assert!(limited.is_within_limits(&layout, &motion));
+        let (fast, route) = free.repair_with_route(&layout, &motion, 1e-4).unwrap();
+        assert_eq!(route, RepairRoute::Sqp);
+        let top = top_speed(&layout, &limited.normaliser, &fast);
+        assert!(top > 2.0, "the test needs a fast repair: {top}");
+        assert!(!limited.is_within_limits(&layout, &fast));
+        let v_u = [0.8 * (1.0 - REPAIR_VELOCITY_TIGHTENING); 2];
+        for factor in VELOCITY_REPAIR_WEIGHT_FACTORS {
+            let mut cfg = limited.repair_config.clone();
+            cfg.smoothing_weight = 1e-4 * factor;
+            let q_ref = limited.physical_positions(&layout, &motion);
+            assert!(repair_sqp_within_velocity(&limited.checker, &q_ref, &cfg, &v_u).is_err());
+        }
+        let (held, route) = limited.repair_with_route(&layout, &motion, 1e-4).unwrap();
+        assert!(limited.is_collision_free(&layout, &held));
+        assert!(limited.is_within_limits(&layout, &held));
+        assert!(top_speed(&layout, &limited.normaliser, &held) <= 0.8);
+        assert_eq!(
+            route,
+            RepairRoute::VelocityLimited {
+                weight_factor: VELOCITY_REPAIR_WEIGHT_FACTORS[0],
+                from_fast_repair: true
+            }
         );
     }
 
