@@ -5,6 +5,7 @@ use faer::{MatMut, MatRef};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
+use rayon::prelude::*;
 use xflowmp_bridge::Bridge;
 use xflowmp_eval::{judge_sample, SampleVerdict};
 use xflowmp_integrate::{integrate, FieldError, RunOptions, ScalarDiffusion, Snapshot, SolveStats};
@@ -429,49 +430,23 @@ impl Planner {
         let t_projected = Instant::now();
         let projected = MotionBatch::from_rows(layout, &motions)?;
 
+        // Samples are repaired independently and the repair is a deterministic function of
+        // the motion (fixed RRT seeds), so running them in parallel changes no result.
+        let environment = self.environment.as_deref();
+        let projector = &self.projector;
+        let outcomes = motions
+            .par_iter_mut()
+            .map(|m| repair_sample(projector, environment, &layout, task, &settings, m))
+            .collect::<Result<Vec<_>, PlanError>>()?;
         let mut repaired = vec![false; b];
         let mut verdicts = Vec::with_capacity(b);
         let mut projected_verdicts = Vec::with_capacity(b);
-        for (i, m) in motions.iter_mut().enumerate() {
-            let Some(mut v) = judge(m)? else { continue };
-            projected_verdicts.push(v);
-            if settings.repair && !v.collision_free {
-                if let Some(fixed) = self
-                    .environment
-                    .as_ref()
-                    .and_then(|env| env.repair(&layout, m, settings.repair_weight))
-                {
-                    if let Some(fixed_verdict) = judge(&fixed)?.filter(SampleVerdict::success) {
-                        *m = fixed;
-                        v = fixed_verdict;
-                        repaired[i] = true;
-                        // The repair QP knows no rate limits, and half-spaces added round by
-                        // round can leave a spike (TJ 3e7 seen on validation). Project the
-                        // repaired motion as well; keep that only if it is still feasible.
-                        if settings.project {
-                            let mut candidate = m.clone();
-                            for _ in 0..3 {
-                                let Ok((limited, _)) = self.projector.project(&candidate, task)
-                                else {
-                                    break;
-                                };
-                                if let Some(lv) = judge(&limited)?.filter(SampleVerdict::success) {
-                                    *m = limited;
-                                    v = lv;
-                                    break;
-                                }
-                                let Some(again) = self.environment.as_ref().and_then(|env| {
-                                    env.repair(&layout, &limited, settings.repair_weight)
-                                }) else {
-                                    break;
-                                };
-                                candidate = again;
-                            }
-                        }
-                    }
-                }
+        for (i, outcome) in outcomes.into_iter().enumerate() {
+            if let Some(o) = outcome {
+                projected_verdicts.push(o.projected);
+                verdicts.push(o.verdict);
+                repaired[i] = o.repaired;
             }
-            verdicts.push(v);
         }
         let motions = MotionBatch::from_rows(layout, &motions)?;
         let t_end = Instant::now();
@@ -495,6 +470,74 @@ impl Planner {
             snapshots,
         })
     }
+}
+
+/// What [`repair_sample`] did to one motion.
+struct RepairOutcome {
+    /// The verdict after the projection, before any repair.
+    projected: SampleVerdict,
+    /// The verdict of the motion returned.
+    verdict: SampleVerdict,
+    /// Whether the motion returned is a repair.
+    repaired: bool,
+}
+
+/// Judges one projected motion and, when it collides and `settings.repair` is on, replaces it
+/// by the environment's repair if that is a success, projecting the repair once more (up to
+/// three repair–projection rounds). `None` without an environment (nothing to judge by).
+fn repair_sample(
+    projector: &Projector,
+    environment: Option<&dyn Environment>,
+    layout: &MotionLayout,
+    task: &Task,
+    settings: &SamplerSettings,
+    m: &mut Vec<f32>,
+) -> Result<Option<RepairOutcome>, PlanError> {
+    let Some(env) = environment else {
+        return Ok(None);
+    };
+    let judge = |m: &[f32]| judge_sample(&Judge(env), layout, task, m);
+    let projected = judge(m)?;
+    let mut outcome = RepairOutcome {
+        projected,
+        verdict: projected,
+        repaired: false,
+    };
+    if !settings.repair || projected.collision_free {
+        return Ok(Some(outcome));
+    }
+    let Some(fixed) = env.repair(layout, m, settings.repair_weight) else {
+        return Ok(Some(outcome));
+    };
+    let fixed_verdict = judge(&fixed)?;
+    if !fixed_verdict.success() {
+        return Ok(Some(outcome));
+    }
+    *m = fixed;
+    outcome.verdict = fixed_verdict;
+    outcome.repaired = true;
+    // The repair QP knows no rate limits, and half-spaces added round by round can leave a
+    // spike (TJ 3e7 seen on validation). Project the repaired motion as well; keep that only if
+    // it is still feasible.
+    if settings.project {
+        let mut candidate = m.clone();
+        for _ in 0..3 {
+            let Ok((limited, _)) = projector.project(&candidate, task) else {
+                break;
+            };
+            let limited_verdict = judge(&limited)?;
+            if limited_verdict.success() {
+                *m = limited;
+                outcome.verdict = limited_verdict;
+                break;
+            }
+            let Some(again) = env.repair(layout, &limited, settings.repair_weight) else {
+                break;
+            };
+            candidate = again;
+        }
+    }
+    Ok(Some(outcome))
 }
 
 /// Writes the task's start and goal into the first and last position samples of every motion
