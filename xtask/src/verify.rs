@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use serde::Serialize;
@@ -42,8 +42,23 @@ pub struct VerifyArgs {
     /// Methods (default: all four).
     #[arg(long)]
     pub method: Vec<Method>,
+    /// Folder of `<bench>-<method>.safetensors` files to evaluate instead of the shipped
+    /// `fixtures/weights/` (your own training runs, other seeds). The table then goes to
+    /// target/verify/results.md, and docs/ and its figures are left alone.
+    #[arg(long, conflicts_with = "retrain")]
+    pub weights_dir: Option<PathBuf>,
     #[command(flatten)]
     pub sampler: SamplerArgs,
+}
+
+impl VerifyArgs {
+    /// The weights file `verify` evaluates for `bench` and `method`.
+    fn weights(&self, bench: Bench, method: Method) -> PathBuf {
+        match &self.weights_dir {
+            Some(dir) => dir.join(format!("{}-{}.safetensors", bench.key(), method.key())),
+            None => shipped_weights(bench, method),
+        }
+    }
 }
 
 /// One row of `results.json` (the schema of the planner issue; the stage metrics are
@@ -150,7 +165,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
         let methods: Vec<Method> = wanted
             .into_iter()
             .filter(|m| {
-                let ok = shipped_weights(bench, *m).exists();
+                let ok = args.weights(bench, *m).exists();
                 if !ok {
                     missing.push(format!("{}-{}", bench.key(), m.key()));
                 }
@@ -176,11 +191,12 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
             let r = evaluate(
                 bench,
                 method,
+                &args.weights(bench, method),
                 groups,
                 n,
                 threads,
                 &args.sampler,
-                !args.quick,
+                !args.quick && args.weights_dir.is_none(),
             )
             .with_context(|| format!("verifying {} on {}", method, bench.key()))?;
             eprintln!(
@@ -224,9 +240,12 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
         if let Some(g) = args.sampler.time_grid {
             sampler += &format!(", time grid `{}`", serde_json::to_string(&g)?);
         }
+        if let Some(dir) = &args.weights_dir {
+            sampler += &format!("; weights from `{}`", dir.display());
+        }
         // docs/results.md is the record of a whole run; a run of some benchmarks only must not
         // replace it with a table that lacks the others.
-        let all = results.len() == Bench::ALL.len();
+        let all = results.len() == Bench::ALL.len() && args.weights_dir.is_none();
         let md = workspace_root().join(if all {
             "docs/results.md"
         } else {
@@ -244,14 +263,14 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
 fn evaluate(
     bench: Bench,
     method: Method,
+    weights: &Path,
     groups: &[xflowmp_data::TaskGroup],
     n: usize,
     threads: usize,
     sampler: &SamplerArgs,
     figures: bool,
 ) -> anyhow::Result<MethodResult> {
-    let weights: PathBuf = shipped_weights(bench, method);
-    let mut planner = load_planner(bench, &weights, sampler.settings()?.as_ref())?;
+    let mut planner = load_planner(bench, weights, sampler.settings()?.as_ref())?;
     sampler.apply_overrides(&mut planner);
     if figures && matches!(bench, Bench::Rpm | Bench::Lasa) {
         let normaliser = planner
@@ -887,6 +906,30 @@ mod tests {
         assert!(md.contains("100.0 % (raw 0.0 %)"), "{md}");
         rows.remove("xflowmp");
         assert!(claims_markdown("rpm", &rows, "after projection and repair").is_empty());
+    }
+
+    #[derive(clap::Parser)]
+    struct Cli {
+        #[command(flatten)]
+        verify: VerifyArgs,
+    }
+
+    #[test]
+    fn a_weights_folder_replaces_the_shipped_files_and_excludes_retraining() {
+        use clap::Parser;
+        let shipped = Cli::try_parse_from(["verify"]).unwrap().verify;
+        assert_eq!(
+            shipped.weights(Bench::Lasa, Method::Si),
+            shipped_weights(Bench::Lasa, Method::Si)
+        );
+        let own = Cli::try_parse_from(["verify", "--weights-dir", "runs/seed1"])
+            .unwrap()
+            .verify;
+        assert_eq!(
+            own.weights(Bench::Rpm, Method::XFlowMp),
+            PathBuf::from("runs/seed1/rpm-xflowmp.safetensors")
+        );
+        assert!(Cli::try_parse_from(["verify", "--weights-dir", "d", "--retrain"]).is_err());
     }
 
     #[test]
