@@ -188,17 +188,19 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
         let groups = &groups[..];
         references.insert(bench.key(), expert_reference(groups)?);
         for method in methods {
-            let r = evaluate(
-                bench,
-                method,
-                &args.weights(bench, method),
-                groups,
-                n,
-                threads,
-                &args.sampler,
-                !args.quick && args.weights_dir.is_none(),
-            )
-            .with_context(|| format!("verifying {} on {}", method, bench.key()))?;
+            let r = planner_for(bench, &args.weights(bench, method), &args.sampler)
+                .and_then(|mut planner| {
+                    evaluate(
+                        &mut planner,
+                        bench,
+                        method,
+                        groups,
+                        n,
+                        threads,
+                        !args.quick && args.weights_dir.is_none(),
+                    )
+                })
+                .with_context(|| format!("verifying {} on {}", method, bench.key()))?;
             eprintln!(
                 "{:5} {:8} MMD {:8.3}  TJ {:9.3}±{:<8.3} EC {:9.3}±{:<8.3} feasible {}/{}  success {:.2} (raw {:.2}, repaired {:.2})  time {:.3} s",
                 bench.key(), method.key(), r.metrics.mmd, r.metrics.tj_mean, r.metrics.tj_std, r.metrics.ec_mean, r.metrics.ec_std,
@@ -260,18 +262,26 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Loads `weights` with `sampler`'s settings and overrides.
+fn planner_for(
+    bench: Bench,
+    weights: &Path,
+    sampler: &SamplerArgs,
+) -> anyhow::Result<xflowmp::Planner> {
+    let mut planner = load_planner(bench, weights, sampler.settings()?.as_ref())?;
+    sampler.apply_overrides(&mut planner);
+    Ok(planner)
+}
+
 fn evaluate(
+    planner: &mut xflowmp::Planner,
     bench: Bench,
     method: Method,
-    weights: &Path,
     groups: &[xflowmp_data::TaskGroup],
     n: usize,
     threads: usize,
-    sampler: &SamplerArgs,
     figures: bool,
 ) -> anyhow::Result<MethodResult> {
-    let mut planner = load_planner(bench, weights, sampler.settings()?.as_ref())?;
-    sampler.apply_overrides(&mut planner);
     if figures && matches!(bench, Bench::Rpm | Bench::Lasa) {
         let normaliser = planner
             .normaliser()
@@ -280,12 +290,12 @@ fn evaluate(
         let canvas = bench
             .canvas(&normaliser)
             .context("a 2-D benchmark with a non-2-D normaliser")?;
-        draw_figures(&mut planner, bench, method, groups, &normaliser, &canvas)?;
+        draw_figures(planner, bench, method, groups, &normaliser, &canvas)?;
     }
     if figures && bench == Bench::Kinova {
-        draw_arm_figure(&mut planner, method, groups)?;
+        draw_arm_figure(planner, method, groups)?;
     }
-    Ok(evaluate_planner(&mut planner, groups, n, threads)?.result)
+    Ok(evaluate_planner(planner, groups, n, threads)?.result)
 }
 
 /// Replaces each group's experts by every motion (train and test) of the task's class.
