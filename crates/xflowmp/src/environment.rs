@@ -286,7 +286,7 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
         // feasible (all six such Kinova XFlowMP test samples cleared in 1–2 rounds:
         // `kinova_failures`). That second start smooths the motion itself (`smooth_sqp_…`):
         // keeping the fast repair's shape (the deviation objective) clipped its speed at the
-        // bound and left TJ 700–11000 on those six; smoothing gave 126 on average.
+        // bound and left TJ median 700, max 11000 on those six; smoothing gave a mean of 126.
         for (start, from_fast_repair) in [(&q_ref, false), (&q, true)] {
             for factor in VELOCITY_REPAIR_WEIGHT_FACTORS {
                 cfg.smoothing_weight = weight * factor;
