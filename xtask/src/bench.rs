@@ -318,6 +318,13 @@ impl SamplerArgs {
         Ok(Some(s))
     }
 
+    /// Loads `weights` for `bench` (see [`load_planner`]) with these settings and overrides.
+    pub fn planner(&self, bench: Bench, weights: &Path) -> anyhow::Result<xflowmp::Planner> {
+        let mut planner = load_planner(bench, weights, self.settings()?.as_ref())?;
+        self.apply_overrides(&mut planner);
+        Ok(planner)
+    }
+
     /// Applies the options that override single fields of whatever settings the planner has.
     pub fn apply_overrides(&self, planner: &mut xflowmp::Planner) {
         if let Some(beta) = self.tracking {

@@ -8,7 +8,7 @@ use serde_json::json;
 use xflowmp_bridge::Method;
 use xflowmp_motion::Task;
 
-use crate::bench::{load_planner, parse_point, shipped_weights, Bench, SamplerArgs};
+use crate::bench::{parse_point, shipped_weights, Bench, SamplerArgs};
 use crate::plot::{draw_plan, plan_title, PlanView};
 
 /// Options of `sample`.
@@ -59,8 +59,7 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
         .weights
         .clone()
         .unwrap_or_else(|| shipped_weights(args.bench, args.method));
-    let mut planner = load_planner(args.bench, &weights, args.sampler.settings()?.as_ref())?;
-    args.sampler.apply_overrides(&mut planner);
+    let mut planner = args.sampler.planner(args.bench, &weights)?;
     let normaliser = planner
         .normaliser()
         .cloned()

@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::Context;
 use serde::Serialize;
@@ -11,7 +11,7 @@ use xflowmp::Planner;
 use xflowmp_bridge::Method;
 use xflowmp_eval::{energy, jerkiness, mmd, Stats};
 
-use crate::bench::{load_planner, shipped_weights, workspace_root, Bench, SamplerArgs};
+use crate::bench::{shipped_weights, workspace_root, Bench, SamplerArgs};
 use crate::sample::write_atomic;
 
 /// Options of `verify`.
@@ -188,7 +188,9 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
         let groups = &groups[..];
         references.insert(bench.key(), expert_reference(groups)?);
         for method in methods {
-            let r = planner_for(bench, &args.weights(bench, method), &args.sampler)
+            let r = args
+                .sampler
+                .planner(bench, &args.weights(bench, method))
                 .and_then(|mut planner| {
                     evaluate(
                         &mut planner,
@@ -260,17 +262,6 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
         eprintln!("table → {}", md.display());
     }
     Ok(())
-}
-
-/// Loads `weights` with `sampler`'s settings and overrides.
-fn planner_for(
-    bench: Bench,
-    weights: &Path,
-    sampler: &SamplerArgs,
-) -> anyhow::Result<xflowmp::Planner> {
-    let mut planner = load_planner(bench, weights, sampler.settings()?.as_ref())?;
-    sampler.apply_overrides(&mut planner);
-    Ok(planner)
 }
 
 fn evaluate(
