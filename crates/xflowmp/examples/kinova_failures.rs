@@ -53,11 +53,10 @@ fn probe_velocity_limited(
     weight: f64,
     smooth: bool,
 ) {
-    let Some(v_max) = &env.velocity_limits else {
+    let Some(v_u) = env.repair_velocity_bound() else {
         return;
     };
     let q_ref = env.physical_positions(layout, start);
-    let v_u: Vec<f64> = v_max.iter().map(|v| v * env.normaliser.duration).collect();
     let from = if smooth {
         "the too-fast repair, smoothed"
     } else {

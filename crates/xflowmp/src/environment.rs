@@ -105,6 +105,19 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
         Ok(self)
     }
 
+    /// The bound the velocity-limited repair holds `|D₁q|` to: the velocity limits in checker
+    /// units per unit of normalised time, `v·T`, tightened by a relative 1e-4 so
+    /// the f32 round trip stays inside the limits check's slack. `None` without limits.
+    pub fn repair_velocity_bound(&self) -> Option<Vec<f64>> {
+        let v_max = self.velocity_limits.as_ref()?;
+        Some(
+            v_max
+                .iter()
+                .map(|v| v * self.normaliser.duration * (1.0 - REPAIR_VELOCITY_TIGHTENING))
+                .collect(),
+        )
+    }
+
     /// Physical positions (`L × d`, flat) of a normalised motion.
     pub fn physical_positions(&self, layout: &MotionLayout, motion: &[f32]) -> Vec<f64> {
         let mut q = Vec::with_capacity(layout.len * layout.dof);
@@ -258,7 +271,7 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
             }
         };
         let repaired = self.motion_of(layout, &q)?;
-        let Some(v_max) = &self.velocity_limits else {
+        let Some(v_u) = self.repair_velocity_bound() else {
             return Some((repaired, route));
         };
         if self.is_within_limits(layout, &repaired) {
@@ -273,10 +286,6 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
         // spreads the change over ≈ 3× as many samples ((16/w)^¼): at the planner's weight the
         // speed bound saturates over a short stretch and the rescued motions' jerk dominated the
         // mean TJ (Kinova FM 49.7 → 227, XFlowMP 51 → 86; with w/100: 87 and 55).
-        let v_u: Vec<f64> = v_max
-            .iter()
-            .map(|v| v * self.normaliser.duration * (1.0 - REPAIR_VELOCITY_TIGHTENING))
-            .collect();
         // From the sample first (its shape), then from the too-fast repair itself. A sample deep
         // inside a thin obstacle (a Gen3 wrist sphere 5–6 cm into a 2 cm shelf board) gets
         // half-spaces towards the nearest face, which flips from one side of the board to the
@@ -425,7 +434,9 @@ mod tests {
         let top = top_speed(&layout, &limited.normaliser, &fast);
         assert!(top > 2.0, "the test needs a fast repair: {top}");
         assert!(!limited.is_within_limits(&layout, &fast));
-        let v_u = [0.8 * (1.0 - REPAIR_VELOCITY_TIGHTENING); 2];
+        // T = 1 s: the bound is the limit itself, tightened.
+        let v_u = limited.repair_velocity_bound().unwrap();
+        assert_eq!(v_u, vec![0.8 * (1.0 - REPAIR_VELOCITY_TIGHTENING); 2]);
         for factor in VELOCITY_REPAIR_WEIGHT_FACTORS {
             let mut cfg = limited.repair_config.clone();
             cfg.smoothing_weight = 1e-4 * factor;
