@@ -9,7 +9,7 @@ use anyhow::Context;
 use serde::Serialize;
 use xflowmp::{DriftForm, SamplerSettings};
 use xflowmp_bridge::Method;
-use xflowmp_data::TaskGroup;
+use xflowmp_data::{KinovaShelfConfig, TaskGroup};
 use xflowmp_integrate::{AdaptiveSdeSettings, SolverConfig, TimeGrid, Tsit45Settings};
 
 use crate::bench::{load_planner, rpm_config, shipped_weights, workspace_root, Bench};
@@ -19,7 +19,8 @@ use crate::verify::{evaluate_planner, MethodResult};
 /// Options of `ablate`.
 #[derive(Debug, clap::Args)]
 pub struct AblateArgs {
-    /// Benchmark (RobotPointMass only: it is the one with a generated validation split).
+    /// Benchmark: rpm or kinova, the two with a generated validation split (see
+    /// [`validation_groups`]).
     #[arg(long, value_enum, default_value = "rpm")]
     pub bench: Bench,
     /// Method whose shipped weights are ablated.
@@ -66,7 +67,8 @@ pub struct AblateArgs {
 /// Which tasks `ablate` evaluates on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Split {
-    /// RobotPointMass tasks drawn with seed 1: in neither the training nor the test set.
+    /// Tasks drawn with seed 1 ([`validation_groups`]): in neither the training nor the test
+    /// set.
     Validation,
     /// The first tasks of the training split (seen in training).
     Train,
@@ -86,21 +88,48 @@ struct Row {
     result: MethodResult,
 }
 
-/// The validation split: RobotPointMass tasks drawn with another seed (1; training and test use
-/// 0), so its tasks are in neither set. Its experts are the MMD reference.
+/// The validation split: tasks drawn with another seed (1; training and test use 0), so they
+/// are in neither set; their experts are the MMD reference. RobotPointMass: `tasks` tasks.
+/// Kinova: `tasks` rounded up to a whole number per shelf cell (6 cells, so 10 gives 12), with
+/// one training task per cell that nothing uses (the generator needs one). LASA has none: its
+/// 30 shapes are all in training, and holding out a second demonstration of each would leave
+/// five to train on.
 pub fn validation_groups(bench: Bench, tasks: usize) -> anyhow::Result<Vec<TaskGroup>> {
-    anyhow::ensure!(
-        bench == Bench::Rpm,
-        "a validation split exists for rpm only (LASA's 30 shapes are all in training)"
-    );
-    let mut cfg = rpm_config(false);
-    cfg.seed = 1;
-    cfg.train_tasks = 1;
-    cfg.test_tasks = tasks;
-    let data = cfg
-        .load_or_generate()
-        .with_context(|| format!("validation split {}", cfg.cache_path().display()))?;
+    anyhow::ensure!(tasks > 0, "ask for at least one validation task");
+    let data = match bench {
+        Bench::Rpm => {
+            let mut cfg = rpm_config(false);
+            cfg.seed = VALIDATION_SEED;
+            cfg.train_tasks = 1;
+            cfg.test_tasks = tasks;
+            cfg.load_or_generate()
+                .with_context(|| format!("validation split {}", cfg.cache_path().display()))?
+        }
+        Bench::Kinova => {
+            let cfg = kinova_validation_config(tasks);
+            cfg.load_or_generate()
+                .with_context(|| format!("validation split {}", cfg.cache_path().display()))?
+        }
+        Bench::Lasa => anyhow::bail!(
+            "LASA has no validation split: its 30 shapes are all in training (use rpm or kinova)"
+        ),
+    };
     Ok(data.test.by_task())
+}
+
+/// Seed of the validation splits (training and test use 0).
+const VALIDATION_SEED: u64 = 1;
+
+/// The Kinova shelf settings of the validation split: the benchmark's, with
+/// [`VALIDATION_SEED`], one training task per cell and `⌈tasks / cells⌉` test tasks per cell.
+/// The split's own duration `T` may differ from the training set's; the normalised motions
+/// (over `u ∈ [0, 1]`) that MMD compares do not depend on it.
+fn kinova_validation_config(tasks: usize) -> KinovaShelfConfig {
+    let mut cfg = KinovaShelfConfig::default();
+    cfg.seed = VALIDATION_SEED;
+    cfg.train_tasks_per_mode = 1;
+    cfg.test_tasks_per_mode = tasks.div_ceil(cfg.modes.len());
+    cfg
 }
 
 /// The first `tasks` tasks of the RobotPointMass training split, with their training experts.
@@ -330,8 +359,8 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
     let json = workspace_root().join(format!("target/verify/{name}.json"));
     std::fs::create_dir_all(json.parent().context("no folder")?)?;
     write_atomic(&json, serde_json::to_string_pretty(&rows)?.as_bytes())?;
-    let best = best_row(&rows, args.tasks * args.n).context("no ablation rows")?;
-    let mut md = markdown(&rows, &weights, args.tasks, args.n, threads);
+    let best = best_row(&rows, groups.len() * args.n).context("no ablation rows")?;
+    let mut md = markdown(args.bench, &rows, &weights, groups.len(), args.n, threads);
     let _ = writeln!(
         md,
         "\nChosen (one-standard-error rule, three times: the rows within one binomial standard \
@@ -418,6 +447,7 @@ fn within_one_se_of_lowest(
 }
 
 fn markdown(
+    bench: Bench,
     rows: &[Row],
     weights: &std::path::Path,
     tasks: usize,
@@ -425,6 +455,7 @@ fn markdown(
     threads: usize,
 ) -> String {
     let mut s = String::new();
+    let bench = bench.key();
     let plural = if threads == 1 { "" } else { "s" };
     let file = weights.file_name().map_or_else(
         || weights.display().to_string(),
@@ -432,8 +463,8 @@ fn markdown(
     );
     let _ = writeln!(
         s,
-        "Sampler ablation of `{file}` on {tasks} validation tasks (RobotPointMass seed 1: in neither \
-         the training nor the test set), {n} samples each, {threads} rayon thread{plural} \
+        "Sampler ablation of `{file}` on {tasks} validation tasks ({bench}, seed {VALIDATION_SEED}: \
+         in neither the training nor the test set), {n} samples each, {threads} rayon thread{plural} \
          (`cargo xtask ablate --write`). \"raw\" is the network's output with endpoints set; the \
          \"before repair\" columns are after the projection; the others after projection and \
          repair. β is the projection's derivative \
@@ -552,5 +583,29 @@ mod tests {
         );
         assert_eq!(within_one_se_of_lowest(&[2], |i| values[i]), vec![2]);
         assert!(within_one_se_of_lowest(&[], |i| values[i]).is_empty());
+    }
+
+    #[test]
+    fn kinovas_validation_split_is_another_seed_with_whole_cells() {
+        let test = KinovaShelfConfig::default();
+        for (asked, per_cell) in [(1, 1), (6, 1), (7, 2), (10, 2), (12, 2)] {
+            let cfg = kinova_validation_config(asked);
+            assert_eq!(cfg.test_tasks_per_mode, per_cell, "{asked} tasks");
+            assert_eq!(cfg.test_tasks(), per_cell * test.modes.len());
+            assert_eq!(cfg.train_tasks_per_mode, 1);
+            assert_ne!(cfg.seed, test.seed, "the validation tasks must be other draws");
+            assert_ne!(cfg.cache_path(), test.cache_path());
+            // Everything else is the benchmark's.
+            assert_eq!(cfg.planner, test.planner);
+            assert_eq!(cfg.modes, test.modes);
+        }
+    }
+
+    #[test]
+    fn lasa_and_zero_tasks_have_no_validation_split() {
+        let lasa = validation_groups(Bench::Lasa, 10).unwrap_err().to_string();
+        assert!(lasa.contains("LASA has no validation split"), "{lasa}");
+        let none = validation_groups(Bench::Kinova, 0).unwrap_err().to_string();
+        assert!(none.contains("at least one"), "{none}");
     }
 }
