@@ -14,13 +14,13 @@ use xflowmp_integrate::{AdaptiveSdeSettings, SolverConfig, TimeGrid, Tsit45Setti
 
 use crate::bench::{load_planner, rpm_config, shipped_weights, workspace_root, Bench};
 use crate::sample::write_atomic;
-use crate::verify::{evaluate_planner, MethodResult};
+use crate::verify::{class_references, evaluate_planner, MethodResult};
 
 /// Options of `ablate`.
 #[derive(Debug, clap::Args)]
 pub struct AblateArgs {
-    /// Benchmark: rpm or kinova, the two with a generated validation split (see
-    /// [`validation_groups`]).
+    /// Benchmark: rpm or kinova on the validation split (the two that have one, see
+    /// [`validation_groups`]); any with `--split train`.
     #[arg(long, value_enum, default_value = "rpm")]
     pub bench: Bench,
     /// Method whose shipped weights are ablated.
@@ -50,6 +50,11 @@ pub struct AblateArgs {
     /// `1e-2,1e-3,1e-4`.
     #[arg(long, value_delimiter = ',')]
     pub repair_weight: Vec<f64>,
+    /// With `--single`: one row per projection tracking weight β
+    /// (`SamplerSettings::derivative_tracking`), e.g. `0,0.1,1` (with `--repair-weight`, one
+    /// row per pair).
+    #[arg(long, value_delimiter = ',')]
+    pub tracking: Vec<f64>,
     /// With `--single`: this solver (JSON, as `sample --solver`) instead of the recorded one,
     /// with the probability-flow drift for an ODE solver and the SDE drift for a stochastic one.
     #[arg(long)]
@@ -57,8 +62,8 @@ pub struct AblateArgs {
     /// With `--single`: this time grid (JSON, as `sample --time-grid`).
     #[arg(long, value_parser = crate::bench::parse_time_grid)]
     pub time_grid: Option<TimeGrid>,
-    /// Tasks to evaluate on: `validation` (unseen tasks, the default) or `train` (the first
-    /// tasks of the training split, with their training experts as the MMD reference). The gap
+    /// Tasks to evaluate on: `validation` (unseen tasks, the default) or `train` (tasks of
+    /// the training split, see [`train_groups`], with their training experts as the MMD reference). The gap
     /// between the two separates underfitting from a failure to generalise to new tasks.
     #[arg(long, value_enum, default_value = "validation")]
     pub split: Split,
@@ -70,7 +75,7 @@ pub enum Split {
     /// Tasks drawn with seed 1 ([`validation_groups`]): in neither the training nor the test
     /// set.
     Validation,
-    /// The first tasks of the training split (seen in training).
+    /// Tasks of the training split (seen in training; [`train_groups`]).
     Train,
 }
 
@@ -132,24 +137,30 @@ fn kinova_validation_config(tasks: usize) -> KinovaShelfConfig {
     cfg
 }
 
-/// The first `tasks` tasks of the RobotPointMass training split, with their training experts.
+/// `tasks` tasks of the training split, with their training experts as the MMD reference.
+/// RobotPointMass and Kinova: the first ones (independent draws; Kinova's cycle through the
+/// shelf cells). LASA: evenly spaced over the split, whose tasks run shape by shape, so that
+/// they cover the shapes; as `verify` does on the test tasks, the reference is every
+/// demonstration of the task's shape, here the training ones only (six), so that nothing of
+/// the test split enters.
 pub fn train_groups(bench: Bench, tasks: usize) -> anyhow::Result<Vec<TaskGroup>> {
+    anyhow::ensure!(tasks > 0, "ask for at least one training task");
+    let data = bench.dataset(false)?;
+    let groups = data.train.by_task();
+    let n = groups.len();
     anyhow::ensure!(
-        bench == Bench::Rpm,
-        "--split train is implemented for rpm only"
+        n >= tasks,
+        "the training split has {n} tasks, fewer than the {tasks} asked for"
     );
-    let cfg = rpm_config(false);
-    let data = cfg
-        .load_or_generate()
-        .with_context(|| format!("training split {}", cfg.cache_path().display()))?;
-    let mut groups = data.train.by_task();
-    anyhow::ensure!(
-        groups.len() >= tasks,
-        "the training split has {} tasks, fewer than the {tasks} asked for",
-        groups.len()
-    );
-    groups.truncate(tasks);
-    Ok(groups)
+    Ok(match bench {
+        Bench::Lasa => {
+            let mut spread: Vec<TaskGroup> =
+                (0..tasks).map(|i| groups[i * n / tasks].clone()).collect();
+            class_references(&[&data.train], &mut spread)?;
+            spread
+        }
+        Bench::Rpm | Bench::Kinova => groups.into_iter().take(tasks).collect(),
+    })
 }
 
 /// The settings compared: every solver of the integrate crate at a few budgets, both drift forms
@@ -271,9 +282,10 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| shipped_weights(args.bench, args.method));
     anyhow::ensure!(
-        args.split == Split::Validation || !(args.write || args.adopt),
+        args.split == Split::Validation || args.bench == Bench::Lasa || !(args.write || args.adopt),
         "--write and --adopt choose the planner's defaults, which must be measured on the \
-         validation split, not on training tasks"
+         validation split, not on training tasks (only LASA, which has no validation split, \
+         chooses on its training tasks)"
     );
     anyhow::ensure!(
         args.single || (args.solver.is_none() && args.time_grid.is_none()),
@@ -306,20 +318,28 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
             settings.time_grid = g;
             label = format!("{label}, grid {}", serde_json::to_string(&g)?);
         }
-        if args.repair_weight.is_empty() {
-            vec![(label.to_string(), settings)]
-        } else {
-            args.repair_weight
-                .iter()
-                .map(|&w| {
-                    let row = SamplerSettings {
-                        repair_weight: w,
-                        ..settings.clone()
-                    };
-                    (format!("{label}, repair w {w:e}"), row)
-                })
-                .collect()
+        // One row per (repair weight, β) pair; an empty list keeps the settings' own value.
+        let weights = values_or(&args.repair_weight, settings.repair_weight);
+        let betas = values_or(&args.tracking, settings.derivative_tracking);
+        let mut rows = Vec::new();
+        for &w in &weights {
+            for &beta in &betas {
+                let mut row_label = label.clone();
+                if !args.repair_weight.is_empty() {
+                    row_label = format!("{row_label}, repair w {w:e}");
+                }
+                if !args.tracking.is_empty() {
+                    row_label = format!("{row_label}, projection β {beta}");
+                }
+                let row = SamplerSettings {
+                    repair_weight: w,
+                    derivative_tracking: beta,
+                    ..settings.clone()
+                };
+                rows.push((row_label, row));
+            }
         }
+        rows
     } else {
         grid(has_score)
     };
@@ -360,7 +380,15 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(json.parent().context("no folder")?)?;
     write_atomic(&json, serde_json::to_string_pretty(&rows)?.as_bytes())?;
     let best = best_row(&rows, groups.len() * args.n).context("no ablation rows")?;
-    let mut md = markdown(args.bench, &rows, &weights, groups.len(), args.n, threads);
+    let mut md = markdown(
+        args.bench,
+        args.split,
+        &rows,
+        &weights,
+        groups.len(),
+        args.n,
+        threads,
+    );
     let _ = writeln!(
         md,
         "\nChosen (one-standard-error rule, three times: the rows within one binomial standard \
@@ -429,6 +457,15 @@ fn best_row(rows: &[Row], samples: usize) -> Option<usize> {
     })
 }
 
+/// `values`, or `own` alone when there are none.
+fn values_or(values: &[f64], own: f64) -> Vec<f64> {
+    if values.is_empty() {
+        vec![own]
+    } else {
+        values.to_vec()
+    }
+}
+
 /// The candidates whose value is at most the lowest value plus that row's standard error
 /// (`value_and_se(i) = (value, se)`).
 fn within_one_se_of_lowest(
@@ -448,6 +485,7 @@ fn within_one_se_of_lowest(
 
 fn markdown(
     bench: Bench,
+    split: Split,
     rows: &[Row],
     weights: &std::path::Path,
     tasks: usize,
@@ -455,7 +493,16 @@ fn markdown(
     threads: usize,
 ) -> String {
     let mut s = String::new();
-    let bench = bench.key();
+    let split = match split {
+        Split::Validation => format!(
+            "validation tasks ({}, seed {VALIDATION_SEED}: in neither the training nor the test set)",
+            bench.key()
+        ),
+        Split::Train => format!(
+            "training tasks ({}: seen in training; the MMD reference is the training experts)",
+            bench.key()
+        ),
+    };
     let plural = if threads == 1 { "" } else { "s" };
     let file = weights.file_name().map_or_else(
         || weights.display().to_string(),
@@ -463,8 +510,7 @@ fn markdown(
     );
     let _ = writeln!(
         s,
-        "Sampler ablation of `{file}` on {tasks} validation tasks ({bench}, seed {VALIDATION_SEED}: \
-         in neither the training nor the test set), {n} samples each, {threads} rayon thread{plural} \
+        "Sampler ablation of `{file}` on {tasks} {split}, {n} samples each, {threads} rayon thread{plural} \
          (`cargo xtask ablate --write`). \"raw\" is the network's output with endpoints set; the \
          \"before repair\" columns are after the projection; the others after projection and \
          repair. β is the projection's derivative \
@@ -593,7 +639,10 @@ mod tests {
             assert_eq!(cfg.test_tasks_per_mode, per_cell, "{asked} tasks");
             assert_eq!(cfg.test_tasks(), per_cell * test.modes.len());
             assert_eq!(cfg.train_tasks_per_mode, 1);
-            assert_ne!(cfg.seed, test.seed, "the validation tasks must be other draws");
+            assert_ne!(
+                cfg.seed, test.seed,
+                "the validation tasks must be other draws"
+            );
             assert_ne!(cfg.cache_path(), test.cache_path());
             // Everything else is the benchmark's.
             assert_eq!(cfg.planner, test.planner);

@@ -327,15 +327,22 @@ impl SamplerArgs {
 
     /// Applies the options that override single fields of whatever settings the planner has.
     pub fn apply_overrides(&self, planner: &mut xflowmp::Planner) {
+        self.apply_to_settings(&mut planner.settings);
+    }
+
+    /// The options that override single fields (β, repair weight, time grid), applied to
+    /// `settings`; `true` when any was given.
+    pub fn apply_to_settings(&self, settings: &mut xflowmp::SamplerSettings) -> bool {
         if let Some(beta) = self.tracking {
-            planner.settings.derivative_tracking = beta;
+            settings.derivative_tracking = beta;
         }
         if let Some(w) = self.repair_weight {
-            planner.settings.repair_weight = w;
+            settings.repair_weight = w;
         }
         if let Some(g) = self.time_grid {
-            planner.settings.time_grid = g;
+            settings.time_grid = g;
         }
+        self.tracking.is_some() || self.repair_weight.is_some() || self.time_grid.is_some()
     }
 }
 

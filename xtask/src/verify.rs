@@ -11,7 +11,7 @@ use xflowmp::Planner;
 use xflowmp_bridge::Method;
 use xflowmp_eval::{energy, jerkiness, mmd, Stats};
 
-use crate::bench::{shipped_weights, workspace_root, Bench, SamplerArgs};
+use crate::bench::{load_planner, shipped_weights, workspace_root, Bench, SamplerArgs};
 use crate::sample::write_atomic;
 
 /// Options of `verify`.
@@ -145,6 +145,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
     let threads = rayon::current_num_threads();
     let mut results: BTreeMap<&str, BTreeMap<&str, MethodResult>> = BTreeMap::new();
     let mut references: BTreeMap<&str, String> = BTreeMap::new();
+    let mut samplers: BTreeMap<&str, String> = BTreeMap::new();
     let mut missing = Vec::new();
     for bench in benches {
         let wanted = if args.method.is_empty() {
@@ -183,14 +184,14 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
         if bench == Bench::Lasa {
             // One test demonstration per task is too few for an MMD reference: compare with all
             // demonstrations of the task's shape (train and test), as the issue asks.
-            class_references(&data, &mut groups)?;
+            class_references(&[&data.train, &data.test], &mut groups)?;
         }
         let groups = &groups[..];
         references.insert(bench.key(), expert_reference(groups)?);
+        let (settings, source) = protocol_settings(&args, bench)?;
+        samplers.insert(bench.key(), describe_settings(&settings, &source)?);
         for method in methods {
-            let r = args
-                .sampler
-                .planner(bench, &args.weights(bench, method))
+            let r = load_planner(bench, &args.weights(bench, method), Some(&settings))
                 .and_then(|mut planner| {
                     evaluate(
                         &mut planner,
@@ -229,24 +230,10 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
     write_atomic(&out, serde_json::to_string_pretty(&results)?.as_bytes())?;
     eprintln!("results → {}", out.display());
     if !args.quick {
-        let mut sampler = match (args.sampler.settings()?, args.sampler.tracking) {
-            (Some(s), beta) => format!(
-                "every method sampled with `{}` ({:?} form, projection β {})",
-                serde_json::to_string(&s.solver)?,
-                s.form,
-                beta.unwrap_or(s.derivative_tracking)
-            ),
-            (None, None) => "each weights file's recorded sampler settings (else RK4 × 10)".into(),
-            (None, Some(beta)) => format!(
-                "each weights file's recorded sampler settings (else RK4 × 10), projection β {beta}"
-            ),
+        let sampler = match &args.weights_dir {
+            Some(dir) => format!("; weights from `{}`", dir.display()),
+            None => String::new(),
         };
-        if let Some(g) = args.sampler.time_grid {
-            sampler += &format!(", time grid `{}`", serde_json::to_string(&g)?);
-        }
-        if let Some(dir) = &args.weights_dir {
-            sampler += &format!("; weights from `{}`", dir.display());
-        }
         // docs/results.md is the record of a whole run; a run of some benchmarks only must not
         // replace it with a table that lacks the others.
         let all = results.len() == Bench::ALL.len() && args.weights_dir.is_none();
@@ -257,11 +244,79 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
         });
         write_atomic(
             &md,
-            results_markdown(&results, &references, &missing, n, threads, &sampler).as_bytes(),
+            results_markdown(
+                &results,
+                &references,
+                &samplers,
+                &missing,
+                n,
+                threads,
+                &sampler,
+            )
+            .as_bytes(),
         )?;
         eprintln!("table → {}", md.display());
     }
     Ok(())
+}
+
+/// The sampler every method of `bench` gets: the command line's settings when it names a
+/// solver or form; else the settings recorded in the benchmark's XFlowMP weights (the ones
+/// `cargo xtask ablate --adopt` chose for it), else the planner's defaults; then the command
+/// line's single-field overrides. Returns the settings and where they came from.
+fn protocol_settings(
+    args: &VerifyArgs,
+    bench: Bench,
+) -> anyhow::Result<(xflowmp::SamplerSettings, String)> {
+    let (mut settings, source) = match args.sampler.settings()? {
+        Some(s) => (s, "from the command line".to_string()),
+        None => {
+            let xflowmp = args.weights(bench, Method::XFlowMp);
+            let recorded = if xflowmp.exists() {
+                let model = xflowmp_nets::Model::load(&xflowmp)
+                    .with_context(|| format!("loading {}", xflowmp.display()))?;
+                xflowmp::recorded_settings(&model)?
+            } else {
+                None
+            };
+            let name = xflowmp.file_name().map_or_else(
+                || xflowmp.display().to_string(),
+                |f| f.to_string_lossy().into_owned(),
+            );
+            match recorded {
+                Some(s) => (
+                    s,
+                    format!("XFlowMP's, recorded in `{name}` by `cargo xtask ablate --adopt`"),
+                ),
+                None => (
+                    xflowmp::SamplerSettings::default(),
+                    format!("the planner's defaults (`{name}` records none)"),
+                ),
+            }
+        }
+    };
+    let overridden = args.sampler.apply_to_settings(&mut settings);
+    let source = if overridden {
+        format!("{source}, with the command line's overrides")
+    } else {
+        source
+    };
+    Ok((settings, source))
+}
+
+/// One line naming a sampler's settings and their source, for the results table.
+fn describe_settings(s: &xflowmp::SamplerSettings, source: &str) -> anyhow::Result<String> {
+    let mut text = format!(
+        "`{}` ({:?} form, projection β {}, repair weight {:e}",
+        serde_json::to_string(&s.solver)?,
+        s.form,
+        s.derivative_tracking,
+        s.repair_weight
+    );
+    if s.time_grid != xflowmp_integrate::TimeGrid::Uniform {
+        text += &format!(", time grid `{}`", serde_json::to_string(&s.time_grid)?);
+    }
+    Ok(format!("{text}): {source}"))
 }
 
 fn evaluate(
@@ -289,15 +344,15 @@ fn evaluate(
     Ok(evaluate_planner(planner, groups, n, threads)?.result)
 }
 
-/// Replaces each group's experts by every motion (train and test) of the task's class.
-fn class_references(
-    data: &xflowmp_data::Dataset,
+/// Replaces each group's experts by every motion of the task's class in `splits`.
+pub fn class_references(
+    splits: &[&xflowmp_data::Split],
     groups: &mut [xflowmp_data::TaskGroup],
 ) -> anyhow::Result<()> {
     for g in groups.iter_mut() {
         let class = g.task.class_id.context("a LASA task without a shape id")?;
         let mut rows = Vec::new();
-        for split in [&data.train, &data.test] {
+        for split in splits {
             for (i, &k) in split.task_of.iter().enumerate() {
                 if split.tasks[k].class_id == Some(class) {
                     rows.push(split.motions.row_vec(i));
@@ -790,10 +845,11 @@ fn expert_reference(groups: &[xflowmp_data::TaskGroup]) -> anyhow::Result<String
 fn results_markdown(
     results: &BTreeMap<&str, BTreeMap<&str, MethodResult>>,
     references: &BTreeMap<&str, String>,
+    samplers: &BTreeMap<&str, String>,
     missing: &[String],
     n: usize,
     threads: usize,
-    sampler: &str,
+    weights_note: &str,
 ) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# Results\n");
@@ -805,12 +861,16 @@ fn results_markdown(
     let _ = writeln!(
         s,
         "Written by `cargo xtask verify` (held-out test tasks: {tasks}; {n} samples each, \
-         {threads} threads, CPU; {sampler}; then projection and repair). All metrics in the normalised units of SPEC §2 (positions in [-1, 1], \
+         {threads} threads, CPU; every method of a benchmark with the sampler named under its \
+         heading{weights_note}; then projection and repair). All metrics in the normalised units of SPEC §2 (positions in [-1, 1], \
          time u ∈ [0, 1]); the paper's numbers are from an RTX 4090 with an unknown MMD scale, so \
          compare orderings, not values.\n"
     );
     for (bench, rows) in results {
         let _ = writeln!(s, "## {bench}\n");
+        if let Some(sampler) = samplers.get(bench) {
+            let _ = writeln!(s, "Sampler: {sampler}.\n");
+        }
         let _ = writeln!(s, "| method | MMD | TJ | EC | feasible tasks | samples ok (raw) | of them repaired | goal err max | time median (s) |");
         let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
         if let Some(r) = references.get(bench) {
@@ -913,6 +973,51 @@ mod tests {
     struct Cli {
         #[command(flatten)]
         verify: VerifyArgs,
+    }
+
+    #[test]
+    fn every_method_gets_the_sampler_recorded_for_xflowmp_unless_told_otherwise() {
+        use clap::Parser;
+        use xflowmp_integrate::SolverConfig;
+        let parse = |extra: &[&str]| {
+            let mut argv = vec!["verify"];
+            argv.extend_from_slice(extra);
+            Cli::try_parse_from(argv).unwrap().verify
+        };
+        // The shipped RobotPointMass XFlowMP records the ablation's choice (uniform Euler × 10).
+        let model =
+            xflowmp_nets::Model::load(&shipped_weights(Bench::Rpm, Method::XFlowMp)).unwrap();
+        let recorded = xflowmp::recorded_settings(&model).unwrap().unwrap();
+        let (settings, source) = protocol_settings(&parse(&[]), Bench::Rpm).unwrap();
+        assert_eq!(settings, recorded);
+        assert!(source.contains("rpm-xflowmp.safetensors"), "{source}");
+        // A solver on the command line replaces the record; a single-field option overrides it.
+        let (cli, source) = protocol_settings(
+            &parse(&["--solver", r#"{"solver":"rk4","steps":5}"#]),
+            Bench::Rpm,
+        )
+        .unwrap();
+        assert_eq!(cli.solver, SolverConfig::Rk4 { steps: 5 });
+        assert!(source.contains("command line"), "{source}");
+        let (tracked, source) =
+            protocol_settings(&parse(&["--tracking", "0.25"]), Bench::Rpm).unwrap();
+        assert_eq!(tracked.derivative_tracking, 0.25);
+        assert_eq!(tracked.solver, recorded.solver);
+        assert!(source.contains("overrides"), "{source}");
+        // No XFlowMP file: the planner's defaults, said so.
+        let empty = std::env::temp_dir().join("xflowmp-verify-no-weights");
+        let (defaults, source) = protocol_settings(
+            &parse(&["--weights-dir", empty.to_str().unwrap()]),
+            Bench::Rpm,
+        )
+        .unwrap();
+        assert_eq!(defaults, xflowmp::SamplerSettings::default());
+        assert!(source.contains("defaults"), "{source}");
+        let line = describe_settings(&settings, &source).unwrap();
+        assert!(
+            line.starts_with("`{\"solver\":\"euler\",\"steps\":10}`"),
+            "{line}"
+        );
     }
 
     #[test]
