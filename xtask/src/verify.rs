@@ -858,10 +858,11 @@ fn results_markdown(
         .filter_map(|(bench, rows)| Some(format!("{bench} {}", rows.values().next()?.tasks_total)))
         .collect::<Vec<_>>()
         .join(", ");
+    let plural = if threads == 1 { "" } else { "s" };
     let _ = writeln!(
         s,
         "Written by `cargo xtask verify` (held-out test tasks: {tasks}; {n} samples each, \
-         {threads} threads, CPU; every method of a benchmark with the sampler named under its \
+         {threads} thread{plural}, CPU; every method of a benchmark with the sampler named under its \
          heading{weights_note}; then projection and repair). All metrics in the normalised units of SPEC §2 (positions in [-1, 1], \
          time u ∈ [0, 1]); the paper's numbers are from an RTX 4090 with an unknown MMD scale, so \
          compare orderings, not values.\n"
