@@ -262,8 +262,9 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
 
 /// The sampler every method of `bench` gets: the command line's settings when it names a
 /// solver or form; else the settings recorded in the benchmark's XFlowMP weights (the ones
-/// `cargo xtask ablate --adopt` chose for it), else the planner's defaults; then the command
-/// line's single-field overrides. Returns the settings and where they came from.
+/// `cargo xtask ablate --adopt` chose for it): those of `--weights-dir` when they record any,
+/// else the shipped ones; else the planner's defaults. Then the command line's single-field
+/// overrides. Returns the settings and where they came from.
 fn protocol_settings(
     args: &VerifyArgs,
     bench: Bench,
@@ -271,26 +272,18 @@ fn protocol_settings(
     let (mut settings, source) = match args.sampler.settings()? {
         Some(s) => (s, "from the command line".to_string()),
         None => {
-            let xflowmp = args.weights(bench, Method::XFlowMp);
-            let recorded = if xflowmp.exists() {
-                let model = xflowmp_nets::Model::load(&xflowmp)
-                    .with_context(|| format!("loading {}", xflowmp.display()))?;
-                xflowmp::recorded_settings(&model)?
-            } else {
-                None
-            };
-            let name = xflowmp.file_name().map_or_else(
-                || xflowmp.display().to_string(),
-                |f| f.to_string_lossy().into_owned(),
-            );
-            match recorded {
-                Some(s) => (
+            let candidates = [
+                args.weights(bench, Method::XFlowMp),
+                shipped_weights(bench, Method::XFlowMp),
+            ];
+            match first_recorded_settings(&candidates)? {
+                Some((s, name)) => (
                     s,
                     format!("XFlowMP's, recorded in `{name}` by `cargo xtask ablate --adopt`"),
                 ),
                 None => (
                     xflowmp::SamplerSettings::default(),
-                    format!("the planner's defaults (`{name}` records none)"),
+                    "the planner's defaults (no XFlowMP weights record a sampler)".to_string(),
                 ),
             }
         }
@@ -302,6 +295,25 @@ fn protocol_settings(
         source
     };
     Ok((settings, source))
+}
+
+/// The sampler settings recorded in the first of `paths` that exists and records some, with
+/// that file's name.
+fn first_recorded_settings(
+    paths: &[PathBuf],
+) -> anyhow::Result<Option<(xflowmp::SamplerSettings, String)>> {
+    for path in paths.iter().filter(|p| p.exists()) {
+        let model = xflowmp_nets::Model::load(path)
+            .with_context(|| format!("loading {}", path.display()))?;
+        if let Some(s) = xflowmp::recorded_settings(&model)? {
+            let name = path.file_name().map_or_else(
+                || path.display().to_string(),
+                |f| f.to_string_lossy().into_owned(),
+            );
+            return Ok(Some((s, name)));
+        }
+    }
+    Ok(None)
 }
 
 /// One line naming a sampler's settings and their source, for the results table.
@@ -1005,15 +1017,18 @@ mod tests {
         assert_eq!(tracked.derivative_tracking, 0.25);
         assert_eq!(tracked.solver, recorded.solver);
         assert!(source.contains("overrides"), "{source}");
-        // No XFlowMP file: the planner's defaults, said so.
+        // A weights folder without an XFlowMP record: the shipped record still applies.
         let empty = std::env::temp_dir().join("xflowmp-verify-no-weights");
-        let (defaults, source) = protocol_settings(
+        let (from_shipped, _) = protocol_settings(
             &parse(&["--weights-dir", empty.to_str().unwrap()]),
             Bench::Rpm,
         )
         .unwrap();
-        assert_eq!(defaults, xflowmp::SamplerSettings::default());
-        assert!(source.contains("defaults"), "{source}");
+        assert_eq!(from_shipped, recorded);
+        // No file records any: the defaults (the caller says so).
+        assert!(first_recorded_settings(&[empty.join("none.safetensors")])
+            .unwrap()
+            .is_none());
         let line = describe_settings(&settings, &source).unwrap();
         assert!(
             line.starts_with("`{\"solver\":\"euler\",\"steps\":10}`"),
