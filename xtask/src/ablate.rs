@@ -63,8 +63,9 @@ pub struct AblateArgs {
     #[arg(long, value_parser = crate::bench::parse_time_grid)]
     pub time_grid: Option<TimeGrid>,
     /// Tasks to evaluate on: `validation` (unseen tasks, the default) or `train` (tasks of
-    /// the training split, see [`train_groups`], with their training experts as the MMD reference). The gap
-    /// between the two separates underfitting from a failure to generalise to new tasks.
+    /// the training split, see [`train_groups`], with their training experts as the MMD
+    /// reference). The gap between the two separates underfitting from a failure to generalise
+    /// to new tasks.
     #[arg(long, value_enum, default_value = "validation")]
     pub split: Split,
 }
