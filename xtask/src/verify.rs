@@ -230,7 +230,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
     write_atomic(&out, serde_json::to_string_pretty(&results)?.as_bytes())?;
     eprintln!("results → {}", out.display());
     if !args.quick {
-        let sampler = match &args.weights_dir {
+        let weights_note = match &args.weights_dir {
             Some(dir) => format!("; weights from `{}`", dir.display()),
             None => String::new(),
         };
@@ -251,7 +251,7 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
                 &missing,
                 n,
                 threads,
-                &sampler,
+                &weights_note,
             )
             .as_bytes(),
         )?;
