@@ -12,7 +12,7 @@ use xflowmp_bridge::Method;
 use xflowmp_data::{KinovaShelfConfig, TaskGroup};
 use xflowmp_integrate::{AdaptiveSdeSettings, SolverConfig, TimeGrid, Tsit45Settings};
 
-use crate::bench::{load_planner, rpm_config, shipped_weights, workspace_root, Bench};
+use crate::bench::{file_label, load_planner, rpm_config, shipped_weights, workspace_root, Bench};
 use crate::sample::write_atomic;
 use crate::verify::{class_references, evaluate_planner, MethodResult};
 
@@ -505,10 +505,7 @@ fn markdown(
         ),
     };
     let plural = if threads == 1 { "" } else { "s" };
-    let file = weights.file_name().map_or_else(
-        || weights.display().to_string(),
-        |f| f.to_string_lossy().into_owned(),
-    );
+    let file = file_label(weights);
     let _ = writeln!(
         s,
         "Sampler ablation of `{file}` on {tasks} {split}, {n} samples each, {threads} rayon thread{plural} \

@@ -242,6 +242,14 @@ pub fn shipped_weights(bench: Bench, method: Method) -> PathBuf {
     ))
 }
 
+/// A path's file name for a table or message (the whole path when it has none).
+pub fn file_label(path: &Path) -> String {
+    path.file_name().map_or_else(
+        || path.display().to_string(),
+        |f| f.to_string_lossy().into_owned(),
+    )
+}
+
 /// The workspace root (the xtask crate's parent).
 pub fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

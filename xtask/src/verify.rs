@@ -11,7 +11,7 @@ use xflowmp::Planner;
 use xflowmp_bridge::Method;
 use xflowmp_eval::{energy, jerkiness, mmd, Stats};
 
-use crate::bench::{load_planner, shipped_weights, workspace_root, Bench, SamplerArgs};
+use crate::bench::{file_label, load_planner, shipped_weights, workspace_root, Bench, SamplerArgs};
 use crate::sample::write_atomic;
 
 /// Options of `verify`.
@@ -306,11 +306,7 @@ fn first_recorded_settings(
         let model = xflowmp_nets::Model::load(path)
             .with_context(|| format!("loading {}", path.display()))?;
         if let Some(s) = xflowmp::recorded_settings(&model)? {
-            let name = path.file_name().map_or_else(
-                || path.display().to_string(),
-                |f| f.to_string_lossy().into_owned(),
-            );
-            return Ok(Some((s, name)));
+            return Ok(Some((s, file_label(path))));
         }
     }
     Ok(None)
