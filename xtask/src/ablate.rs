@@ -9,6 +9,7 @@ use anyhow::Context;
 use serde::Serialize;
 use xflowmp::{DriftForm, SamplerSettings};
 use xflowmp_bridge::Method;
+use xflowmp_data::lasa::{load_lasa, LasaConfig};
 use xflowmp_data::{KinovaShelfConfig, TaskGroup};
 use xflowmp_integrate::{AdaptiveSdeSettings, SolverConfig, TimeGrid, Tsit45Settings};
 
@@ -19,8 +20,7 @@ use crate::verify::{class_references, evaluate_planner, MethodResult};
 /// Options of `ablate`.
 #[derive(Debug, clap::Args)]
 pub struct AblateArgs {
-    /// Benchmark: rpm or kinova on the validation split (the two that have one, see
-    /// [`validation_groups`]); any with `--split train`.
+    /// Benchmark (validation splits: [`validation_groups`]; LASA's needs a validation model).
     #[arg(long, value_enum, default_value = "rpm")]
     pub bench: Bench,
     /// Method whose shipped weights are ablated.
@@ -94,13 +94,20 @@ struct Row {
     result: MethodResult,
 }
 
-/// The validation split: tasks drawn with another seed (1; training and test use 0), so they
-/// are in neither set; their experts are the MMD reference. RobotPointMass: `tasks` tasks.
-/// Kinova: `tasks` rounded up to a whole number per shelf cell (6 cells, so 10 gives 12), with
-/// one training task per cell that nothing uses (the generator needs one). LASA has none: its
-/// 30 shapes are all in training, and holding out a second demonstration of each would leave
-/// five to train on.
-pub fn validation_groups(bench: Bench, tasks: usize) -> anyhow::Result<Vec<TaskGroup>> {
+/// The validation split: tasks in neither the training nor the test set, with their experts
+/// as the MMD reference. RobotPointMass: `tasks` tasks drawn with another seed (1; training and
+/// test use 0). Kinova: the same, `tasks` rounded up to a whole number per shelf cell (6
+/// cells, so 10 gives 12), with one training task per cell that nothing uses (the generator
+/// needs one). LASA: its 30 shapes are all in training, so its validation tasks are a second
+/// held-out demonstration of each shape ([`LasaConfig::validation`]: demo 5, the test demo 6
+/// in neither split), `tasks` of them spread over the shapes, the reference every demo 0–5 of
+/// the shape. Only a model trained without demo 5 (`train --validation-model`) may be
+/// measured there; `weights` is checked for it.
+pub fn validation_groups(
+    bench: Bench,
+    tasks: usize,
+    weights: &std::path::Path,
+) -> anyhow::Result<Vec<TaskGroup>> {
     anyhow::ensure!(tasks > 0, "ask for at least one validation task");
     let data = match bench {
         Bench::Rpm => {
@@ -116,11 +123,46 @@ pub fn validation_groups(bench: Bench, tasks: usize) -> anyhow::Result<Vec<TaskG
             cfg.load_or_generate()
                 .with_context(|| format!("validation split {}", cfg.cache_path().display()))?
         }
-        Bench::Lasa => anyhow::bail!(
-            "LASA has no validation split: its 30 shapes are all in training (use rpm or kinova)"
-        ),
+        Bench::Lasa => {
+            ensure_trained_on(weights, &LasaConfig::validation())?;
+            let data = load_lasa(&LasaConfig::validation()).context("LASA validation split")?;
+            let mut spread = spread_over(data.test.by_task(), tasks, "validation")?;
+            class_references(&[&data.train, &data.test], &mut spread)?;
+            return Ok(spread);
+        }
     };
     Ok(data.test.by_task())
+}
+
+/// Fails unless the weights' training record names the LASA data set `cfg`: a model that has
+/// seen a split's held-out demonstrations says nothing about generalising to them.
+fn ensure_trained_on(weights: &std::path::Path, cfg: &LasaConfig) -> anyhow::Result<()> {
+    let model = xflowmp_nets::Model::load(weights)?;
+    let record: Option<LasaConfig> = model
+        .info
+        .get("xflowmp.training")
+        .and_then(|r| serde_json::from_str::<serde_json::Value>(r).ok())
+        .and_then(|r| serde_json::from_value(r.get("dataset")?.clone()).ok());
+    anyhow::ensure!(
+        record.as_ref() == Some(cfg),
+        "{} was trained on LASA data {record:?}, not on the validation split's training set \
+         {cfg:?}: its validation demonstrations were seen in training. Train a validation \
+         model with `cargo xtask train --bench lasa --validation-model --method …` and pass it \
+         with --weights",
+        weights.display()
+    );
+    Ok(())
+}
+
+/// `tasks` of `groups`, evenly spaced (LASA's tasks run shape by shape, so they cover the
+/// shapes).
+fn spread_over<T: Clone>(groups: Vec<T>, tasks: usize, split: &str) -> anyhow::Result<Vec<T>> {
+    let n = groups.len();
+    anyhow::ensure!(
+        n >= tasks,
+        "the {split} split has {n} tasks, fewer than the {tasks} asked for"
+    );
+    Ok((0..tasks).map(|i| groups[i * n / tasks].clone()).collect())
 }
 
 /// Seed of the validation splits (training and test use 0).
@@ -148,19 +190,20 @@ pub fn train_groups(bench: Bench, tasks: usize) -> anyhow::Result<Vec<TaskGroup>
     anyhow::ensure!(tasks > 0, "ask for at least one training task");
     let data = bench.dataset(false)?;
     let groups = data.train.by_task();
-    let n = groups.len();
-    anyhow::ensure!(
-        n >= tasks,
-        "the training split has {n} tasks, fewer than the {tasks} asked for"
-    );
     Ok(match bench {
         Bench::Lasa => {
-            let mut spread: Vec<TaskGroup> =
-                (0..tasks).map(|i| groups[i * n / tasks].clone()).collect();
+            let mut spread = spread_over(groups, tasks, "training")?;
             class_references(&[&data.train], &mut spread)?;
             spread
         }
-        Bench::Rpm | Bench::Kinova => groups.into_iter().take(tasks).collect(),
+        Bench::Rpm | Bench::Kinova => {
+            let n = groups.len();
+            anyhow::ensure!(
+                n >= tasks,
+                "the training split has {n} tasks, fewer than the {tasks} asked for"
+            );
+            groups.into_iter().take(tasks).collect()
+        }
     })
 }
 
@@ -285,15 +328,15 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
     anyhow::ensure!(
         args.split == Split::Validation || args.bench == Bench::Lasa || !(args.write || args.adopt),
         "--write and --adopt choose the planner's defaults, which must be measured on the \
-         validation split, not on training tasks (only LASA, which has no validation split, \
-         chooses on its training tasks)"
+         validation split, not on training tasks (only LASA may choose on its training tasks: \
+         its validation split measures models trained without it, not the shipped ones)"
     );
     anyhow::ensure!(
         args.single || (args.solver.is_none() && args.time_grid.is_none()),
         "--solver and --time-grid choose the row of --single; the full grid has its own rows"
     );
     let groups = match args.split {
-        Split::Validation => validation_groups(args.bench, args.tasks)?,
+        Split::Validation => validation_groups(args.bench, args.tasks, &weights)?,
         Split::Train => train_groups(args.bench, args.tasks)?,
     };
     let threads = rayon::current_num_threads();
@@ -495,6 +538,11 @@ fn markdown(
 ) -> String {
     let mut s = String::new();
     let split = match split {
+        Split::Validation if bench == Bench::Lasa => format!(
+            "validation tasks (lasa: demo {} of each shape, held out of the validation model's \
+             training set, as is the test demo; the MMD reference is the shape's demos 0–{0})",
+            LasaConfig::VALIDATION_DEMO
+        ),
         Split::Validation => format!(
             "validation tasks ({}, seed {VALIDATION_SEED}: in neither the training nor the test set)",
             bench.key()
@@ -649,10 +697,51 @@ mod tests {
     }
 
     #[test]
-    fn lasa_and_zero_tasks_have_no_validation_split() {
-        let lasa = validation_groups(Bench::Lasa, 10).unwrap_err().to_string();
-        assert!(lasa.contains("LASA has no validation split"), "{lasa}");
-        let none = validation_groups(Bench::Kinova, 0).unwrap_err().to_string();
+    fn lasas_validation_split_takes_only_a_model_that_has_not_seen_it() {
+        // The shipped LASA weights were trained on demos 0–5: refused, with what to do.
+        let shipped = shipped_weights(Bench::Lasa, Method::XFlowMp);
+        let err = validation_groups(Bench::Lasa, 10, &shipped)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("--validation-model"), "{err}");
+        // The same network recorded as trained on the validation split's training set passes
+        // the check; a missing record does not.
+        let mut model = xflowmp_nets::Model::load(&shipped).unwrap();
+        let dir = std::env::temp_dir().join(format!("xflowmp-ablate-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("lasa-validation.safetensors");
+        let record = serde_json::json!({ "dataset": LasaConfig::validation() });
+        model
+            .info
+            .insert("xflowmp.training".into(), record.to_string());
+        model.save(&path).unwrap();
+        ensure_trained_on(&path, &LasaConfig::validation()).unwrap();
+        assert!(ensure_trained_on(&path, &LasaConfig::default()).is_err());
+        model.info.remove("xflowmp.training");
+        model.save(&path).unwrap();
+        assert!(ensure_trained_on(&path, &LasaConfig::validation()).is_err());
+        std::fs::remove_dir_all(&dir).ok();
+
+        let none = validation_groups(Bench::Kinova, 0, &shipped)
+            .unwrap_err()
+            .to_string();
         assert!(none.contains("at least one"), "{none}");
+    }
+
+    #[test]
+    fn tasks_are_spread_evenly_over_the_split() {
+        let shapes: Vec<usize> = (0..30).collect();
+        assert_eq!(
+            spread_over(shapes.clone(), 4, "validation").unwrap(),
+            [0, 7, 15, 22]
+        );
+        assert_eq!(
+            spread_over(shapes.clone(), 30, "validation").unwrap(),
+            shapes
+        );
+        let err = spread_over(shapes, 31, "validation")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("fewer than the 31"), "{err}");
     }
 }

@@ -59,6 +59,12 @@ pub struct TrainArgs {
     /// Use the small smoke-test dataset.
     #[arg(long)]
     pub quick: bool,
+    /// LASA only: train on the validation split's training set (demos 0–4 of each shape;
+    /// `LasaConfig::validation`), for settings that need a model which has not seen the
+    /// validation demonstrations, such as the training length (`ablate --bench lasa --weights
+    /// …`). Default output `target/xflowmp-train/lasa-<method>[-<tag>]-validation.safetensors`.
+    #[arg(long)]
+    pub validation_model: bool,
     /// Where to write the EMA weights (default: fixtures/weights/<bench>-<method>.safetensors).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -115,7 +121,17 @@ impl TrainArgs {
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
-    let data = args.bench.dataset(args.quick)?;
+    let data = if args.validation_model {
+        anyhow::ensure!(
+            args.bench == Bench::Lasa && !args.quick,
+            "--validation-model is for LASA (RobotPointMass and Kinova validate on other task \
+             draws with the shipped models)"
+        );
+        xflowmp_data::lasa::load_lasa(&xflowmp_data::lasa::LasaConfig::validation())
+            .context("LASA validation split")?
+    } else {
+        args.bench.dataset(args.quick)?
+    };
     let (mut motions, tasks, normaliser) = data.train_batch();
     let layout = motions.layout();
     // The dynamic limits the demonstrations respect (normalised units), recorded with the
@@ -169,11 +185,18 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .as_ref()
         .map(|t| format!("-{t}"))
         .unwrap_or_default();
-    let ckpt = workspace_root().join("target/xflowmp-train").join(format!(
-        "{}-{}{tag}.ckpt.safetensors",
+    let validation = if args.validation_model {
+        "-validation"
+    } else {
+        ""
+    };
+    let run_dir = workspace_root().join("target/xflowmp-train");
+    let run_name = format!(
+        "{}-{}{tag}{validation}",
         args.bench.key(),
         args.method.key()
-    ));
+    );
+    let ckpt = run_dir.join(format!("{run_name}.ckpt.safetensors"));
     std::fs::create_dir_all(ckpt.parent().context("checkpoint path has no folder")?)?;
     let mut trainer = if args.resume {
         Trainer::resume(&ckpt).with_context(|| format!("resuming from {}", ckpt.display()))?
@@ -206,9 +229,13 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     );
     let t0 = Instant::now();
     trainer.train_until(&mut source, args.steps, Some(&ckpt))?;
-    let out = args
-        .out
-        .unwrap_or_else(|| shipped_weights(args.bench, args.method));
+    let out = args.out.unwrap_or_else(|| {
+        if args.validation_model {
+            run_dir.join(format!("{run_name}.safetensors"))
+        } else {
+            shipped_weights(args.bench, args.method)
+        }
+    });
     if let Some(dir) = out.parent() {
         std::fs::create_dir_all(dir)?;
     }

@@ -14,7 +14,8 @@
 //! `q̈` the finite differences of `q̃` in normalised time (consistent by construction; the
 //! files' own vel/acc are not used). Task = (first position, last position, shape id). Split:
 //! demo `test_demo` (default the last, 7th) of every shape is the test set (30 tasks, one
-//! expert each); the other demos are the training set.
+//! expert each); the other demos are the training set. [`LasaConfig::validation`] is the
+//! validation split: the test demo left out of both splits, demo 5 held out, demos 0–4 train.
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -238,6 +239,10 @@ pub struct LasaConfig {
     pub len: Option<usize>,
     /// Index of the demo of every shape held out for testing.
     pub test_demo: usize,
+    /// Demos of every shape in neither split. They still count towards the normaliser's
+    /// bounds, so a model trained without them normalises as the full data set does.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub excluded_demos: Vec<usize>,
 }
 
 impl Default for LasaConfig {
@@ -245,14 +250,41 @@ impl Default for LasaConfig {
         Self {
             len: None,
             test_demo: 6,
+            excluded_demos: Vec::new(),
+        }
+    }
+}
+
+impl LasaConfig {
+    /// The demo of every shape that [`LasaConfig::validation`] holds out.
+    pub const VALIDATION_DEMO: usize = 5;
+
+    /// The validation split: the default test demo (6) in neither split, demo
+    /// [`Self::VALIDATION_DEMO`] held out, demos 0–4 train. A model trained on its training
+    /// set has seen neither of its held-out demos, so settings that need training (the
+    /// training length) can be chosen without the test split.
+    pub fn validation() -> Self {
+        let test = Self::default();
+        Self {
+            len: test.len,
+            test_demo: Self::VALIDATION_DEMO,
+            excluded_demos: vec![test.test_demo],
         }
     }
 }
 
 /// Converts shapes into a dataset (rules in the [module docs](self)). All demos must have the
-/// same length; every shape needs the `test_demo` and at least one other demo.
+/// same length; every shape needs the `test_demo` and at least one training demo (one in
+/// neither `test_demo` nor `excluded_demos`).
 pub fn lasa_dataset(shapes: &[LasaShape], cfg: &LasaConfig) -> Result<Dataset, DataError> {
     let bad = |r: String| DataError::InvalidConfig(format!("LASA conversion: {r}"));
+    if cfg.excluded_demos.contains(&cfg.test_demo) {
+        return Err(bad(format!(
+            "the test demo {} is also excluded: it would be in neither split",
+            cfg.test_demo
+        )));
+    }
+    let is_training = |k: usize| k != cfg.test_demo && !cfg.excluded_demos.contains(&k);
     let first = shapes
         .first()
         .and_then(|s| s.demos.first())
@@ -264,12 +296,14 @@ pub fn lasa_dataset(shapes: &[LasaShape], cfg: &LasaConfig) -> Result<Dataset, D
     let mut t_sum = 0.0;
     let mut count = 0usize;
     for s in shapes {
-        if s.demos.len() <= cfg.test_demo || s.demos.len() < 2 {
+        if s.demos.len() <= cfg.test_demo || !(0..s.demos.len()).any(is_training) {
             return Err(bad(format!(
-                "shape {} has {} demos; the test demo index is {}",
+                "shape {} has {} demos; the test demo index is {}, excluded {:?}, so it has \
+                 no test or no training demo",
                 s.name,
                 s.demos.len(),
-                cfg.test_demo
+                cfg.test_demo,
+                cfg.excluded_demos
             )));
         }
         for d in &s.demos {
@@ -295,6 +329,9 @@ pub fn lasa_dataset(shapes: &[LasaShape], cfg: &LasaConfig) -> Result<Dataset, D
     let mut test: (Vec<Vec<f32>>, Vec<Task>) = Default::default();
     for (id, s) in shapes.iter().enumerate() {
         for (k, d) in s.demos.iter().enumerate() {
+            if k != cfg.test_demo && !is_training(k) {
+                continue;
+            }
             let mut q = Vec::with_capacity(2 * native);
             for p in &d.pos {
                 q.extend(normaliser.normalise_position(p)?.into_iter().map(f64::from));
@@ -339,9 +376,14 @@ pub fn lasa_dataset(shapes: &[LasaShape], cfg: &LasaConfig) -> Result<Dataset, D
         train_counts: (train.tasks.len(), train.motions.batch()),
         test_counts: (test.tasks.len(), test.motions.batch()),
         split: format!(
-            "demo {} of each shape is the test set, the others train; one task per demo \
+            "demo {} of each shape is the test set, {} the others train; one task per demo \
              (start, goal, shape id)",
-            cfg.test_demo
+            cfg.test_demo,
+            if cfg.excluded_demos.is_empty() {
+                String::new()
+            } else {
+                format!("demos {:?} are in neither split,", cfg.excluded_demos)
+            }
         ),
     };
     Ok(Dataset { meta, train, test })

@@ -157,6 +157,7 @@ fn reads_a_wheel_and_converts_with_a_documented_split() {
         &LasaConfig {
             len: Some(20),
             test_demo: 0,
+            ..LasaConfig::default()
         },
     )
     .unwrap();
@@ -166,10 +167,51 @@ fn reads_a_wheel_and_converts_with_a_documented_split() {
         &shapes,
         &LasaConfig {
             len: None,
-            test_demo: 7
+            test_demo: 7,
+            ..LasaConfig::default()
         }
     )
     .is_err());
+
+    // The validation split: demo 5 held out, demo 6 (the test demo) in neither split, the
+    // normalisation that of the full data set.
+    let val = lasa_dataset(&shapes, &LasaConfig::validation()).unwrap();
+    assert_eq!(val.meta.train_counts, (15, 15));
+    assert_eq!(val.meta.test_counts, (3, 3));
+    assert_eq!(val.meta.normaliser, ds.meta.normaliser);
+    for (k, t) in val.test.tasks.iter().enumerate() {
+        let p = demo_pos(k, LasaConfig::VALIDATION_DEMO)[0];
+        assert_eq!(t.start, ds.meta.normaliser.normalise_position(&p).unwrap());
+    }
+    let starts = |split: &xflowmp_data::Split| -> Vec<Vec<f32>> {
+        split.tasks.iter().map(|t| t.start.clone()).collect()
+    };
+    for held_out in starts(&ds.test).iter().chain(&starts(&val.test)) {
+        assert!(!starts(&val.train).contains(held_out));
+    }
+    // The default's record is unchanged by the new field (shipped weights record it).
+    assert_eq!(
+        serde_json::to_string(&LasaConfig::default()).unwrap(),
+        r#"{"len":null,"test_demo":6}"#
+    );
+    for bad in [
+        LasaConfig {
+            excluded_demos: vec![6],
+            ..LasaConfig::default()
+        },
+        LasaConfig {
+            excluded_demos: (0..6).collect(),
+            ..LasaConfig::default()
+        },
+    ] {
+        assert!(
+            matches!(
+                lasa_dataset(&shapes, &bad),
+                Err(DataError::InvalidConfig(_))
+            ),
+            "{bad:?}"
+        );
+    }
     std::fs::remove_dir_all(&dir).ok();
 }
 
