@@ -287,3 +287,23 @@ fn machine() -> String {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     format!("{}, {cores} cores", crate::perf::cpu_model())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_validation_model_is_only_for_lasa() {
+        for (bench, quick) in [
+            (Bench::Rpm, false),
+            (Bench::Kinova, false),
+            (Bench::Lasa, true),
+        ] {
+            let mut args = TrainArgs::defaults(bench, Method::Fm, 1);
+            args.validation_model = true;
+            args.quick = quick;
+            let err = run(args).unwrap_err().to_string();
+            assert!(err.contains("--validation-model is for LASA"), "{err}");
+        }
+    }
+}

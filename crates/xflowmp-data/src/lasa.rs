@@ -376,13 +376,13 @@ pub fn lasa_dataset(shapes: &[LasaShape], cfg: &LasaConfig) -> Result<Dataset, D
         train_counts: (train.tasks.len(), train.motions.batch()),
         test_counts: (test.tasks.len(), test.motions.batch()),
         split: format!(
-            "demo {} of each shape is the test set, {} the others train; one task per demo \
+            "demo {} of each shape is the test set, {}the others train; one task per demo \
              (start, goal, shape id)",
             cfg.test_demo,
             if cfg.excluded_demos.is_empty() {
                 String::new()
             } else {
-                format!("demos {:?} are in neither split,", cfg.excluded_demos)
+                format!("demos {:?} are in neither split, ", cfg.excluded_demos)
             }
         ),
     };
