@@ -9,7 +9,7 @@ use anyhow::Context;
 use serde::Serialize;
 use xflowmp::{DriftForm, SamplerSettings};
 use xflowmp_bridge::Method;
-use xflowmp_data::lasa::{load_lasa, LasaConfig};
+use xflowmp_data::lasa::LasaConfig;
 use xflowmp_data::{KinovaShelfConfig, TaskGroup};
 use xflowmp_integrate::{AdaptiveSdeSettings, SolverConfig, TimeGrid, Tsit45Settings};
 
@@ -125,7 +125,7 @@ pub fn validation_groups(
         }
         Bench::Lasa => {
             ensure_trained_on(weights, &LasaConfig::validation())?;
-            let data = load_lasa(&LasaConfig::validation()).context("LASA validation split")?;
+            let data = Bench::lasa_validation_dataset()?;
             let mut spread = spread_over(data.test.by_task(), tasks, "validation")?;
             class_references(&[&data.train, &data.test], &mut spread)?;
             return Ok(spread);

@@ -57,6 +57,12 @@ impl Bench {
         }
     }
 
+    /// LASA's validation split ([`LasaConfig::validation`]): demos 0–4 of each shape train,
+    /// demo 5 is held out, the test demo is in neither.
+    pub fn lasa_validation_dataset() -> anyhow::Result<Dataset> {
+        load_lasa(&LasaConfig::validation()).context("LASA validation split")
+    }
+
     /// The U-Net preset `train` uses unless told otherwise: `deep` on every benchmark. Its
     /// receptive field (819 samples) covers L = 256 and most of LASA's L = 1000; with the default
     /// preset's 91 samples the samples of every method cut through obstacles, at 2000 steps FM's

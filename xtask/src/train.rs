@@ -127,8 +127,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             "--validation-model is for LASA (RobotPointMass and Kinova validate on other task \
              draws with the shipped models)"
         );
-        xflowmp_data::lasa::load_lasa(&xflowmp_data::lasa::LasaConfig::validation())
-            .context("LASA validation split")?
+        Bench::lasa_validation_dataset()?
     } else {
         args.bench.dataset(args.quick)?
     };
