@@ -15,6 +15,7 @@ use xflowmp_integrate::{AdaptiveSdeSettings, SolverConfig, TimeGrid, Tsit45Setti
 
 use crate::bench::{file_label, load_planner, rpm_config, shipped_weights, workspace_root, Bench};
 use crate::sample::write_atomic;
+use crate::train::TRAINING_INFO_KEY;
 use crate::verify::{class_references, evaluate_planner, MethodResult};
 
 /// Options of `ablate`.
@@ -140,7 +141,7 @@ fn ensure_trained_on(weights: &std::path::Path, cfg: &LasaConfig) -> anyhow::Res
     let model = xflowmp_nets::Model::load(weights)?;
     let record: Option<LasaConfig> = model
         .info
-        .get("xflowmp.training")
+        .get(TRAINING_INFO_KEY)
         .and_then(|r| serde_json::from_str::<serde_json::Value>(r).ok())
         .and_then(|r| serde_json::from_value(r.get("dataset")?.clone()).ok());
     anyhow::ensure!(
@@ -713,11 +714,11 @@ mod tests {
         let record = serde_json::json!({ "dataset": LasaConfig::validation() });
         model
             .info
-            .insert("xflowmp.training".into(), record.to_string());
+            .insert(TRAINING_INFO_KEY.into(), record.to_string());
         model.save(&path).unwrap();
         ensure_trained_on(&path, &LasaConfig::validation()).unwrap();
         assert!(ensure_trained_on(&path, &LasaConfig::default()).is_err());
-        model.info.remove("xflowmp.training");
+        model.info.remove(TRAINING_INFO_KEY);
         model.save(&path).unwrap();
         assert!(ensure_trained_on(&path, &LasaConfig::validation()).is_err());
         std::fs::remove_dir_all(&dir).ok();

@@ -15,6 +15,10 @@ use crate::bench::{shipped_weights, workspace_root, Bench};
 /// Margin over the demonstrations' largest |q̃'| and |q̃''| of the recorded limits.
 pub const DEMO_LIMIT_MARGIN: f64 = 1.25;
 
+/// Info key of the weights' training record (the command's settings, the data set's config,
+/// the machine), written by `train` and read by `ablate` to check what a model has seen.
+pub const TRAINING_INFO_KEY: &str = "xflowmp.training";
+
 /// Runs of motions of one task per minibatch when the coupling pairs within tasks.
 pub const TASK_SCOPED_MOTIONS_PER_TASK: usize = 8;
 
@@ -266,7 +270,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     });
     model
         .info
-        .insert("xflowmp.training".into(), record.to_string());
+        .insert(TRAINING_INFO_KEY.into(), record.to_string());
     model.info.insert(
         xflowmp::LIMITS_INFO_KEY.into(),
         serde_json::to_string(&demo_limits)?,
