@@ -16,7 +16,7 @@ use xflowmp_integrate::{AdaptiveSdeSettings, SolverConfig, TimeGrid, Tsit45Setti
 use crate::bench::{file_label, load_planner, rpm_config, shipped_weights, workspace_root, Bench};
 use crate::sample::write_atomic;
 use crate::train::TRAINING_INFO_KEY;
-use crate::verify::{class_references, evaluate_planner, MethodResult};
+use crate::verify::{class_references, evaluate_planner, expert_stats, paired_t, MethodResult};
 
 /// Options of `ablate`.
 #[derive(Debug, clap::Args)]
@@ -88,8 +88,6 @@ struct Row {
     settings: SamplerSettings,
     field_evals: f64,
     mmd_raw: f64,
-    mmd_se: f64,
-    mmd_before_repair_se: f64,
     tj_raw_median: f64,
     #[serde(flatten)]
     result: MethodResult,
@@ -414,8 +412,6 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
             settings,
             field_evals: e.field_evals,
             mmd_raw: e.mmd_raw,
-            mmd_se: e.mmd_se,
-            mmd_before_repair_se: e.mmd_before_repair_se,
             tj_raw_median: e.tj_raw_median,
             result: e.result,
         });
@@ -424,7 +420,9 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
     let json = workspace_root().join(format!("target/verify/{name}.json"));
     std::fs::create_dir_all(json.parent().context("no folder")?)?;
     write_atomic(&json, serde_json::to_string_pretty(&rows)?.as_bytes())?;
-    let best = best_row(&rows, groups.len() * args.n).context("no ablation rows")?;
+    let (experts_tj, _) = expert_stats(&groups)?;
+    let best =
+        best_row(&rows, groups.len() * args.n, experts_tj.mean).context("no ablation rows")?;
     let mut md = markdown(
         args.bench,
         args.split,
@@ -436,12 +434,13 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
     );
     let _ = writeln!(
         md,
-        "\nChosen (one-standard-error rule, three times: the rows within one binomial standard \
-         error of the highest share of samples feasible after projection and repair tie; among \
-         them those within one standard error (over tasks) of the lowest MMD; among those the \
-         ones within one standard error of the lowest MMD before repair; then the most feasible \
-         tasks, the fewest field evaluations, the lowest MMD): **{}**.",
-        rows[best].label
+        "\nChosen (rows more than {SMOOTHNESS_GUARD}× as jerky as the experts (mean TJ \
+         {:.3e}) are dropped; of the rest, those within one binomial standard error of the \
+         highest share of samples feasible after projection and repair tie; among them those \
+         whose MMD is not significantly above the lowest, task by task (paired t, 5 %, as \
+         `verify`'s claims); among those the same for the MMD before repair; then the most \
+         feasible tasks, the fewest field evaluations, the lowest MMD): **{}**.",
+        experts_tj.mean, rows[best].label
     );
     if args.adopt {
         let mut model = xflowmp_nets::Model::load(&weights)?;
@@ -461,32 +460,44 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Index of the best row, by the one-standard-error rule applied three times. Quality first:
-/// the rows whose sample success rate is within one binomial standard error `√(p(1−p)/N)` of
-/// the best rate `p` (`N` samples drawn) tie, since differences that size are noise; among
-/// them, the rows whose MMD after repair is within one standard error (over tasks) of the
-/// lowest tie again; among those, the rows whose MMD before repair (after the projection alone)
-/// is within one standard error of their lowest. The last step keeps the planner from choosing
-/// a sampler whose samples only the repair makes look good: the network's motions should tie
-/// too. Among what is left, the most feasible tasks, then the fewest field evaluations (the
-/// cost, deterministic unlike wall time), then the lowest MMD win.
-fn best_row(rows: &[Row], samples: usize) -> Option<usize> {
-    let best = rows
+/// A row is not a candidate when its motions' mean TJ (after projection and repair) exceeds
+/// this multiple of the experts' mean TJ on the same tasks: an order of magnitude jerkier than
+/// the demonstrations is not a motion a user wants, whatever its MMD (on LASA the Euclidean
+/// projection, β = 0, keeps the network's white noise, TJ ≈ 2·10⁷ against the experts' 10³,
+/// and tied the lowest MMD).
+pub const SMOOTHNESS_GUARD: f64 = 10.0;
+
+/// Index of the best row. Smoothness first: rows whose mean TJ is above
+/// [`SMOOTHNESS_GUARD`] × `experts_tj` are dropped (unless every row is). Then quality, each
+/// step keeping the rows that tie with the best: the sample success rate within one binomial
+/// standard error `√(p(1−p)/N)` of the best rate `p` (`N` samples drawn); the MMD after repair
+/// not significantly above the lowest row's; among those, the MMD before repair (after the
+/// projection alone) not significantly above their lowest. The last step keeps the planner
+/// from choosing a sampler whose samples only the repair makes look good. "Not significantly
+/// above" is `verify`'s test of the paper's claims ([`tied_with_lowest`]): every row is measured
+/// on the same tasks with the same seeds, so rows are compared task by task. Among what is
+/// left, the most feasible tasks, then the fewest field evaluations (the cost, deterministic
+/// unlike wall time), then the lowest MMD win.
+fn best_row(rows: &[Row], samples: usize, experts_tj: f64) -> Option<usize> {
+    let all: Vec<usize> = (0..rows.len()).collect();
+    let smooth: Vec<usize> = all
         .iter()
-        .map(|r| r.result.metrics.sample_success_rate)
+        .copied()
+        .filter(|&i| rows[i].result.metrics.tj_mean <= SMOOTHNESS_GUARD * experts_tj)
+        .collect();
+    let candidates = if smooth.is_empty() { all } else { smooth };
+    let best = candidates
+        .iter()
+        .map(|&i| rows[i].result.metrics.sample_success_rate)
         .fold(f64::NAN, f64::max);
     let se = (best * (1.0 - best) / samples.max(1) as f64).sqrt();
-    let successful: Vec<usize> = (0..rows.len())
+    let successful: Vec<usize> = candidates
+        .into_iter()
         .filter(|&i| rows[i].result.metrics.sample_success_rate >= best - se)
         .collect();
-    let after_repair = within_one_se_of_lowest(&successful, |i| {
-        (rows[i].result.metrics.mmd, rows[i].mmd_se)
-    });
-    let before_repair = within_one_se_of_lowest(&after_repair, |i| {
-        (
-            rows[i].result.without_repair.mmd,
-            rows[i].mmd_before_repair_se,
-        )
+    let after_repair = tied_with_lowest(&successful, |i| &rows[i].result.metrics.per_task.mmd);
+    let before_repair = tied_with_lowest(&after_repair, |i| {
+        &rows[i].result.without_repair.per_task.mmd
     });
     let key = |r: &Row| {
         (
@@ -511,20 +522,29 @@ fn values_or(values: &[f64], own: f64) -> Vec<f64> {
     }
 }
 
-/// The candidates whose value is at most the lowest value plus that row's standard error
-/// (`value_and_se(i) = (value, se)`).
-fn within_one_se_of_lowest(
-    candidates: &[usize],
-    value_and_se: impl Fn(usize) -> (f64, f64),
-) -> Vec<usize> {
-    let (lowest, se) = candidates
+/// The candidates whose per-task values (the same tasks, in order) are not significantly above
+/// those of the candidate with the lowest mean: with `d_t = v_i,t − v_low,t` over `k` tasks,
+/// candidate `i` ties when `d̄ ≤ t_{0.975, k−1} · s_d / √k` (the two-sided 5 % paired t test,
+/// [`paired_t`], that `verify` applies to the paper's claims). With fewer than two tasks there is
+/// no spread to test against, so only the lowest mean is kept.
+fn tied_with_lowest<'a>(candidates: &[usize], per_task: impl Fn(usize) -> &'a [f64]) -> Vec<usize> {
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let Some(&lowest) = candidates
         .iter()
-        .map(|&i| value_and_se(i))
-        .fold((f64::INFINITY, 0.0), |a, b| if b.0 < a.0 { b } else { a });
+        .min_by(|&&a, &&b| mean(per_task(a)).total_cmp(&mean(per_task(b))))
+    else {
+        return vec![];
+    };
     candidates
         .iter()
         .copied()
-        .filter(|&i| value_and_se(i).0 <= lowest + se)
+        .filter(|&i| {
+            i == lowest
+                || match paired_t(per_task(i), per_task(lowest)) {
+                    Some((d, t, critical)) => d <= 0.0 || t <= critical,
+                    None => mean(per_task(i)) <= mean(per_task(lowest)),
+                }
+        })
         .collect()
 }
 
@@ -597,85 +617,133 @@ mod tests {
     use super::*;
     use crate::verify::StageMetrics;
 
+    /// A row measured on four tasks whose MMD varies around `mmd` by ±`spread` (after repair and,
+    /// unless a test says otherwise, before it: the repair leaves the MMD alone), with TJ 1.
     fn row(label: &str, success: f64, tasks: usize, evals: f64, mmd: f64) -> Row {
+        let stage = |mmd: f64| StageMetrics {
+            mmd,
+            tj_mean: 1.0,
+            sample_success_rate: success,
+            tasks_feasible: tasks,
+            per_task: crate::verify::PerTask {
+                mmd: per_task(mmd, 0.0),
+                ..Default::default()
+            },
+            ..StageMetrics::default()
+        };
         Row {
             label: label.into(),
             settings: SamplerSettings::default(),
             field_evals: evals,
             mmd_raw: mmd,
-            mmd_se: 0.02,
-            mmd_before_repair_se: 0.02,
             tj_raw_median: 0.0,
             result: MethodResult {
-                metrics: StageMetrics {
-                    mmd,
-                    sample_success_rate: success,
-                    tasks_feasible: tasks,
-                    ..StageMetrics::default()
-                },
+                metrics: stage(mmd),
                 tasks_total: 10,
-                // Unless a test says otherwise, the repair leaves the MMD alone.
-                without_repair: StageMetrics {
-                    mmd,
-                    ..StageMetrics::default()
-                },
+                without_repair: stage(mmd),
                 ..MethodResult::default()
             },
         }
     }
 
+    /// Four task values with mean `mean`: the task-to-task spread (shared by every row, so it
+    /// cancels in the paired difference) plus `noise` on alternate tasks.
+    fn per_task(mean: f64, noise: f64) -> Vec<f64> {
+        vec![
+            mean - 0.3 + noise,
+            mean + 0.3 - noise,
+            mean - 0.1 + noise,
+            mean + 0.1 - noise,
+        ]
+    }
+
+    /// The same row with `noise` on its per-task MMD, after and before repair.
+    fn noisy(mut r: Row, noise: f64) -> Row {
+        for stage in [&mut r.result.metrics, &mut r.result.without_repair] {
+            stage.per_task.mmd = per_task(stage.mmd, noise);
+        }
+        r
+    }
+
     fn before_repair(mut r: Row, mmd: f64) -> Row {
         r.result.without_repair.mmd = mmd;
+        r.result.without_repair.per_task.mmd = per_task(mmd, 0.0);
+        r
+    }
+
+    fn jerky(mut r: Row, tj: f64) -> Row {
+        r.result.metrics.tj_mean = tj;
         r
     }
 
     #[test]
-    fn one_standard_error_rule_prefers_the_cheaper_tie() {
-        // N = 250: p = 0.30 has SE 0.029, so 0.28 ties and 0.25 does not; MMD SE 0.02.
+    fn the_cheaper_row_wins_a_tie_and_loses_a_consistent_difference() {
+        // N = 250: p = 0.30 has SE 0.029, so 0.28 ties and 0.25 does not.
         let rows = vec![
             row("accurate", 0.30, 10, 136.0, 1.34),
-            row("cheap tie", 0.28, 10, 20.0, 1.35),
-            row("cheapest, worse", 0.25, 10, 10.0, 1.30),
+            // 0.02 above on average, ±0.05 task by task: d = (0.07, −0.03, 0.07, −0.03),
+            // s_d = 0.058, t = 0.02/(0.058/2) = 0.69 < 3.18: a tie.
+            noisy(row("cheap tie", 0.28, 10, 20.0, 1.36), 0.05),
+            row("cheapest, less often feasible", 0.25, 10, 10.0, 1.30),
             row("tie, fewer tasks", 0.29, 9, 5.0, 1.34),
-            row("cheap, blurry", 0.29, 10, 10.0, 1.40),
+            // 0.02 above on every task: s_d = 0, a consistent difference.
+            row("cheap, consistently blurrier", 0.29, 10, 10.0, 1.36),
         ];
-        // "cheap, blurry" ties on success but its MMD is beyond 1.34 + 0.02.
-        assert_eq!(best_row(&rows, 250), Some(1));
-        // With ten times the samples the SE shrinks to 0.009 and only the best remains.
-        assert_eq!(best_row(&rows, 2500), Some(0));
-        assert_eq!(best_row(&[], 250), None);
+        assert_eq!(best_row(&rows, 250, 1.0), Some(1));
+        // With ten times the samples the binomial SE shrinks to 0.009 and only the best remains.
+        assert_eq!(best_row(&rows, 2500, 1.0), Some(0));
+        assert_eq!(best_row(&[], 250, 1.0), None);
     }
 
     #[test]
     fn a_sampler_that_only_ties_after_the_repair_loses() {
-        // After repair all three tie (1.34 … 1.35, SE 0.02); before repair the cheapest is
-        // 0.08 above the lowest (beyond its SE), so the next-cheapest wins.
+        // After repair all three tie (identical per task); before repair the cheapest is
+        // 0.08 above the lowest on every task, so the next-cheapest wins.
         let rows = vec![
             before_repair(row("accurate", 1.0, 10, 40.0, 1.34), 1.40),
-            before_repair(row("cheap", 1.0, 10, 20.0, 1.35), 1.41),
+            before_repair(row("cheap", 1.0, 10, 20.0, 1.34), 1.40),
             before_repair(
                 row("cheapest, repaired into shape", 1.0, 10, 10.0, 1.34),
                 1.48,
             ),
         ];
-        assert_eq!(best_row(&rows, 250), Some(1));
-        // Before-repair values within the SE of each other change nothing: the cheapest wins.
-        let rows = vec![
-            before_repair(row("accurate", 1.0, 10, 40.0, 1.34), 1.40),
-            before_repair(row("cheapest", 1.0, 10, 10.0, 1.35), 1.415),
-        ];
-        assert_eq!(best_row(&rows, 250), Some(1));
+        assert_eq!(best_row(&rows, 250, 1.0), Some(1));
     }
 
     #[test]
-    fn within_one_se_uses_the_lowest_rows_error() {
-        let values = [(1.0, 0.1), (1.09, 0.5), (1.11, 0.0)];
-        assert_eq!(
-            within_one_se_of_lowest(&[0, 1, 2], |i| values[i]),
-            vec![0, 1]
-        );
-        assert_eq!(within_one_se_of_lowest(&[2], |i| values[i]), vec![2]);
-        assert!(within_one_se_of_lowest(&[], |i| values[i]).is_empty());
+    fn motions_far_jerkier_than_the_experts_are_not_candidates() {
+        // The white-noise row has the lowest MMD on every task, but a TJ 10⁴ × the experts'.
+        let rows = vec![
+            jerky(row("white noise", 1.0, 10, 10.0, 1.30), 1e4),
+            row("smooth", 1.0, 10, 10.0, 1.34),
+        ];
+        assert_eq!(best_row(&rows, 250, 1.0), Some(1));
+        // Exactly at the guard is allowed; if every row is too jerky, the rule still chooses.
+        let rows = vec![
+            jerky(row("at the guard", 1.0, 10, 10.0, 1.30), SMOOTHNESS_GUARD),
+            row("smooth", 1.0, 10, 10.0, 1.34),
+        ];
+        assert_eq!(best_row(&rows, 250, 1.0), Some(0));
+        assert_eq!(best_row(&rows, 250, 1e-3), Some(0));
+    }
+
+    #[test]
+    fn a_tie_is_the_paired_t_test_against_the_lowest() {
+        let lowest = per_task(1.0, 0.0);
+        // d = (0.02, 0.02, 0.02, 0.02): s_d = 0, significant however small.
+        let consistent = per_task(1.02, 0.0);
+        // d = (0.2, −0.1, 0.2, −0.1): d̄ = 0.05, s_d = 0.173, t = 0.58: a tie.
+        let noisy = per_task(1.05, 0.15);
+        // d̄ = 0.5 with the same noise: t = 5.8 > 3.18.
+        let far = per_task(1.5, 0.15);
+        let values = [consistent, lowest, noisy, far];
+        let v = |i: usize| values[i].as_slice();
+        assert_eq!(tied_with_lowest(&[0, 1, 2, 3], v), vec![1, 2]);
+        assert_eq!(tied_with_lowest(&[0, 3], v), vec![0]);
+        assert!(tied_with_lowest(&[], v).is_empty());
+        // One task: no spread, only the lowest is kept.
+        let one = [vec![1.0], vec![1.01]];
+        assert_eq!(tied_with_lowest(&[0, 1], |i| one[i].as_slice()), vec![0]);
     }
 
     #[test]

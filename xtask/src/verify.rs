@@ -382,10 +382,6 @@ pub struct Evaluation {
     pub tj_raw_median: f64,
     /// Mean field evaluations per planning call.
     pub field_evals: f64,
-    /// Standard error of the MMD over tasks, `std/√tasks`.
-    pub mmd_se: f64,
-    /// The same for the MMD before repair (after the projection).
-    pub mmd_before_repair_se: f64,
 }
 
 /// Per-sample TJ, EC and verdict counts, and per-task MMD, TJ and EC, of one view of the plans
@@ -504,8 +500,6 @@ pub fn evaluate_planner(
             without_repair: projected.metrics()?,
         },
         mmd_raw: raw.mmd()?.mean,
-        mmd_se: fin.mmd()?.std / (fin.per_task.mmd.len() as f64).sqrt(),
-        mmd_before_repair_se: projected.mmd()?.std / (projected.per_task.mmd.len() as f64).sqrt(),
         tj_raw_median: raw.tj()?.median,
         field_evals: evals as f64 / groups.len() as f64,
     })
@@ -828,9 +822,9 @@ fn without_repair_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>) -> 
     s
 }
 
-/// TJ and EC of the test experts themselves, as a table row: the values a perfect planner
-/// would reach.
-fn expert_reference(groups: &[xflowmp_data::TaskGroup]) -> anyhow::Result<String> {
+/// TJ and EC statistics over every expert motion of `groups`: the values a perfect planner
+/// would reach on those tasks.
+pub fn expert_stats(groups: &[xflowmp_data::TaskGroup]) -> anyhow::Result<(Stats, Stats)> {
     let (mut tj, mut ec) = (vec![], vec![]);
     for g in groups {
         let layout = g.experts.layout();
@@ -840,10 +834,15 @@ fn expert_reference(groups: &[xflowmp_data::TaskGroup]) -> anyhow::Result<String
             ec.push(energy(&layout, &m)?);
         }
     }
-    let (t, e) = (
+    Ok((
         Stats::of(&tj).context("no experts")?,
         Stats::of(&ec).context("no experts")?,
-    );
+    ))
+}
+
+/// TJ and EC of the test experts themselves, as a table row ([`expert_stats`]).
+fn expert_reference(groups: &[xflowmp_data::TaskGroup]) -> anyhow::Result<String> {
+    let (t, e) = expert_stats(groups)?;
     Ok(format!(
         "| experts (reference) | 0 | {:.3} ± {:.3} | {:.3} ± {:.3} | – | – | – | – | – |",
         t.mean, t.std, e.mean, e.std
