@@ -43,6 +43,11 @@ pub struct AblateArgs {
     /// and the xtask use them by default.
     #[arg(long)]
     pub adopt: bool,
+    /// With `--adopt`: record the choice in this weights file instead of the measured one. LASA's
+    /// validation split measures a model trained without it (`train --validation-model`); the
+    /// shipped model, of the same method and layout, receives the settings.
+    #[arg(long, requires = "adopt")]
+    pub adopt_into: Option<PathBuf>,
     /// Evaluate one row only, the settings recorded in the weights file (else the planner's
     /// defaults): compares weights files (order k, σ, steps) on the validation split.
     #[arg(long)]
@@ -53,7 +58,9 @@ pub struct AblateArgs {
     pub repair_weight: Vec<f64>,
     /// With `--single`: one row per projection tracking weight β
     /// (`SamplerSettings::derivative_tracking`), e.g. `0,0.1,1` (with `--repair-weight`, one
-    /// row per pair).
+    /// row per pair). With the full grid: one value, the β of every solver row (default: the
+    /// planner's, 1; LASA's projection needs its own, far smaller, β), the grid's own β rows
+    /// aside.
     #[arg(long, value_delimiter = ',')]
     pub tracking: Vec<f64>,
     /// With `--single`: this solver (JSON, as `sample --solver`) instead of the recorded one,
@@ -208,10 +215,12 @@ pub fn train_groups(bench: Bench, tasks: usize) -> anyhow::Result<Vec<TaskGroup>
 
 /// The settings compared: every solver of the integrate crate at a few budgets, both drift forms
 /// that keep the marginals (and the paper's Algorithm 1 where there is a score), inpainting, all
-/// with the default projection (β = [`SamplerSettings::default`]'s); then β itself on two
-/// solvers.
-fn grid(has_score: bool) -> Vec<(String, SamplerSettings)> {
-    let base = SamplerSettings::default();
+/// with the projection's β = `beta`; then other values of β itself on two solvers.
+fn grid(has_score: bool, beta: f64) -> Vec<(String, SamplerSettings)> {
+    let base = SamplerSettings {
+        derivative_tracking: beta,
+        ..SamplerSettings::default()
+    };
     let ode = |solver: SolverConfig| SamplerSettings {
         solver,
         form: DriftForm::ProbabilityFlow,
@@ -384,7 +393,17 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
         }
         rows
     } else {
-        grid(has_score)
+        anyhow::ensure!(
+            args.tracking.len() <= 1 && args.repair_weight.is_empty(),
+            "the full grid takes one --tracking value (its rows' β) and no --repair-weight; \
+             one row per value is --single's"
+        );
+        let beta = args
+            .tracking
+            .first()
+            .copied()
+            .unwrap_or(SamplerSettings::default().derivative_tracking);
+        grid(has_score, beta)
     };
     for (label, settings) in rows_to_run {
         planner.settings = settings.clone();
@@ -443,13 +462,19 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
         experts_tj.mean, rows[best].label
     );
     if args.adopt {
-        let mut model = xflowmp_nets::Model::load(&weights)?;
+        let target = args.adopt_into.as_ref().unwrap_or(&weights);
+        let mut model = xflowmp_nets::Model::load(target)
+            .with_context(|| format!("weights to adopt into {}", target.display()))?;
+        if target != &weights {
+            ensure_same_kind(&xflowmp_nets::Model::load(&weights)?, &model)
+                .with_context(|| format!("adopting into {}", target.display()))?;
+        }
         model.info.insert(
             xflowmp::SAMPLER_INFO_KEY.into(),
             serde_json::to_string(&rows[best].settings)?,
         );
-        model.save(&weights)?;
-        eprintln!("adopted '{}' → {}", rows[best].label, weights.display());
+        model.save(target)?;
+        eprintln!("adopted '{}' → {}", rows[best].label, target.display());
     }
     println!("{md}");
     if args.write {
@@ -457,6 +482,30 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
         write_atomic(&path, md.as_bytes())?;
         eprintln!("table → {}", path.display());
     }
+    Ok(())
+}
+
+/// Settings measured on `measured` may be recorded in `target` only if both are the same method
+/// (bridge) on the same layout: a sampler chosen for one method's networks says nothing about
+/// another's.
+fn ensure_same_kind(
+    measured: &xflowmp_nets::Model,
+    target: &xflowmp_nets::Model,
+) -> anyhow::Result<()> {
+    let (a, b) = (
+        serde_json::to_value(measured.bridge)?,
+        serde_json::to_value(target.bridge)?,
+    );
+    anyhow::ensure!(
+        a == b,
+        "the measured weights' bridge {a} is not the target's {b}"
+    );
+    anyhow::ensure!(
+        measured.layout == target.layout,
+        "the measured weights' layout {:?} is not the target's {:?}",
+        measured.layout,
+        target.layout
+    );
     Ok(())
 }
 
@@ -744,6 +793,43 @@ mod tests {
         // One task: no spread, only the lowest is kept.
         let one = [vec![1.0], vec![1.01]];
         assert_eq!(tied_with_lowest(&[0, 1], |i| one[i].as_slice()), vec![0]);
+    }
+
+    #[test]
+    fn the_grids_solver_rows_take_the_asked_beta_and_its_beta_rows_keep_theirs() {
+        let default_beta = SamplerSettings::default().derivative_tracking;
+        for (has_score, beta) in [(true, 0.0003), (false, default_beta)] {
+            let rows = grid(has_score, beta);
+            let (beta_rows, solver_rows): (Vec<_>, Vec<_>) = rows
+                .iter()
+                .partition(|(label, _)| label.contains("projection β"));
+            assert_eq!(beta_rows.len(), 4);
+            assert!(solver_rows
+                .iter()
+                .all(|(_, s)| s.derivative_tracking == beta));
+            let betas: Vec<f64> = beta_rows
+                .iter()
+                .map(|(_, s)| s.derivative_tracking)
+                .collect();
+            assert_eq!(betas, [0.0, 0.1, 10.0, 0.0]);
+            // Only a score net gets the SDE and Algorithm 1 rows.
+            let sde = rows
+                .iter()
+                .any(|(_, s)| s.form != DriftForm::ProbabilityFlow);
+            assert_eq!(sde, has_score);
+        }
+    }
+
+    #[test]
+    fn settings_are_adopted_only_into_weights_of_the_same_method_and_layout() {
+        let load =
+            |bench, method| xflowmp_nets::Model::load(&shipped_weights(bench, method)).unwrap();
+        let lasa_xf = load(Bench::Lasa, Method::XFlowMp);
+        ensure_same_kind(&lasa_xf, &lasa_xf).unwrap();
+        let err = ensure_same_kind(&lasa_xf, &load(Bench::Lasa, Method::Fm)).unwrap_err();
+        assert!(err.to_string().contains("bridge"), "{err}");
+        let err = ensure_same_kind(&lasa_xf, &load(Bench::Rpm, Method::XFlowMp)).unwrap_err();
+        assert!(err.to_string().contains("layout"), "{err}");
     }
 
     #[test]
