@@ -666,8 +666,8 @@ mod tests {
     use super::*;
     use crate::verify::StageMetrics;
 
-    /// A row measured on four tasks whose MMD varies around `mmd` by ±`spread` (after repair and,
-    /// unless a test says otherwise, before it: the repair leaves the MMD alone), with TJ 1.
+    /// A row measured on four tasks, its per-task MMD [`per_task`]`(mmd, 0)` after repair and,
+    /// unless a test says otherwise, before it (the repair leaves the MMD alone), with TJ 1.
     fn row(label: &str, success: f64, tasks: usize, evals: f64, mmd: f64) -> Row {
         let stage = |mmd: f64| StageMetrics {
             mmd,
