@@ -466,7 +466,7 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
         let mut model = xflowmp_nets::Model::load(target)
             .with_context(|| format!("weights to adopt into {}", target.display()))?;
         if target != &weights {
-            ensure_same_kind(&xflowmp_nets::Model::load(&weights)?, &model)
+            ensure_same_kind(planner.bridge(), &planner.layout(), &model)
                 .with_context(|| format!("adopting into {}", target.display()))?;
         }
         model.info.insert(
@@ -485,15 +485,16 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Settings measured on `measured` may be recorded in `target` only if both are the same method
-/// (bridge) on the same layout: a sampler chosen for one method's networks says nothing about
-/// another's.
+/// Settings measured on weights of this `bridge` and `layout` may be recorded in `target` only
+/// if it is the same method (bridge) on the same layout: a sampler chosen for one method's
+/// networks says nothing about another's.
 fn ensure_same_kind(
-    measured: &xflowmp_nets::Model,
+    bridge: &xflowmp_bridge::Bridge,
+    layout: &xflowmp_motion::MotionLayout,
     target: &xflowmp_nets::Model,
 ) -> anyhow::Result<()> {
     let (a, b) = (
-        serde_json::to_value(measured.bridge)?,
+        serde_json::to_value(bridge)?,
         serde_json::to_value(target.bridge)?,
     );
     anyhow::ensure!(
@@ -501,9 +502,8 @@ fn ensure_same_kind(
         "the measured weights' bridge {a} is not the target's {b}"
     );
     anyhow::ensure!(
-        measured.layout == target.layout,
-        "the measured weights' layout {:?} is not the target's {:?}",
-        measured.layout,
+        *layout == target.layout,
+        "the measured weights' layout {layout:?} is not the target's {:?}",
         target.layout
     );
     Ok(())
@@ -825,10 +825,13 @@ mod tests {
         let load =
             |bench, method| xflowmp_nets::Model::load(&shipped_weights(bench, method)).unwrap();
         let lasa_xf = load(Bench::Lasa, Method::XFlowMp);
-        ensure_same_kind(&lasa_xf, &lasa_xf).unwrap();
-        let err = ensure_same_kind(&lasa_xf, &load(Bench::Lasa, Method::Fm)).unwrap_err();
+        let same_kind = |target: &xflowmp_nets::Model| {
+            ensure_same_kind(&lasa_xf.bridge, &lasa_xf.layout, target)
+        };
+        same_kind(&lasa_xf).unwrap();
+        let err = same_kind(&load(Bench::Lasa, Method::Fm)).unwrap_err();
         assert!(err.to_string().contains("bridge"), "{err}");
-        let err = ensure_same_kind(&lasa_xf, &load(Bench::Rpm, Method::XFlowMp)).unwrap_err();
+        let err = same_kind(&load(Bench::Rpm, Method::XFlowMp)).unwrap_err();
         assert!(err.to_string().contains("layout"), "{err}");
     }
 
