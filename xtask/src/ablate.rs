@@ -493,13 +493,10 @@ fn ensure_same_kind(
     layout: &xflowmp_motion::MotionLayout,
     target: &xflowmp_nets::Model,
 ) -> anyhow::Result<()> {
-    let (a, b) = (
-        serde_json::to_value(bridge)?,
-        serde_json::to_value(target.bridge)?,
-    );
     anyhow::ensure!(
-        a == b,
-        "the measured weights' bridge {a} is not the target's {b}"
+        *bridge == target.bridge,
+        "the measured weights' bridge {bridge:?} is not the target's {:?}",
+        target.bridge
     );
     anyhow::ensure!(
         *layout == target.layout,
