@@ -457,8 +457,9 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
          {:.3e}) are dropped; of the rest, those within one binomial standard error of the \
          highest share of samples feasible after projection and repair tie; among them those \
          whose MMD is not significantly above the lowest, task by task (paired t, 5 %, as \
-         `verify`'s claims); among those the same for the MMD before repair; then the most \
-         feasible tasks, the fewest field evaluations, the lowest MMD): **{}**.",
+         `verify`'s claims); among those the same for the MMD before repair, then for the TJ \
+         and then the EC after repair; then the most feasible tasks, the fewest field \
+         evaluations, the lowest MMD): **{}**.",
         experts_tj.mean, rows[best].label
     );
     if args.adopt {
@@ -518,12 +519,15 @@ pub const SMOOTHNESS_GUARD: f64 = 10.0;
 /// step keeping the rows that tie with the best: the sample success rate within one binomial
 /// standard error `√(p(1−p)/N)` of the best rate `p` (`N` samples drawn); the MMD after repair
 /// not significantly above the lowest row's; among those, the MMD before repair (after the
-/// projection alone) not significantly above their lowest. The last step keeps the planner
-/// from choosing a sampler whose samples only the repair makes look good. "Not significantly
-/// above" is `verify`'s test of the paper's claims ([`tied_with_lowest`]): every row is measured
-/// on the same tasks with the same seeds, so rows are compared task by task. Among what is
-/// left, the most feasible tasks, then the fewest field evaluations (the cost, deterministic
-/// unlike wall time), then the lowest MMD win.
+/// projection alone) not significantly above their lowest (this step keeps the planner from
+/// choosing a sampler whose samples only the repair makes look good); among those, the TJ
+/// after repair, then the EC after repair, each not significantly above the lowest left (the
+/// issue's three metrics in its order, MMD first: before session 13 only the guard looked at
+/// TJ, and the rule took the cheapest of samplers that tied on MMD however much jerkier).
+/// "Not significantly above" is `verify`'s test of the paper's claims ([`tied_with_lowest`]):
+/// every row is measured on the same tasks with the same seeds, so rows are compared task by
+/// task. Among what is left, the most feasible tasks, then the fewest field evaluations (the
+/// cost, deterministic unlike wall time), then the lowest MMD win.
 fn best_row(rows: &[Row], samples: usize, experts_tj: f64) -> Option<usize> {
     let all: Vec<usize> = (0..rows.len()).collect();
     let smooth: Vec<usize> = all
@@ -545,6 +549,8 @@ fn best_row(rows: &[Row], samples: usize, experts_tj: f64) -> Option<usize> {
     let before_repair = tied_with_lowest(&after_repair, |i| {
         &rows[i].result.without_repair.per_task.mmd
     });
+    let smoothest = tied_with_lowest(&before_repair, |i| &rows[i].result.metrics.per_task.tj_mean);
+    let least_effort = tied_with_lowest(&smoothest, |i| &rows[i].result.metrics.per_task.ec_mean);
     let key = |r: &Row| {
         (
             -(r.result.metrics.tasks_feasible as f64),
@@ -552,7 +558,7 @@ fn best_row(rows: &[Row], samples: usize, experts_tj: f64) -> Option<usize> {
             r.result.metrics.mmd,
         )
     };
-    before_repair.into_iter().min_by(|&a, &b| {
+    least_effort.into_iter().min_by(|&a, &b| {
         key(&rows[a])
             .partial_cmp(&key(&rows[b]))
             .unwrap_or(std::cmp::Ordering::Equal)
@@ -771,6 +777,37 @@ mod tests {
         ];
         assert_eq!(best_row(&rows, 250, 1.0), Some(0));
         assert_eq!(best_row(&rows, 250, 1e-3), Some(0));
+    }
+
+    /// `r` with per-task TJ and EC after repair `per_task(tj, noise)`, `per_task(ec, noise)`.
+    fn smoothness(mut r: Row, tj: f64, ec: f64, noise: f64) -> Row {
+        let m = &mut r.result.metrics;
+        (m.tj_mean, m.ec_mean) = (tj, ec);
+        m.per_task.tj_mean = per_task(tj, noise);
+        m.per_task.ec_mean = per_task(ec, noise);
+        r
+    }
+
+    #[test]
+    fn among_mmd_ties_a_consistently_jerkier_or_costlier_sampler_loses() {
+        // Every row has the same per-task MMD, before and after repair; the third row's TJ is
+        // 20 above the lowest on average but ±60 task by task: d = (80, −40, 80, −40),
+        // t = 20/(69.3/2) = 0.58, a TJ tie.
+        let rows = |third_ec: f64| {
+            let mut noisy_tj =
+                smoothness(row("noisy TJ", 1.0, 10, 20.0, 1.34), 120.0, third_ec, 0.0);
+            noisy_tj.result.metrics.per_task.tj_mean = per_task(120.0, 60.0);
+            vec![
+                smoothness(row("smooth", 1.0, 10, 40.0, 1.34), 100.0, 4.0, 0.0),
+                // TJ 10 above the lowest on every task: significant, however cheap.
+                smoothness(row("cheap, jerkier", 1.0, 10, 10.0, 1.34), 110.0, 4.0, 0.0),
+                noisy_tj,
+            ]
+        };
+        // The noisy-TJ row ties on TJ and is cheaper than the smooth one, so it wins...
+        assert_eq!(best_row(&rows(4.0), 250, 1e3), Some(2));
+        // ...unless its EC is 0.1 above on every task: the EC step drops it.
+        assert_eq!(best_row(&rows(4.1), 250, 1e3), Some(0));
     }
 
     #[test]
