@@ -293,6 +293,7 @@ impl Planner {
         }
         let settings = self.settings.clone();
         let stochastic = settings.solver.is_stochastic();
+        let g = self.bridge.diffusion();
         match settings.form {
             DriftForm::Sde if !stochastic => {
                 return Err(PlanError::Settings(
@@ -305,9 +306,12 @@ impl Planner {
                     "a stochastic solver needs the SDE form".into(),
                 ))
             }
-            DriftForm::Sde | DriftForm::PaperAlgorithm1 if self.score.is_none() => {
+            // With g = 0 (the baselines' deterministic paths) the score term ½g² s_θ vanishes
+            // and the SDE is the ODE, so a model without a score can run it: the harness gives
+            // every method of a benchmark the same sampler, stochastic or not.
+            DriftForm::Sde | DriftForm::PaperAlgorithm1 if self.score.is_none() && g != 0.0 => {
                 return Err(PlanError::Settings(format!(
-                    "the {:?} form needs a score network; this model has none",
+                    "the {:?} form needs a score network at diffusion g = {g}; this model has none",
                     settings.form
                 )))
             }
@@ -319,7 +323,6 @@ impl Planner {
         let tasks = vec![task.clone(); b];
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let x0: Vec<f32> = (0..b * w).map(|_| rng.sample(StandardNormal)).collect();
-        let g = self.bridge.diffusion();
         let score_sign = match settings.form {
             DriftForm::ProbabilityFlow => 0.0,
             DriftForm::Sde => 0.5 * g * g,

@@ -6,8 +6,9 @@ use xflowmp_integrate::{SolverConfig, TimeGrid};
 pub enum DriftForm {
     /// Probability-flow ODE `dx/ds = v_θ`.
     ProbabilityFlow,
-    /// The bridge SDE `dx = [v_θ + ½g² s_θ] ds + g dW` (needs a score net and a stochastic
-    /// solver); it keeps the bridge's marginals.
+    /// The bridge SDE `dx = [v_θ + ½g² s_θ] ds + g dW` (needs a stochastic solver, and a score
+    /// net unless the bridge's diffusion `g` is 0, where the SDE is the probability-flow ODE
+    /// integrated by the stochastic scheme); it keeps the bridge's marginals.
     Sde,
     /// The paper's Algorithm 1, `dx/ds = v_θ − ½σ² s_θ` without noise: kept only as an
     /// ablation; `crates/xflowmp-bridge/tests/marginals.rs` shows it does not keep the marginals.

@@ -251,6 +251,30 @@ fn a_model_without_score_cannot_use_the_sde() {
 }
 
 #[test]
+fn without_diffusion_euler_maruyama_is_euler() {
+    // A deterministic bridge (FM, g = 0) has no score and needs none: its SDE is the
+    // probability-flow ODE, and Euler–Maruyama with zero noise takes Euler's steps exactly.
+    let f = fixture();
+    let mut model = f.model.clone();
+    model.bridge = Bridge::preset(Method::Fm);
+    model.score = None;
+    let plan_with = |solver: SolverConfig, form: DriftForm| {
+        let settings = SamplerSettings {
+            solver,
+            form,
+            ..SamplerSettings::default()
+        };
+        let mut p = Planner::from_model(model.clone(), settings).unwrap();
+        p.plan(&f.tasks[0], 3, 7).unwrap()
+    };
+    let sde = plan_with(SolverConfig::EulerMaruyama { steps: 4 }, DriftForm::Sde);
+    let ode = plan_with(SolverConfig::Euler { steps: 4 }, DriftForm::ProbabilityFlow);
+    assert_eq!(sde.solver.field_evals, ode.solver.field_evals);
+    assert_eq!(sde.raw.mat(), ode.raw.mat());
+    assert_eq!(sde.motions.mat(), ode.motions.mat());
+}
+
+#[test]
 fn load_recorded_uses_the_settings_in_the_file() {
     let f = fixture();
     let dir = std::env::temp_dir().join(format!("xflowmp-planner-{}", std::process::id()));
