@@ -779,12 +779,12 @@ mod tests {
         assert_eq!(best_row(&rows, 250, 1e-3), Some(0));
     }
 
-    /// `r` with per-task TJ and EC after repair `per_task(tj, noise)`, `per_task(ec, noise)`.
-    fn smoothness(mut r: Row, tj: f64, ec: f64, noise: f64) -> Row {
+    /// `r` with per-task TJ and EC after repair `per_task(tj, 0)` and `per_task(ec, 0)`.
+    fn smoothness(mut r: Row, tj: f64, ec: f64) -> Row {
         let m = &mut r.result.metrics;
         (m.tj_mean, m.ec_mean) = (tj, ec);
-        m.per_task.tj_mean = per_task(tj, noise);
-        m.per_task.ec_mean = per_task(ec, noise);
+        m.per_task.tj_mean = per_task(tj, 0.0);
+        m.per_task.ec_mean = per_task(ec, 0.0);
         r
     }
 
@@ -794,13 +794,12 @@ mod tests {
         // 20 above the lowest on average but ±60 task by task: d = (80, −40, 80, −40),
         // t = 20/(69.3/2) = 0.58, a TJ tie.
         let rows = |third_ec: f64| {
-            let mut noisy_tj =
-                smoothness(row("noisy TJ", 1.0, 10, 20.0, 1.34), 120.0, third_ec, 0.0);
+            let mut noisy_tj = smoothness(row("noisy TJ", 1.0, 10, 20.0, 1.34), 120.0, third_ec);
             noisy_tj.result.metrics.per_task.tj_mean = per_task(120.0, 60.0);
             vec![
-                smoothness(row("smooth", 1.0, 10, 40.0, 1.34), 100.0, 4.0, 0.0),
+                smoothness(row("smooth", 1.0, 10, 40.0, 1.34), 100.0, 4.0),
                 // TJ 10 above the lowest on every task: significant, however cheap.
-                smoothness(row("cheap, jerkier", 1.0, 10, 10.0, 1.34), 110.0, 4.0, 0.0),
+                smoothness(row("cheap, jerkier", 1.0, 10, 10.0, 1.34), 110.0, 4.0),
                 noisy_tj,
             ]
         };
