@@ -992,7 +992,7 @@ mod tests {
             argv.extend_from_slice(extra);
             Cli::try_parse_from(argv).unwrap().verify
         };
-        // The shipped RobotPointMass XFlowMP records the ablation's choice (uniform Euler × 10).
+        // The shipped RobotPointMass XFlowMP records the ablation's choice.
         let model =
             xflowmp_nets::Model::load(&shipped_weights(Bench::Rpm, Method::XFlowMp)).unwrap();
         let recorded = xflowmp::recorded_settings(&model).unwrap().unwrap();
@@ -1001,11 +1001,12 @@ mod tests {
         assert!(source.contains("rpm-xflowmp.safetensors"), "{source}");
         // A solver on the command line replaces the record; a single-field option overrides it.
         let (cli, source) = protocol_settings(
-            &parse(&["--solver", r#"{"solver":"rk4","steps":5}"#]),
+            &parse(&["--solver", r#"{"solver":"heun","steps":7}"#]),
             Bench::Rpm,
         )
         .unwrap();
-        assert_eq!(cli.solver, SolverConfig::Rk4 { steps: 5 });
+        assert_ne!(recorded.solver, SolverConfig::Heun { steps: 7 });
+        assert_eq!(cli.solver, SolverConfig::Heun { steps: 7 });
         assert!(source.contains("command line"), "{source}");
         let (tracked, source) =
             protocol_settings(&parse(&["--tracking", "0.25"]), Bench::Rpm).unwrap();
@@ -1025,10 +1026,8 @@ mod tests {
             .unwrap()
             .is_none());
         let line = describe_settings(&settings, &source).unwrap();
-        assert!(
-            line.starts_with("`{\"solver\":\"euler\",\"steps\":10}`"),
-            "{line}"
-        );
+        let solver = serde_json::to_string(&recorded.solver).unwrap();
+        assert!(line.starts_with(&format!("`{solver}`")), "{line}");
     }
 
     #[test]
