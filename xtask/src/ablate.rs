@@ -545,12 +545,18 @@ fn best_row(rows: &[Row], samples: usize, experts_tj: f64) -> Option<usize> {
         .into_iter()
         .filter(|&i| rows[i].result.metrics.sample_success_rate >= best - se)
         .collect();
-    let after_repair = tied_with_lowest(&successful, |i| &rows[i].result.metrics.per_task.mmd);
-    let before_repair = tied_with_lowest(&after_repair, |i| {
-        &rows[i].result.without_repair.per_task.mmd
-    });
-    let smoothest = tied_with_lowest(&before_repair, |i| &rows[i].result.metrics.per_task.tj_mean);
-    let least_effort = tied_with_lowest(&smoothest, |i| &rows[i].result.metrics.per_task.ec_mean);
+    // The same tie test on each per-task metric in turn: MMD after repair, MMD before it, TJ, EC.
+    let per_task_metrics: [fn(&Row) -> &[f64]; 4] = [
+        |r| &r.result.metrics.per_task.mmd,
+        |r| &r.result.without_repair.per_task.mmd,
+        |r| &r.result.metrics.per_task.tj_mean,
+        |r| &r.result.metrics.per_task.ec_mean,
+    ];
+    let tied = per_task_metrics
+        .iter()
+        .fold(successful, |candidates, metric| {
+            tied_with_lowest(&candidates, |i| metric(&rows[i]))
+        });
     let key = |r: &Row| {
         (
             -(r.result.metrics.tasks_feasible as f64),
@@ -558,7 +564,7 @@ fn best_row(rows: &[Row], samples: usize, experts_tj: f64) -> Option<usize> {
             r.result.metrics.mmd,
         )
     };
-    least_effort.into_iter().min_by(|&a, &b| {
+    tied.into_iter().min_by(|&a, &b| {
         key(&rows[a])
             .partial_cmp(&key(&rows[b]))
             .unwrap_or(std::cmp::Ordering::Equal)
