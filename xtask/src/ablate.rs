@@ -457,10 +457,12 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
          {:.3e}) are dropped; of the rest, those within one binomial standard error of the \
          highest share of samples feasible after projection and repair tie; among them those \
          whose MMD is not significantly above the lowest, task by task (paired t, 5 %, as \
-         `verify`'s claims); among those the same for the MMD before repair, then for the TJ \
-         and then the EC after repair; then the most feasible tasks, the fewest field \
-         evaluations, the lowest MMD): **{}**.",
-        experts_tj.mean, rows[best].label
+         `verify`'s claims), or within {:.0} % of it; among those the same for the MMD \
+         before repair, then (without the margin) for the TJ and then the EC after repair; \
+         then the most feasible tasks, the fewest field evaluations, the lowest MMD): **{}**.",
+        experts_tj.mean,
+        MMD_PRACTICAL_MARGIN * 100.0,
+        rows[best].label
     );
     if args.adopt {
         let target = args.adopt_into.as_ref().unwrap_or(&weights);
@@ -514,6 +516,13 @@ fn ensure_same_kind(
 /// and tied the lowest MMD).
 pub const SMOOTHNESS_GUARD: f64 = 10.0;
 
+/// Two rows tie on MMD when the higher mean is within this fraction of the lower, whatever
+/// the paired test says: retraining the same configuration with another seed moves MMD by more
+/// (LASA XFlowMP over three seeds 0.948 ± 0.015, RobotPointMass FM two seeds 3 % apart), so a
+/// smaller sampler difference is not one a user can rely on, and without the margin a
+/// consistent 0.1 % difference decided alone, before TJ and EC were weighed (session 14).
+pub const MMD_PRACTICAL_MARGIN: f64 = 0.01;
+
 /// Index of the best row. Smoothness first: rows whose mean TJ is above
 /// [`SMOOTHNESS_GUARD`] × `experts_tj` are dropped (unless every row is). Then quality, each
 /// step keeping the rows that tie with the best: the sample success rate within one binomial
@@ -526,7 +535,8 @@ pub const SMOOTHNESS_GUARD: f64 = 10.0;
 /// TJ, and the rule took the cheapest of samplers that tied on MMD however much jerkier).
 /// "Not significantly above" is `verify`'s test of the paper's claims ([`tied_with_lowest`]):
 /// every row is measured on the same tasks with the same seeds, so rows are compared task by
-/// task. Among what is left, the most feasible tasks, then the fewest field evaluations (the
+/// task; for the two MMD steps a mean within [`MMD_PRACTICAL_MARGIN`] of the lowest ties too.
+/// Among what is left, the most feasible tasks, then the fewest field evaluations (the
 /// cost, deterministic unlike wall time), then the lowest MMD win.
 fn best_row(rows: &[Row], samples: usize, experts_tj: f64) -> Option<usize> {
     let all: Vec<usize> = (0..rows.len()).collect();
@@ -545,17 +555,21 @@ fn best_row(rows: &[Row], samples: usize, experts_tj: f64) -> Option<usize> {
         .into_iter()
         .filter(|&i| rows[i].result.metrics.sample_success_rate >= best - se)
         .collect();
-    // The same tie test on each per-task metric in turn: MMD after repair, MMD before it, TJ, EC.
-    let per_task_metrics: [fn(&Row) -> &[f64]; 4] = [
-        |r| &r.result.metrics.per_task.mmd,
-        |r| &r.result.without_repair.per_task.mmd,
-        |r| &r.result.metrics.per_task.tj_mean,
-        |r| &r.result.metrics.per_task.ec_mean,
+    // The same tie test on each per-task metric in turn: MMD after repair, MMD before it (both
+    // with the practical margin), TJ, EC.
+    let per_task_metrics: [(PerTaskMetric, f64); 4] = [
+        (|r| &r.result.metrics.per_task.mmd, MMD_PRACTICAL_MARGIN),
+        (
+            |r| &r.result.without_repair.per_task.mmd,
+            MMD_PRACTICAL_MARGIN,
+        ),
+        (|r| &r.result.metrics.per_task.tj_mean, 0.0),
+        (|r| &r.result.metrics.per_task.ec_mean, 0.0),
     ];
     let tied = per_task_metrics
         .iter()
-        .fold(successful, |candidates, metric| {
-            tied_with_lowest(&candidates, |i| metric(&rows[i]))
+        .fold(successful, |candidates, (metric, margin)| {
+            tied_with_lowest(&candidates, *margin, |i| metric(&rows[i]))
         });
     let key = |r: &Row| {
         (
@@ -571,6 +585,9 @@ fn best_row(rows: &[Row], samples: usize, experts_tj: f64) -> Option<usize> {
     })
 }
 
+/// One per-task metric of a row (the values of its tasks, in order).
+type PerTaskMetric = fn(&Row) -> &[f64];
+
 /// `values`, or `own` alone when there are none.
 fn values_or(values: &[f64], own: f64) -> Vec<f64> {
     if values.is_empty() {
@@ -583,9 +600,14 @@ fn values_or(values: &[f64], own: f64) -> Vec<f64> {
 /// The candidates whose per-task values (the same tasks, in order) are not significantly above
 /// those of the candidate with the lowest mean: with `d_t = v_i,t − v_low,t` over `k` tasks,
 /// candidate `i` ties when `d̄ ≤ t_{0.975, k−1} · s_d / √k` (the two-sided 5 % paired t test,
-/// [`paired_t`], that `verify` applies to the paper's claims). With fewer than two tasks there is
-/// no spread to test against, so only the lowest mean is kept.
-fn tied_with_lowest<'a>(candidates: &[usize], per_task: impl Fn(usize) -> &'a [f64]) -> Vec<usize> {
+/// [`paired_t`], that `verify` applies to the paper's claims), or when its mean is within the
+/// relative `margin` of the lowest, `v̄_i ≤ (1 + margin) · v̄_low`. With fewer than two tasks
+/// there is no spread to test against, so only the lowest mean and the margin count.
+fn tied_with_lowest<'a>(
+    candidates: &[usize],
+    margin: f64,
+    per_task: impl Fn(usize) -> &'a [f64],
+) -> Vec<usize> {
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     let Some(&lowest) = candidates
         .iter()
@@ -598,6 +620,7 @@ fn tied_with_lowest<'a>(candidates: &[usize], per_task: impl Fn(usize) -> &'a [f
         .copied()
         .filter(|&i| {
             i == lowest
+                || mean(per_task(i)) <= (1.0 + margin) * mean(per_task(lowest))
                 || match paired_t(per_task(i), per_task(lowest)) {
                     Some((d, t, critical)) => d <= 0.0 || t <= critical,
                     None => mean(per_task(i)) <= mean(per_task(lowest)),
@@ -816,6 +839,22 @@ mod tests {
     }
 
     #[test]
+    fn an_mmd_within_the_practical_margin_lets_smoothness_decide() {
+        // "sharp" is 0.5 % below "smooth" on every task, before and after repair: significant
+        // to the paired test (s_d = 0) but inside the 1 % margin, so the TJ step decides.
+        let sharp = 1.34 / (1.0 + MMD_PRACTICAL_MARGIN / 2.0);
+        let rows = |smooth_mmd: f64| {
+            vec![
+                smoothness(row("sharp, jerky", 1.0, 10, 10.0, sharp), 200.0, 4.0),
+                smoothness(row("smooth", 1.0, 10, 40.0, smooth_mmd), 100.0, 4.0),
+            ]
+        };
+        assert_eq!(best_row(&rows(1.34), 250, 1e3), Some(1));
+        // 2 % above on every task is outside the margin: MMD decides, as before.
+        assert_eq!(best_row(&rows(sharp * 1.02), 250, 1e3), Some(0));
+    }
+
+    #[test]
     fn a_tie_is_the_paired_t_test_against_the_lowest() {
         let lowest = per_task(1.0, 0.0);
         // d = (0.02, 0.02, 0.02, 0.02): s_d = 0, significant however small.
@@ -826,12 +865,23 @@ mod tests {
         let far = per_task(1.5, 0.15);
         let values = [consistent, lowest, noisy, far];
         let v = |i: usize| values[i].as_slice();
-        assert_eq!(tied_with_lowest(&[0, 1, 2, 3], v), vec![1, 2]);
-        assert_eq!(tied_with_lowest(&[0, 3], v), vec![0]);
-        assert!(tied_with_lowest(&[], v).is_empty());
-        // One task: no spread, only the lowest is kept.
+        assert_eq!(tied_with_lowest(&[0, 1, 2, 3], 0.0, v), vec![1, 2]);
+        assert_eq!(tied_with_lowest(&[0, 3], 0.0, v), vec![0]);
+        assert!(tied_with_lowest(&[], 0.0, v).is_empty());
+        // A margin of 3 % makes the consistent 2 % a tie; 1 % does not, and 60 % takes all.
+        assert_eq!(tied_with_lowest(&[0, 1, 2, 3], 0.03, v), vec![0, 1, 2]);
+        assert_eq!(tied_with_lowest(&[0, 1, 2, 3], 0.01, v), vec![1, 2]);
+        assert_eq!(tied_with_lowest(&[0, 1, 2, 3], 0.6, v), vec![0, 1, 2, 3]);
+        // One task: no spread, only the lowest is kept, unless the other is within the margin.
         let one = [vec![1.0], vec![1.01]];
-        assert_eq!(tied_with_lowest(&[0, 1], |i| one[i].as_slice()), vec![0]);
+        assert_eq!(
+            tied_with_lowest(&[0, 1], 0.0, |i| one[i].as_slice()),
+            vec![0]
+        );
+        assert_eq!(
+            tied_with_lowest(&[0, 1], 0.02, |i| one[i].as_slice()),
+            vec![0, 1]
+        );
     }
 
     #[test]
