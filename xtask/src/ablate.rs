@@ -615,15 +615,17 @@ fn tied_with_lowest<'a>(
     else {
         return vec![];
     };
+    let lowest_mean = mean(per_task(lowest));
     candidates
         .iter()
         .copied()
         .filter(|&i| {
+            let own_mean = mean(per_task(i));
             i == lowest
-                || mean(per_task(i)) <= (1.0 + margin) * mean(per_task(lowest))
+                || own_mean <= (1.0 + margin) * lowest_mean
                 || match paired_t(per_task(i), per_task(lowest)) {
                     Some((d, t, critical)) => d <= 0.0 || t <= critical,
-                    None => mean(per_task(i)) <= mean(per_task(lowest)),
+                    None => own_mean <= lowest_mean,
                 }
         })
         .collect()
