@@ -94,6 +94,8 @@ struct Row {
     label: String,
     settings: SamplerSettings,
     field_evals: f64,
+    /// Field plus score passes per planning call: the cost [`best_row`] compares.
+    network_evals: f64,
     mmd_raw: f64,
     tj_raw_median: f64,
     #[serde(flatten)]
@@ -410,8 +412,8 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
         let e = evaluate_planner(&mut planner, &groups, args.n, threads)
             .with_context(|| format!("ablation row '{label}'"))?;
         eprintln!(
-            "{label:34} evals {:6.1}  MMD {:7.3} (raw {:7.3})  TJ raw median {:10.3e}  feasible {}/{}  ok {:.2} (raw {:.2})  {:.3} s",
-            e.field_evals, e.result.metrics.mmd, e.mmd_raw, e.tj_raw_median, e.result.metrics.tasks_feasible,
+            "{label:34} network evals {:6.1}  MMD {:7.3} (raw {:7.3})  TJ raw median {:10.3e}  feasible {}/{}  ok {:.2} (raw {:.2})  {:.3} s",
+            e.network_evals, e.result.metrics.mmd, e.mmd_raw, e.tj_raw_median, e.result.metrics.tasks_feasible,
             e.result.tasks_total, e.result.metrics.sample_success_rate, e.result.sample_success_rate_raw,
             e.result.plan_time_median_s
         );
@@ -430,6 +432,7 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
             label,
             settings,
             field_evals: e.field_evals,
+            network_evals: e.network_evals,
             mmd_raw: e.mmd_raw,
             tj_raw_median: e.tj_raw_median,
             result: e.result,
@@ -459,7 +462,7 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
          whose MMD is not significantly above the lowest, task by task (paired t, 5 %, as \
          `verify`'s claims), or within {:.0} % of it; among those the same for the MMD \
          before repair, then (without the margin) for the TJ and then the EC after repair; \
-         then the most feasible tasks, the fewest field evaluations, the lowest MMD): **{}**.",
+         then the most feasible tasks, the fewest network passes (field plus score), the lowest MMD): **{}**.",
         experts_tj.mean,
         MMD_PRACTICAL_MARGIN * 100.0,
         rows[best].label
@@ -536,8 +539,10 @@ pub const MMD_PRACTICAL_MARGIN: f64 = 0.01;
 /// "Not significantly above" is `verify`'s test of the paper's claims ([`tied_with_lowest`]):
 /// every row is measured on the same tasks with the same seeds, so rows are compared task by
 /// task; for the two MMD steps a mean within [`MMD_PRACTICAL_MARGIN`] of the lowest ties too.
-/// Among what is left, the most feasible tasks, then the fewest field evaluations (the
-/// cost, deterministic unlike wall time), then the lowest MMD win.
+/// Among what is left, the most feasible tasks, then the fewest network passes per plan (the
+/// cost, deterministic unlike wall time: field passes plus score passes, so XFlowMP's SDE at
+/// `n` steps costs `2n`; until session 15 only the field passes counted), then the lowest MMD
+/// win.
 fn best_row(rows: &[Row], samples: usize, experts_tj: f64) -> Option<usize> {
     let all: Vec<usize> = (0..rows.len()).collect();
     let smooth: Vec<usize> = all
@@ -574,7 +579,7 @@ fn best_row(rows: &[Row], samples: usize, experts_tj: f64) -> Option<usize> {
     let key = |r: &Row| {
         (
             -(r.result.metrics.tasks_feasible as f64),
-            r.field_evals,
+            r.network_evals,
             r.result.metrics.mmd,
         )
     };
@@ -669,7 +674,7 @@ fn markdown(
     );
     let _ = writeln!(
         s,
-        "| sampler | β | field evals | MMD | MMD raw | MMD before repair | TJ | TJ before repair | EC | TJ raw median | feasible tasks | samples ok (raw) | time median (s) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "| sampler | β | network evals | MMD | MMD raw | MMD before repair | TJ | TJ before repair | EC | TJ raw median | feasible tasks | samples ok (raw) | time median (s) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for r in rows {
         let _ = writeln!(
@@ -677,7 +682,7 @@ fn markdown(
             "| {} | {} | {:.0} | {:.3} | {:.3} | {:.3} | {:.3e} | {:.3e} | {:.2} | {:.3e} | {}/{} | {:.2} ({:.2}) | {:.3} |",
             r.label,
             r.settings.derivative_tracking,
-            r.field_evals,
+            r.network_evals,
             r.result.metrics.mmd,
             r.mmd_raw,
             r.result.without_repair.mmd,
@@ -718,6 +723,7 @@ mod tests {
             label: label.into(),
             settings: SamplerSettings::default(),
             field_evals: evals,
+            network_evals: evals,
             mmd_raw: mmd,
             tj_raw_median: 0.0,
             result: MethodResult {
@@ -838,6 +844,16 @@ mod tests {
         assert_eq!(best_row(&rows(4.0), 250, 1e3), Some(2));
         // ...unless its EC is 0.1 above on every task: the EC step drops it.
         assert_eq!(best_row(&rows(4.1), 250, 1e3), Some(0));
+    }
+
+    #[test]
+    fn the_cost_counts_the_score_passes_of_the_sde() {
+        // Equal on every metric: the SDE at 40 drift calls runs 80 network passes (field and
+        // score each call), more than the ODE's 60, so the ODE is the cheaper.
+        let mut sde = smoothness(row("SDE ×40", 1.0, 10, 40.0, 1.34), 100.0, 4.0);
+        sde.network_evals = 80.0;
+        let ode = smoothness(row("ODE ×60", 1.0, 10, 60.0, 1.34), 100.0, 4.0);
+        assert_eq!(best_row(&[sde, ode], 250, 1e3), Some(1));
     }
 
     #[test]

@@ -114,6 +114,7 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
         "repaired": plan.repaired.iter().filter(|r| **r).count(),
         "timing": plan.timing,
         "field_evaluations": plan.solver.field_evals,
+        "score_evaluations": plan.score_evals,
         "verdicts": plan.verdicts,
         "feasible": feasible,
         "motions": physical,

@@ -380,8 +380,11 @@ pub struct Evaluation {
     pub mmd_raw: f64,
     /// Median TJ of the raw samples.
     pub tj_raw_median: f64,
-    /// Mean field evaluations per planning call.
+    /// Mean field evaluations (drift calls) per planning call.
     pub field_evals: f64,
+    /// Mean network passes per planning call: field plus score passes
+    /// ([`xflowmp::Plan::network_evals`]), the cost the ablation compares.
+    pub network_evals: f64,
 }
 
 /// Per-sample TJ, EC and verdict counts, and per-task MMD, TJ and EC, of one view of the plans
@@ -461,11 +464,13 @@ pub fn evaluate_planner(
     // Warm-up: buffers and thread pools.
     planner.plan(&groups[0].task, n, u64::MAX)?;
     let (mut fin, mut projected, mut raw) = (Tally::default(), Tally::default(), Tally::default());
-    let (mut times, mut goal_max, mut repaired, mut evals) = (vec![], 0.0f64, 0usize, 0usize);
+    let (mut times, mut goal_max, mut repaired) = (vec![], 0.0f64, 0usize);
+    let (mut evals, mut network_evals) = (0usize, 0usize);
     for (k, g) in groups.iter().enumerate() {
         let plan = planner.plan(&g.task, n, k as u64)?;
         times.push(plan.timing.total_s);
         evals += plan.solver.field_evals;
+        network_evals += plan.network_evals();
         for (i, r) in plan.projection.iter().enumerate() {
             if let Some(Err(e)) = r {
                 eprintln!(
@@ -502,6 +507,7 @@ pub fn evaluate_planner(
         mmd_raw: raw.mmd()?.mean,
         tj_raw_median: raw.tj()?.median,
         field_evals: evals as f64 / groups.len() as f64,
+        network_evals: network_evals as f64 / groups.len() as f64,
     })
 }
 

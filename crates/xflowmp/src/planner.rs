@@ -52,8 +52,12 @@ pub struct Plan {
     pub projection: Vec<Option<Result<ProjectionReport, String>>>,
     /// Per sample: whether the SQP repair replaced it.
     pub repaired: Vec<bool>,
-    /// Solver counters.
+    /// Solver counters (`field_evals` counts drift calls: one field-network pass each, plus a
+    /// score-network pass when [`Plan::score_evals`] says so).
     pub solver: SolveStats,
+    /// Score-network passes: one per drift call for the SDE form and the paper's Algorithm 1
+    /// when the bridge has diffusion `g ≠ 0` (the drift `v_θ ± ½g² s_θ`), zero otherwise.
+    pub score_evals: usize,
     /// Stage times.
     pub timing: PlanTiming,
     /// Intermediate states at the requested flow times (see [`Planner::plan_recording`]).
@@ -61,6 +65,13 @@ pub struct Plan {
 }
 
 impl Plan {
+    /// Network passes of the integration, the planner's dominant cost: field passes (one per
+    /// drift call) plus score passes ([`Plan::score_evals`]). XFlowMP's SDE at `n` steps costs
+    /// `2n`, an ODE at `n` drift calls `n`.
+    pub fn network_evals(&self) -> usize {
+        self.solver.field_evals + self.score_evals
+    }
+
     /// Number of samples whose final verdict is a success.
     pub fn successes(&self) -> usize {
         self.verdicts.iter().filter(|v| v.success()).count()
@@ -388,6 +399,11 @@ impl Planner {
             opts,
         )?;
         let t_integrated = Instant::now();
+        let score_evals = if score_sign != 0.0 && self.score.is_some() {
+            solution.stats.field_evals
+        } else {
+            0
+        };
 
         // The networks work in model space [q, q̇/s_v, q̈/s_a]; everything after is normalised.
         let mut state = solution.state;
@@ -464,6 +480,7 @@ impl Planner {
             projection,
             repaired,
             solver: solution.stats,
+            score_evals,
             timing: PlanTiming {
                 integrate_s: (t_integrated - t0).as_secs_f64(),
                 project_s: (t_projected - t_integrated).as_secs_f64(),

@@ -177,13 +177,20 @@ fn sde_and_adaptive_solvers_run_and_snapshots_are_kept() {
     let plan = p.plan_recording(&f.tasks[2], 6, 1, &[0.25, 0.5]).unwrap();
     assert_eq!(plan.snapshots.len(), 2);
     assert_eq!(plan.solver.field_evals, 20);
+    // Each SDE drift call runs the field and the score net.
+    assert_eq!(plan.score_evals, 20);
+    assert_eq!(plan.network_evals(), 40);
     p.settings.solver = SolverConfig::StochasticHeun(AdaptiveSdeSettings::default());
     assert_eq!(p.plan(&f.tasks[2], 3, 1).unwrap().motions.batch(), 3);
     p.settings = SamplerSettings {
         solver: SolverConfig::Tsit45(Default::default()),
         ..SamplerSettings::default()
     };
-    assert!(p.plan(&f.tasks[2], 3, 1).unwrap().solver.field_evals > 0);
+    let ode = p.plan(&f.tasks[2], 3, 1).unwrap();
+    assert!(ode.solver.field_evals > 0);
+    // The probability-flow ODE of a bridge with a score net does not call it.
+    assert_eq!(ode.score_evals, 0);
+    assert_eq!(ode.network_evals(), ode.solver.field_evals);
 }
 
 #[test]
@@ -270,6 +277,7 @@ fn without_diffusion_euler_maruyama_is_euler() {
     let sde = plan_with(SolverConfig::EulerMaruyama { steps: 4 }, DriftForm::Sde);
     let ode = plan_with(SolverConfig::Euler { steps: 4 }, DriftForm::ProbabilityFlow);
     assert_eq!(sde.solver.field_evals, ode.solver.field_evals);
+    assert_eq!((sde.score_evals, ode.score_evals), (0, 0));
     assert_eq!(sde.raw.mat(), ode.raw.mat());
     assert_eq!(sde.motions.mat(), ode.motions.mat());
 }
