@@ -324,6 +324,9 @@ fn describe_settings(s: &xflowmp::SamplerSettings, source: &str) -> anyhow::Resu
     if s.time_grid != xflowmp_integrate::TimeGrid::Uniform {
         text += &format!(", time grid `{}`", serde_json::to_string(&s.time_grid)?);
     }
+    if s.inpaint {
+        text += ", endpoints inpainted after every step";
+    }
     Ok(format!("{text}): {source}"))
 }
 
@@ -1034,6 +1037,15 @@ mod tests {
         let line = describe_settings(&settings, &source).unwrap();
         let solver = serde_json::to_string(&recorded.solver).unwrap();
         assert!(line.starts_with(&format!("`{solver}`")), "{line}");
+        let inpainted = xflowmp::SamplerSettings {
+            inpaint: true,
+            ..recorded.clone()
+        };
+        let line = describe_settings(&inpainted, &source).unwrap();
+        assert!(line.contains("inpainted"), "{line}");
+        assert!(!describe_settings(&xflowmp::SamplerSettings::default(), "")
+            .unwrap()
+            .contains("inpainted"));
     }
 
     #[test]
