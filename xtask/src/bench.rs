@@ -67,7 +67,7 @@ impl Bench {
     /// receptive field (819 samples) covers L = 256 and most of LASA's L = 1000; with the default
     /// preset's 91 samples the samples of every method cut through obstacles, at 2000 steps FM's
     /// RobotPointMass validation MMD fell from 1.513 to 1.126 with `deep`, and FM's LASA test
-    /// MMD from 2.474 to 1.554 (`docs/results.md`). `deep` fits L = 1000 because odd level
+    /// MMD from 2.474 to 1.554 (`docs/results-history.md`). `deep` fits L = 1000 because odd level
     /// lengths are allowed (see `UNetConfig::check_len`).
     pub fn default_preset(self) -> ArchPreset {
         ArchPreset::Deep

@@ -31,7 +31,7 @@ pub trait Environment: Send + Sync {
 /// `b` closes the narrow gaps of EnvDense2D to them, so the routes get longer. On the
 /// validation split (shipped RobotPointMass XFlowMP, RK4 × 5, repair weight 1e-3) MMD, TJ and
 /// EC were 1.565 / 2.7e3 / 7.00 at b = 0.015, 1.384 / 2.4e3 / 5.31 at 0.005 and
-/// 1.411 / 2.0e3 / 5.04 at 0.002 (`docs/results.md`).
+/// 1.411 / 2.0e3 / 5.04 at 0.002 (`docs/results-history.md`).
 pub const REPAIR_CLEARANCE_BUFFER: f64 = 0.005;
 
 /// RRT seeds the repair tries when a detour's SQP fails.
