@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use anyhow::Context;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use xflowmp::{DriftForm, SamplerSettings};
 use xflowmp_bridge::Method;
 use xflowmp_data::lasa::LasaConfig;
@@ -76,6 +76,15 @@ pub struct AblateArgs {
     /// to new tasks.
     #[arg(long, value_enum, default_value = "validation")]
     pub split: Split,
+    /// Decide (and with `--write` / `--adopt`, write or adopt) from the rows an earlier run
+    /// stored (its `target/verify/ablation-<bench>-<method>.json`) instead of measuring them
+    /// again, e.g. after the rule changed. `--bench`, `--weights`, `--tasks`, `--n` and
+    /// `--split` must be the stored run's: the tasks are rebuilt for the experts' TJ the rule
+    /// needs, and a different task count is refused. Rows stored before session 15 lack the
+    /// network passes; they are counted from each row's settings
+    /// ([`xflowmp::Planner::evaluates_score`]).
+    #[arg(long, conflicts_with_all = ["single", "solver", "time_grid", "tracking", "repair_weight"])]
+    pub from_json: Option<PathBuf>,
 }
 
 /// Which tasks `ablate` evaluates on.
@@ -89,12 +98,14 @@ pub enum Split {
 }
 
 /// One row of the ablation.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Serialize, Deserialize)]
 struct Row {
     label: String,
     settings: SamplerSettings,
     field_evals: f64,
-    /// Field plus score passes per planning call: the cost [`best_row`] compares.
+    /// Field plus score passes per planning call: the cost [`best_row`] compares. NaN in rows
+    /// read from a file written before it existed, until [`count_network_passes`] fills it.
+    #[serde(default = "not_counted")]
     network_evals: f64,
     mmd_raw: f64,
     tj_raw_median: f64,
@@ -349,12 +360,76 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
         Split::Validation => validation_groups(args.bench, args.tasks, &weights)?,
         Split::Train => train_groups(args.bench, args.tasks)?,
     };
-    let threads = rayon::current_num_threads();
     let mut planner = load_planner(args.bench, &weights, Some(&SamplerSettings::default()))?;
+    let (rows, threads) = match &args.from_json {
+        Some(path) => {
+            let rows = stored_rows(path, &mut planner, groups.len())?;
+            let threads = rows.first().map_or(1, |r| r.result.threads);
+            (rows, threads)
+        }
+        None => {
+            let threads = rayon::current_num_threads();
+            (
+                measure_rows(&args, &weights, &mut planner, &groups, threads)?,
+                threads,
+            )
+        }
+    };
+    finish(&args, &weights, &planner, &groups, rows, threads)
+}
+
+/// The value of [`Row::network_evals`] not yet counted.
+fn not_counted() -> f64 {
+    f64::NAN
+}
+
+/// Sets each row's network passes the way the planner counts them (field passes, twice when
+/// the row's settings evaluate the score net too), for rows that were stored without them.
+fn count_network_passes(rows: &mut [Row], planner: &mut xflowmp::Planner) {
+    for row in rows.iter_mut().filter(|r| r.network_evals.is_nan()) {
+        planner.settings = row.settings.clone();
+        let per_field_pass = if planner.evaluates_score() { 2.0 } else { 1.0 };
+        row.network_evals = per_field_pass * row.field_evals;
+    }
+}
+
+/// The rows stored at `path` by an earlier run on `tasks` tasks, with their network passes.
+fn stored_rows(
+    path: &std::path::Path,
+    planner: &mut xflowmp::Planner,
+    tasks: usize,
+) -> anyhow::Result<Vec<Row>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut rows: Vec<Row> = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not a stored ablation", path.display()))?;
+    anyhow::ensure!(!rows.is_empty(), "{} holds no rows", path.display());
+    for r in &rows {
+        anyhow::ensure!(
+            r.result.tasks_total == tasks && r.result.metrics.per_task.mmd.len() == tasks,
+            "row '{}' of {} was measured on {} tasks, not the {tasks} asked for (pass the \
+             stored run's --tasks)",
+            r.label,
+            path.display(),
+            r.result.tasks_total
+        );
+    }
+    count_network_passes(&mut rows, planner);
+    Ok(rows)
+}
+
+/// Measures every row the options ask for on `groups`.
+fn measure_rows(
+    args: &AblateArgs,
+    weights: &std::path::Path,
+    planner: &mut xflowmp::Planner,
+    groups: &[TaskGroup],
+    threads: usize,
+) -> anyhow::Result<Vec<Row>> {
     let has_score = planner.bridge().has_score();
     let mut rows = Vec::new();
     let rows_to_run = if args.single {
-        let model = xflowmp_nets::Model::load(&weights)?;
+        let model = xflowmp_nets::Model::load(weights)?;
         let recorded = xflowmp::recorded_settings(&model)?;
         let label = if recorded.is_some() {
             "recorded settings"
@@ -409,7 +484,7 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
     };
     for (label, settings) in rows_to_run {
         planner.settings = settings.clone();
-        let e = evaluate_planner(&mut planner, &groups, args.n, threads)
+        let e = evaluate_planner(planner, groups, args.n, threads)
             .with_context(|| format!("ablation row '{label}'"))?;
         eprintln!(
             "{label:34} network evals {:6.1}  MMD {:7.3} (raw {:7.3})  TJ raw median {:10.3e}  feasible {}/{}  ok {:.2} (raw {:.2})  {:.3} s",
@@ -438,18 +513,31 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
             result: e.result,
         });
     }
+    Ok(rows)
+}
+
+/// Stores `rows`, chooses the best, prints the table and, as asked, writes it and adopts the
+/// choice.
+fn finish(
+    args: &AblateArgs,
+    weights: &std::path::Path,
+    planner: &xflowmp::Planner,
+    groups: &[TaskGroup],
+    rows: Vec<Row>,
+    threads: usize,
+) -> anyhow::Result<()> {
     let name = format!("ablation-{}-{}", args.bench.key(), args.method.key());
     let json = workspace_root().join(format!("target/verify/{name}.json"));
     std::fs::create_dir_all(json.parent().context("no folder")?)?;
     write_atomic(&json, serde_json::to_string_pretty(&rows)?.as_bytes())?;
-    let (experts_tj, _) = expert_stats(&groups)?;
+    let (experts_tj, _) = expert_stats(groups)?;
     let best =
         best_row(&rows, groups.len() * args.n, experts_tj.mean).context("no ablation rows")?;
     let mut md = markdown(
         args.bench,
         args.split,
         &rows,
-        &weights,
+        weights,
         groups.len(),
         args.n,
         threads,
@@ -468,10 +556,10 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
         rows[best].label
     );
     if args.adopt {
-        let target = args.adopt_into.as_ref().unwrap_or(&weights);
+        let target = args.adopt_into.as_deref().unwrap_or(weights);
         let mut model = xflowmp_nets::Model::load(target)
             .with_context(|| format!("weights to adopt into {}", target.display()))?;
-        if target != &weights {
+        if target != weights {
             ensure_same_kind(planner.bridge(), &planner.layout(), &model)
                 .with_context(|| format!("adopting into {}", target.display()))?;
         }
@@ -1008,5 +1096,59 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("fewer than the 31"), "{err}");
+    }
+
+    #[test]
+    fn stored_rows_are_read_back_and_their_network_passes_counted_from_their_settings() {
+        let dir = std::env::temp_dir().join(format!("xflowmp-ablate-json-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("ablation.json");
+        // Rows as session 14 stored them: no `network_evals`.
+        let sde = SamplerSettings {
+            solver: SolverConfig::EulerMaruyama { steps: 40 },
+            form: DriftForm::Sde,
+            ..SamplerSettings::default()
+        };
+        let mut rows = vec![row("ode", 1.0, 4, 20.0, 0.5), row("sde", 1.0, 4, 40.0, 0.4)];
+        rows[1].settings = sde.clone();
+        for r in &mut rows {
+            r.result.tasks_total = 4;
+        }
+        let mut json: serde_json::Value = serde_json::to_value(&rows).unwrap();
+        for r in json.as_array_mut().unwrap() {
+            r.as_object_mut().unwrap().remove("network_evals").unwrap();
+        }
+        std::fs::write(&path, serde_json::to_string(&json).unwrap()).unwrap();
+        // XFlowMP's SDE evaluates the score net at every field pass; its ODE does not.
+        let mut xflowmp = load_planner(
+            Bench::Rpm,
+            &shipped_weights(Bench::Rpm, Method::XFlowMp),
+            None,
+        )
+        .unwrap();
+        let read = stored_rows(&path, &mut xflowmp, 4).unwrap();
+        assert_eq!(read.len(), 2);
+        assert_eq!((read[0].network_evals, read[1].network_evals), (20.0, 80.0));
+        assert_eq!(read[1].settings, sde);
+        assert_eq!(read[1].result.metrics.per_task.mmd, per_task(0.4, 0.0));
+        // FM's path has g = 0 and no score net: the SDE form costs its field passes only.
+        let mut fm =
+            load_planner(Bench::Rpm, &shipped_weights(Bench::Rpm, Method::Fm), None).unwrap();
+        let read = stored_rows(&path, &mut fm, 4).unwrap();
+        assert_eq!(read[1].network_evals, 40.0);
+        // A count already stored is kept, and the wrong task count is refused.
+        let stored = serde_json::to_string(&rows).unwrap();
+        std::fs::write(
+            &path,
+            stored.replace("\"network_evals\":40.0", "\"network_evals\":7.0"),
+        )
+        .unwrap();
+        assert_eq!(
+            stored_rows(&path, &mut xflowmp, 4).unwrap()[1].network_evals,
+            7.0
+        );
+        let err = stored_rows(&path, &mut xflowmp, 5).unwrap_err().to_string();
+        assert!(err.contains("4 tasks"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

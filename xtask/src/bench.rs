@@ -268,11 +268,12 @@ pub fn workspace_root() -> PathBuf {
 #[derive(Debug, Clone, clap::Args)]
 pub struct SamplerArgs {
     /// Solver as JSON, e.g. '{"solver":"rk4","steps":50}' or '{"solver":"euler_maruyama","steps":100}'
-    /// (default: the settings recorded in the weights file, else the planner's RK4 × 10).
+    /// (default: the one recorded in the weights file, else the planner's RK4 × 10). Replaces
+    /// the solver only: β, the repair weight, the time grid and inpainting stay as recorded.
     #[arg(long)]
     pub solver: Option<String>,
-    /// Drift form: probability_flow, sde or paper_algorithm1 (default: sde for a stochastic
-    /// solver, else probability_flow).
+    /// Drift form: probability_flow, sde or paper_algorithm1 (default: the recorded one; with
+    /// `--solver`, sde for a stochastic solver, else probability_flow).
     #[arg(long)]
     pub form: Option<String>,
     /// β of the state-tracking projection (`SamplerSettings::derivative_tracking`; 0 projects
@@ -314,39 +315,35 @@ pub fn parse_time_grid(s: &str) -> anyhow::Result<xflowmp_integrate::TimeGrid> {
 }
 
 impl SamplerArgs {
-    /// The planner settings these options select, or `None` when neither option is given (then
-    /// the weights file's recorded settings apply, else the planner's defaults).
-    pub fn settings(&self) -> anyhow::Result<Option<xflowmp::SamplerSettings>> {
-        if self.solver.is_none() && self.form.is_none() {
-            return Ok(None);
-        }
-        let mut s = xflowmp::SamplerSettings::default();
-        if let Some(j) = &self.solver {
-            s.solver = parse_solver(j)?;
-        }
-        s.form = match &self.form {
-            Some(f) => serde_json::from_value(serde_json::Value::String(f.clone()))
-                .with_context(|| format!("--form '{f}'"))?,
-            None => default_form(&s.solver),
-        };
-        Ok(Some(s))
-    }
-
-    /// Loads `weights` for `bench` (see [`load_planner`]) with these settings and overrides.
+    /// Loads `weights` for `bench` (see [`load_planner`]) with the settings recorded in the file
+    /// (else the planner's defaults), then this command line's options on top
+    /// ([`SamplerArgs::apply_to_settings`]).
     pub fn planner(&self, bench: Bench, weights: &Path) -> anyhow::Result<xflowmp::Planner> {
-        let mut planner = load_planner(bench, weights, self.settings()?.as_ref())?;
-        self.apply_overrides(&mut planner);
+        let mut planner = load_planner(bench, weights, None)?;
+        self.apply_to_settings(&mut planner.settings)?;
         Ok(planner)
     }
 
-    /// Applies the options that override single fields of whatever settings the planner has.
-    pub fn apply_overrides(&self, planner: &mut xflowmp::Planner) {
-        self.apply_to_settings(&mut planner.settings);
-    }
-
-    /// The options that override single fields (β, repair weight, time grid), applied to
-    /// `settings`; `true` when any was given.
-    pub fn apply_to_settings(&self, settings: &mut xflowmp::SamplerSettings) -> bool {
+    /// Applies the options given to `settings`, each replacing one field and leaving the rest
+    /// (β, repair weight, time grid, inpainting) as recorded: `--solver` sets the solver and,
+    /// unless `--form` is given, the form [`default_form`] pairs with it; `--form`, `--tracking`,
+    /// `--repair-weight` and `--time-grid` set their own field. `true` when any was given.
+    ///
+    /// Why not start a named solver from the planner's defaults: a recorded β (LASA's 0.001)
+    /// would then silently revert to 1 and change the result far more than the solver does
+    /// (session 15 measured MMD 1.881 against 0.942 that way).
+    pub fn apply_to_settings(
+        &self,
+        settings: &mut xflowmp::SamplerSettings,
+    ) -> anyhow::Result<bool> {
+        if let Some(j) = &self.solver {
+            settings.solver = parse_solver(j)?;
+            settings.form = default_form(&settings.solver);
+        }
+        if let Some(f) = &self.form {
+            settings.form = serde_json::from_value(serde_json::Value::String(f.clone()))
+                .with_context(|| format!("--form '{f}'"))?;
+        }
         if let Some(beta) = self.tracking {
             settings.derivative_tracking = beta;
         }
@@ -356,7 +353,11 @@ impl SamplerArgs {
         if let Some(g) = self.time_grid {
             settings.time_grid = g;
         }
-        self.tracking.is_some() || self.repair_weight.is_some() || self.time_grid.is_some()
+        Ok(self.solver.is_some()
+            || self.form.is_some()
+            || self.tracking.is_some()
+            || self.repair_weight.is_some()
+            || self.time_grid.is_some())
     }
 }
 

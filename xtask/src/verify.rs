@@ -63,7 +63,7 @@ impl VerifyArgs {
 
 /// One row of `results.json` (the schema of the planner issue; the stage metrics are
 /// flattened into it).
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, serde::Deserialize)]
 pub struct MethodResult {
     /// MMD, TJ, EC and feasibility of the final motions (after projection and repair).
     #[serde(flatten)]
@@ -85,7 +85,7 @@ pub struct MethodResult {
 }
 
 /// SPEC §9's quality and feasibility metrics of the motions at one stage of the planner.
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, serde::Deserialize)]
 pub struct StageMetrics {
     pub mmd: f64,
     pub tj_mean: f64,
@@ -100,7 +100,7 @@ pub struct StageMetrics {
 }
 
 /// Per-task values of one stage's metrics (beyond the issue's schema).
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, serde::Deserialize)]
 pub struct PerTask {
     pub mmd: Vec<f64>,
     pub tj_mean: Vec<f64>,
@@ -260,36 +260,30 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The sampler every method of `bench` gets: the command line's settings when it names a
-/// solver or form; else the settings recorded in the benchmark's XFlowMP weights (the ones
-/// `cargo xtask ablate --adopt` chose for it): those of `--weights-dir` when they record any,
-/// else the shipped ones; else the planner's defaults. Then the command line's single-field
-/// overrides. Returns the settings and where they came from.
+/// The sampler every method of `bench` gets: the settings recorded in the benchmark's XFlowMP
+/// weights (the ones `cargo xtask ablate --adopt` chose for it): those of `--weights-dir` when
+/// they record any, else the shipped ones; else the planner's defaults. Then the command line's
+/// options, each replacing one field ([`crate::bench::SamplerArgs::apply_to_settings`]).
+/// Returns the settings and where they came from.
 fn protocol_settings(
     args: &VerifyArgs,
     bench: Bench,
 ) -> anyhow::Result<(xflowmp::SamplerSettings, String)> {
-    let (mut settings, source) = match args.sampler.settings()? {
-        Some(s) => (s, "from the command line".to_string()),
-        None => {
-            let candidates = [
-                args.weights(bench, Method::XFlowMp),
-                shipped_weights(bench, Method::XFlowMp),
-            ];
-            match first_recorded_settings(&candidates)? {
-                Some((s, name)) => (
-                    s,
-                    format!("XFlowMP's, recorded in `{name}` by `cargo xtask ablate --adopt`"),
-                ),
-                None => (
-                    xflowmp::SamplerSettings::default(),
-                    "the planner's defaults (no XFlowMP weights record a sampler)".to_string(),
-                ),
-            }
-        }
+    let candidates = [
+        args.weights(bench, Method::XFlowMp),
+        shipped_weights(bench, Method::XFlowMp),
+    ];
+    let (mut settings, source) = match first_recorded_settings(&candidates)? {
+        Some((s, name)) => (
+            s,
+            format!("XFlowMP's, recorded in `{name}` by `cargo xtask ablate --adopt`"),
+        ),
+        None => (
+            xflowmp::SamplerSettings::default(),
+            "the planner's defaults (no XFlowMP weights record a sampler)".to_string(),
+        ),
     };
-    let overridden = args.sampler.apply_to_settings(&mut settings);
-    let source = if overridden {
+    let source = if args.sampler.apply_to_settings(&mut settings)? {
         format!("{source}, with the command line's overrides")
     } else {
         source
@@ -1008,7 +1002,7 @@ mod tests {
         let (settings, source) = protocol_settings(&parse(&[]), Bench::Rpm).unwrap();
         assert_eq!(settings, recorded);
         assert!(source.contains("rpm-xflowmp.safetensors"), "{source}");
-        // A solver on the command line replaces the record; a single-field option overrides it.
+        // A solver on the command line replaces the recorded solver and nothing else.
         let (cli, source) = protocol_settings(
             &parse(&["--solver", r#"{"solver":"heun","steps":7}"#]),
             Bench::Rpm,
@@ -1016,7 +1010,39 @@ mod tests {
         .unwrap();
         assert_ne!(recorded.solver, SolverConfig::Heun { steps: 7 });
         assert_eq!(cli.solver, SolverConfig::Heun { steps: 7 });
+        assert_eq!(
+            cli,
+            xflowmp::SamplerSettings {
+                solver: SolverConfig::Heun { steps: 7 },
+                form: xflowmp::DriftForm::ProbabilityFlow,
+                ..recorded.clone()
+            }
+        );
         assert!(source.contains("command line"), "{source}");
+        // LASA records β = 0.001; a stochastic solver named on the command line keeps it and
+        // takes the SDE form.
+        let lasa =
+            xflowmp_nets::Model::load(&shipped_weights(Bench::Lasa, Method::XFlowMp)).unwrap();
+        let lasa_recorded = xflowmp::recorded_settings(&lasa).unwrap().unwrap();
+        assert_ne!(
+            lasa_recorded.derivative_tracking,
+            xflowmp::SamplerSettings::default().derivative_tracking
+        );
+        let (lasa_cli, _) = protocol_settings(
+            &parse(&["--solver", r#"{"solver":"euler_maruyama","steps":9}"#]),
+            Bench::Lasa,
+        )
+        .unwrap();
+        assert_eq!(
+            lasa_cli.derivative_tracking,
+            lasa_recorded.derivative_tracking
+        );
+        assert_eq!(lasa_cli.form, xflowmp::DriftForm::Sde);
+        // A form alone keeps the recorded solver (RobotPointMass's RK4, which Algorithm 1 takes).
+        let (formed, _) =
+            protocol_settings(&parse(&["--form", "paper_algorithm1"]), Bench::Rpm).unwrap();
+        assert_eq!(formed.form, xflowmp::DriftForm::PaperAlgorithm1);
+        assert_eq!(formed.solver, recorded.solver);
         let (tracked, source) =
             protocol_settings(&parse(&["--tracking", "0.25"]), Bench::Rpm).unwrap();
         assert_eq!(tracked.derivative_tracking, 0.25);

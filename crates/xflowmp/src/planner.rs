@@ -240,6 +240,16 @@ impl Planner {
         &self.bridge
     }
 
+    /// Whether [`Planner::plan`] with the current settings evaluates the score net: once per
+    /// drift call when the drift has a score term, i.e. the form is the SDE `v + ½g²s_θ` or
+    /// the paper's Algorithm 1 `v − ½g²s_θ`, the diffusion `g ≠ 0`, and the model has a score
+    /// net. Then [`Plan::score_evals`] equals the field passes; else it is 0.
+    pub fn evaluates_score(&self) -> bool {
+        self.settings.form != DriftForm::ProbabilityFlow
+            && self.bridge.diffusion() != 0.0
+            && self.score.is_some()
+    }
+
     /// The environment, if one was set.
     pub fn environment(&self) -> Option<&dyn Environment> {
         self.environment.as_deref()
@@ -399,7 +409,7 @@ impl Planner {
             opts,
         )?;
         let t_integrated = Instant::now();
-        let score_evals = if score_sign != 0.0 && self.score.is_some() {
+        let score_evals = if self.evaluates_score() {
             solution.stats.field_evals
         } else {
             0
