@@ -6,6 +6,7 @@ mod bench;
 mod perf;
 mod plot;
 mod sample;
+mod seeds;
 mod train;
 mod verify;
 
@@ -49,6 +50,9 @@ enum Command {
     Plot(plot::PlotArgs),
     /// Compare sampler settings on the validation split (chooses the planner's defaults).
     Ablate(ablate::AblateArgs),
+    /// One benchmark's test results over several training seeds (from `verify`'s results.json
+    /// files): per-seed values, means, and paired t of one method against the others.
+    Seeds(seeds::SeedsArgs),
     /// Opt-in benchmark against a PyTorch re-implementation of the U-Net on the same weights
     /// (creates target/bench-venv with torch from PyPI when missing: several GB).
     Bench(perf::BenchArgs),
@@ -74,6 +78,7 @@ fn main() -> anyhow::Result<()> {
         Command::Verify(args) => verify::run(args),
         Command::Plot(args) => plot::run(args),
         Command::Ablate(args) => ablate::run(args),
+        Command::Seeds(args) => seeds::run(args),
         Command::Bench(args) => perf::run(args),
     }
 }

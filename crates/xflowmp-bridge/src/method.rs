@@ -39,6 +39,16 @@ impl Method {
         }
     }
 
+    /// The short name the docs use: FM, OT-CFM, SI, XFlowMP.
+    pub fn short_name(&self) -> &'static str {
+        match self {
+            Method::Fm => "FM",
+            Method::OtCfm => "OT-CFM",
+            Method::Si => "SI",
+            Method::XFlowMp => "XFlowMP",
+        }
+    }
+
     /// The paper's name for the method (its table's row label).
     pub fn paper_name(&self) -> &'static str {
         match self {

@@ -1,0 +1,302 @@
+//! `cargo xtask seeds`: one benchmark's test results over several training seeds of every
+//! method, as the table in `docs/results.md` ("Training seeds"): each seed's MMD, TJ and EC,
+//! their means, and a paired t of one method against each other over the per-task seed means.
+//!
+//! The inputs are the `results.json` files `cargo xtask verify` writes, one per seed (seed 0 the
+//! shipped weights' run, the others `verify --weights-dir DIR`), so the table is computed from
+//! the stored measurements and anyone can recompute it.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use xflowmp_bridge::Method;
+
+use crate::bench::Bench;
+use crate::sample::write_atomic;
+use crate::verify::{paired_t, MethodResult, StageMetrics};
+
+/// Options of `seeds`.
+#[derive(Debug, clap::Args)]
+pub struct SeedsArgs {
+    /// Benchmark whose results are read.
+    #[arg(long, value_enum, default_value = "rpm")]
+    pub bench: Bench,
+    /// `results.json` files written by `cargo xtask verify`, one per training seed, in seed
+    /// order (`verify` always writes `target/verify/results.json`: copy it away between runs).
+    #[arg(required = true, num_args = 1..)]
+    pub results: Vec<PathBuf>,
+    /// The metrics before the repair (after integration and projection) instead of after.
+    #[arg(long)]
+    pub before_repair: bool,
+    /// The method compared with each of the others.
+    #[arg(long, default_value = "xflowmp")]
+    pub against: Method,
+    /// Also write the table to this file.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+pub fn run(args: SeedsArgs) -> anyhow::Result<()> {
+    let mut runs = Vec::new();
+    for path in &args.results {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let all: BTreeMap<String, BTreeMap<String, MethodResult>> = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not a `verify` results.json", path.display()))?;
+        let bench = all
+            .get(args.bench.key())
+            .with_context(|| format!("{} holds no {} results", path.display(), args.bench.key()))?;
+        let stage: BTreeMap<String, StageMetrics> = bench
+            .iter()
+            .map(|(m, r)| {
+                let s = if args.before_repair {
+                    r.without_repair.clone()
+                } else {
+                    r.metrics.clone()
+                };
+                (m.clone(), s)
+            })
+            .collect();
+        runs.push(stage);
+    }
+    let stage = if args.before_repair {
+        ", before repair"
+    } else {
+        ""
+    };
+    let table = seed_table(&format!("{}{stage}", args.bench.key()), &runs, args.against)?;
+    print!("{table}");
+    if let Some(out) = &args.out {
+        write_atomic(out, table.as_bytes())?;
+        eprintln!("table → {}", out.display());
+    }
+    Ok(())
+}
+
+/// A metric of the table: its name, its value over the tasks, and its per-task values.
+type Metric = (
+    &'static str,
+    fn(&StageMetrics) -> f64,
+    fn(&StageMetrics) -> &[f64],
+);
+
+/// The metrics the table shows: SPEC §9's MMD, TJ and EC.
+const METRICS: [Metric; 3] = [
+    ("MMD", |s| s.mmd, |s| &s.per_task.mmd),
+    ("TJ", |s| s.tj_mean, |s| &s.per_task.tj_mean),
+    ("EC", |s| s.ec_mean, |s| &s.per_task.ec_mean),
+];
+
+/// Markdown table of `runs` (one map method key → metrics per seed, seed order): each method's
+/// values per seed, its mean over seeds `x̄ = Σ_s x_s / S` (with the seeds' sample standard
+/// deviation of MMD), and for every other method `o` the paired t over tasks of
+/// `d_k = x̄_{o,k} − x̄_{against,k}`, the per-task seed means (positive: `against` is lower),
+/// with its 5 % critical value for `K − 1` degrees of freedom. Only methods present in every
+/// run are shown; every run must cover the same number of tasks.
+pub fn seed_table(
+    label: &str,
+    runs: &[BTreeMap<String, StageMetrics>],
+    against: Method,
+) -> anyhow::Result<String> {
+    anyhow::ensure!(!runs.is_empty(), "no results to tabulate");
+    let methods: Vec<Method> = Method::ALL
+        .into_iter()
+        .filter(|m| runs.iter().all(|r| r.contains_key(m.key())))
+        .collect();
+    anyhow::ensure!(
+        methods.contains(&against),
+        "{} is not in every results file",
+        against.key()
+    );
+    let get =
+        |run: &BTreeMap<String, StageMetrics>, m: Method| -> StageMetrics { run[m.key()].clone() };
+    let tasks = get(&runs[0], against).per_task.mmd.len();
+    for (s, run) in runs.iter().enumerate() {
+        for &m in &methods {
+            let st = get(run, m);
+            for (name, _, per_task) in METRICS {
+                anyhow::ensure!(
+                    per_task(&st).len() == tasks,
+                    "seed {s}: {} has {} per-task {name} values, seed 0's {} has {tasks}: \
+                     the runs must share their test tasks",
+                    m.key(),
+                    per_task(&st).len(),
+                    against.key()
+                );
+            }
+        }
+    }
+    let seeds = runs.len();
+    let seed_list = (0..seeds)
+        .map(|s| s.to_string())
+        .collect::<Vec<_>>()
+        .join(" / ");
+    let mut t = String::new();
+    let _ = writeln!(
+        t,
+        "| {label}, {tasks} test tasks | MMD | TJ | EC |\n|---|---|---|---|"
+    );
+    let fmt = |name: &str, v: f64| {
+        if name == "TJ" {
+            format!("{v:.0}")
+        } else {
+            format!("{v:.3}")
+        }
+    };
+    for &m in &methods {
+        let cells: Vec<String> = METRICS
+            .iter()
+            .map(|(name, value, _)| {
+                runs.iter()
+                    .map(|r| fmt(name, value(&get(r, m))))
+                    .collect::<Vec<_>>()
+                    .join(" / ")
+            })
+            .collect();
+        let _ = writeln!(
+            t,
+            "| {} seeds {seed_list} | {} |",
+            m.short_name(),
+            cells.join(" | ")
+        );
+    }
+    let mean = |xs: &[f64]| xs.iter().sum::<f64>() / xs.len() as f64;
+    for &m in &methods {
+        let mmd: Vec<f64> = runs.iter().map(|r| get(r, m).mmd).collect();
+        let mmd_mean = mean(&mmd);
+        let sd = if seeds > 1 {
+            (mmd.iter().map(|x| (x - mmd_mean).powi(2)).sum::<f64>() / (seeds - 1) as f64).sqrt()
+        } else {
+            0.0
+        };
+        let cells: Vec<String> = METRICS
+            .iter()
+            .map(|(name, value, _)| {
+                let xs: Vec<f64> = runs.iter().map(|r| value(&get(r, m))).collect();
+                fmt(name, mean(&xs))
+            })
+            .collect();
+        let _ = writeln!(
+            t,
+            "| {}, mean (seed sd of MMD) | {} ({sd:.3}) | {} | {} |",
+            m.short_name(),
+            cells[0],
+            cells[1],
+            cells[2]
+        );
+    }
+    // Per-task means over the seeds: the seeds share their test tasks, so methods compare
+    // task by task, as `verify`'s claims do for one seed.
+    let seed_means = |m: Method, per_task: fn(&StageMetrics) -> &[f64]| -> Vec<f64> {
+        (0..tasks)
+            .map(|k| runs.iter().map(|r| per_task(&get(r, m))[k]).sum::<f64>() / seeds as f64)
+            .collect()
+    };
+    for &other in methods.iter().filter(|&&m| m != against) {
+        let cells: Vec<String> = METRICS
+            .iter()
+            .map(|&(_, _, per_task)| {
+                match paired_t(&seed_means(other, per_task), &seed_means(against, per_task)) {
+                    Some((_, t, critical)) if t.abs() > critical => format!("**{t:+.2}**"),
+                    Some((_, t, _)) => format!("{t:+.2} (tie)"),
+                    None => "–".to_string(),
+                }
+            })
+            .collect();
+        let _ = writeln!(
+            t,
+            "| {} against {}, paired t | {} |",
+            against.short_name(),
+            other.short_name(),
+            cells.join(" | ")
+        );
+    }
+    let critical = paired_t(&vec![0.0; tasks], &vec![1.0; tasks]).map(|(_, _, c)| c);
+    if let Some(c) = critical {
+        let _ = writeln!(
+            t,
+            "\nPaired t over the {tasks} tasks' seed means ({} degrees of freedom, 5 % critical \
+             {c}; positive: {} lower; bold: significant).",
+            tasks - 1,
+            against.short_name()
+        );
+    }
+    Ok(t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::verify::PerTask;
+
+    /// A stage whose per-task MMD is `per_task`, its TJ ten times that and its EC the same.
+    fn stage(per_task: &[f64]) -> StageMetrics {
+        let mean = per_task.iter().sum::<f64>() / per_task.len() as f64;
+        StageMetrics {
+            mmd: mean,
+            tj_mean: 10.0 * mean,
+            ec_mean: mean,
+            per_task: PerTask {
+                mmd: per_task.to_vec(),
+                tj_mean: per_task.iter().map(|x| 10.0 * x).collect(),
+                ec_mean: per_task.to_vec(),
+            },
+            ..StageMetrics::default()
+        }
+    }
+
+    fn run(fm: &[f64], xf: &[f64]) -> BTreeMap<String, StageMetrics> {
+        BTreeMap::from([
+            ("fm".to_string(), stage(fm)),
+            ("xflowmp".to_string(), stage(xf)),
+        ])
+    }
+
+    #[test]
+    fn the_seed_table_averages_seeds_and_pairs_the_per_task_seed_means() {
+        // FM's per-task seed means are (2, 2, 2), XFlowMP's (1, 1, 1.5): d = (1, 1, 0.5),
+        // d̄ = 5/6, s_d = √(1/12), t = d̄ / (s_d/√3) = 5; critical for 2 dof 4.303.
+        let runs = [
+            run(&[1.0, 2.0, 3.0], &[1.0, 1.0, 1.0]),
+            run(&[3.0, 2.0, 1.0], &[1.0, 1.0, 2.0]),
+        ];
+        let t = seed_table("rpm", &runs, Method::XFlowMp).unwrap();
+        assert!(t.contains("| rpm, 3 test tasks |"), "{t}");
+        assert!(
+            t.contains("| FM seeds 0 / 1 | 2.000 / 2.000 | 20 / 20 | 2.000 / 2.000 |"),
+            "{t}"
+        );
+        assert!(
+            t.contains("| XFlowMP seeds 0 / 1 | 1.000 / 1.333 | 10 / 13 | 1.000 / 1.333 |"),
+            "{t}"
+        );
+        // Mean MMD 7/6 and seed sd |4/3 − 1| / √2 = 0.236.
+        assert!(
+            t.contains("| XFlowMP, mean (seed sd of MMD) | 1.167 (0.236) | 12 | 1.167 |"),
+            "{t}"
+        );
+        // t is scale-free: TJ's (ten times) is the same 5.
+        assert!(
+            t.contains("| XFlowMP against FM, paired t | **+5.00** | **+5.00** | **+5.00** |"),
+            "{t}"
+        );
+        assert!(t.contains("critical 4.303"), "{t}");
+    }
+
+    #[test]
+    fn runs_on_other_tasks_or_without_the_method_are_refused() {
+        let short = run(&[1.0, 2.0], &[1.0, 1.0]);
+        let runs = [run(&[1.0, 2.0, 3.0], &[1.0, 1.0, 1.0]), short];
+        let err = seed_table("rpm", &runs, Method::XFlowMp)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("share their test tasks"), "{err}");
+        let err = seed_table("rpm", &runs[..1], Method::Si)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("si is not in every results file"), "{err}");
+        assert!(seed_table("rpm", &[], Method::XFlowMp).is_err());
+    }
+}
