@@ -15,7 +15,7 @@ use xflowmp_bridge::Method;
 
 use crate::bench::Bench;
 use crate::sample::write_atomic;
-use crate::verify::{paired_t, MethodResult, StageMetrics};
+use crate::verify::{critical_t, paired_t, MethodResult, StageMetrics};
 
 /// Options of `seeds`.
 #[derive(Debug, clap::Args)]
@@ -110,19 +110,20 @@ pub fn seed_table(
         "{} is not in every results file",
         against.key()
     );
-    let get =
-        |run: &BTreeMap<String, StageMetrics>, m: Method| -> StageMetrics { run[m.key()].clone() };
+    fn get(run: &BTreeMap<String, StageMetrics>, m: Method) -> &StageMetrics {
+        &run[m.key()]
+    }
     let tasks = get(&runs[0], against).per_task.mmd.len();
     for (s, run) in runs.iter().enumerate() {
         for &m in &methods {
             let st = get(run, m);
             for (name, _, per_task) in METRICS {
                 anyhow::ensure!(
-                    per_task(&st).len() == tasks,
+                    per_task(st).len() == tasks,
                     "seed {s}: {} has {} per-task {name} values, seed 0's {} has {tasks}: \
                      the runs must share their test tasks",
                     m.key(),
-                    per_task(&st).len(),
+                    per_task(st).len(),
                     against.key()
                 );
             }
@@ -150,7 +151,7 @@ pub fn seed_table(
             .iter()
             .map(|(name, value, _)| {
                 runs.iter()
-                    .map(|r| fmt(name, value(&get(r, m))))
+                    .map(|r| fmt(name, value(get(r, m))))
                     .collect::<Vec<_>>()
                     .join(" / ")
             })
@@ -174,7 +175,7 @@ pub fn seed_table(
         let cells: Vec<String> = METRICS
             .iter()
             .map(|(name, value, _)| {
-                let xs: Vec<f64> = runs.iter().map(|r| value(&get(r, m))).collect();
+                let xs: Vec<f64> = runs.iter().map(|r| value(get(r, m))).collect();
                 fmt(name, mean(&xs))
             })
             .collect();
@@ -191,7 +192,7 @@ pub fn seed_table(
     // task by task, as `verify`'s claims do for one seed.
     let seed_means = |m: Method, per_task: fn(&StageMetrics) -> &[f64]| -> Vec<f64> {
         (0..tasks)
-            .map(|k| runs.iter().map(|r| per_task(&get(r, m))[k]).sum::<f64>() / seeds as f64)
+            .map(|k| runs.iter().map(|r| per_task(get(r, m))[k]).sum::<f64>() / seeds as f64)
             .collect()
     };
     for &other in methods.iter().filter(|&&m| m != against) {
@@ -213,8 +214,8 @@ pub fn seed_table(
             cells.join(" | ")
         );
     }
-    let critical = paired_t(&vec![0.0; tasks], &vec![1.0; tasks]).map(|(_, _, c)| c);
-    if let Some(c) = critical {
+    if tasks >= 2 {
+        let c = critical_t(tasks - 1);
         let _ = writeln!(
             t,
             "\nPaired t over the {tasks} tasks' seed means ({} degrees of freedom, 5 % critical \

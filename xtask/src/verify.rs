@@ -127,8 +127,13 @@ pub fn paired_t(a: &[f64], b: &[f64]) -> Option<(f64, f64, f64)> {
     let mean = d.iter().sum::<f64>() / k as f64;
     let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (k - 1) as f64;
     let t = mean / (var / k as f64).sqrt();
-    let critical = T_975.get(k - 2).copied().unwrap_or(1.96);
-    Some((mean, t, critical))
+    Some((mean, t, critical_t(k - 1)))
+}
+
+/// Student's two-sided 5 % critical value for `dof ≥ 1` degrees of freedom (the normal 1.96
+/// beyond 30).
+pub fn critical_t(dof: usize) -> f64 {
+    T_975.get(dof.wrapping_sub(1)).copied().unwrap_or(1.96)
 }
 
 pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
