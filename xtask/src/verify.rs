@@ -133,7 +133,10 @@ pub fn paired_t(a: &[f64], b: &[f64]) -> Option<(f64, f64, f64)> {
 /// Student's two-sided 5 % critical value for `dof ≥ 1` degrees of freedom (the normal 1.96
 /// beyond 30).
 pub fn critical_t(dof: usize) -> f64 {
-    T_975.get(dof.wrapping_sub(1)).copied().unwrap_or(1.96)
+    dof.checked_sub(1)
+        .and_then(|i| T_975.get(i))
+        .copied()
+        .unwrap_or(1.96)
 }
 
 pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
