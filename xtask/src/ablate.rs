@@ -16,7 +16,9 @@ use xflowmp_integrate::{AdaptiveSdeSettings, SolverConfig, TimeGrid, Tsit45Setti
 use crate::bench::{file_label, load_planner, rpm_config, shipped_weights, workspace_root, Bench};
 use crate::sample::write_atomic;
 use crate::train::TRAINING_INFO_KEY;
-use crate::verify::{class_references, evaluate_planner, expert_stats, paired_t, MethodResult};
+use crate::verify::{
+    class_references, evaluate_planner, expert_stats, paired_t, MethodResult, StageMetrics,
+};
 
 /// Options of `ablate`.
 #[derive(Debug, clap::Args)]
@@ -85,6 +87,16 @@ pub struct AblateArgs {
     /// ([`xflowmp::Planner::evaluates_score`]).
     #[arg(long, conflicts_with_all = ["single", "solver", "time_grid", "tracking", "repair_weight"])]
     pub from_json: Option<PathBuf>,
+    /// Choose among trained models (training lengths, σ, k, …) instead of samplers, from rows
+    /// measured earlier with `--single` on the same tasks and stored (copy each run's
+    /// `target/verify/ablation-<bench>-<method>.json` away): `LABEL=seed0.json,seed1.json,…`,
+    /// once per candidate, one file per training seed. A candidate's row is the mean over its
+    /// seeds, task by task ([`mean_over_seeds`]), and the rule ([`best_row`]) decides among the
+    /// candidates as among samplers. Give every candidate the same seeds, so that the rows
+    /// differ by the model alone. `--tasks`, `--n` and `--split` must be the stored runs';
+    /// `--write` writes docs/comparison-<bench>-<method>.md.
+    #[arg(long, conflicts_with_all = ["single", "solver", "time_grid", "tracking", "repair_weight", "from_json", "adopt"])]
+    pub compare: Vec<String>,
 }
 
 /// Which tasks `ablate` evaluates on.
@@ -367,6 +379,17 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
             let threads = rows.first().map_or(1, |r| r.result.threads);
             (rows, threads)
         }
+        None if !args.compare.is_empty() => {
+            let rows = args
+                .compare
+                .iter()
+                .map(|c| compared_candidate(c, &mut planner, groups.len()))
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            let threads = rows.first().map_or(1, |(r, _)| r.result.threads);
+            let seeds = rows.iter().map(|(_, s)| *s).min().unwrap_or(1);
+            let rows = rows.into_iter().map(|(r, _)| r).collect();
+            return finish(&args, &weights, &planner, &groups, rows, threads, seeds);
+        }
         None => {
             let threads = rayon::current_num_threads();
             (
@@ -375,7 +398,86 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
             )
         }
     };
-    finish(&args, &weights, &planner, &groups, rows, threads)
+    finish(&args, &weights, &planner, &groups, rows, threads, 1)
+}
+
+/// One candidate of `--compare`, `LABEL=FILE,FILE,…`: the mean over its files' rows (one row
+/// each, stored by `ablate --single` on `tasks` tasks) and the number of files (seeds).
+fn compared_candidate(
+    spec: &str,
+    planner: &mut xflowmp::Planner,
+    tasks: usize,
+) -> anyhow::Result<(Row, usize)> {
+    let (label, files) = spec.split_once('=').with_context(|| {
+        format!("--compare '{spec}' is not LABEL=FILE[,FILE…] (one stored row per seed)")
+    })?;
+    let mut rows = Vec::new();
+    for file in files.split(',').filter(|f| !f.is_empty()) {
+        let path = std::path::Path::new(file);
+        let mut stored = stored_rows(path, planner, tasks)?;
+        anyhow::ensure!(
+            stored.len() == 1,
+            "{file} holds {} rows: --compare takes one row per file (from `ablate --single`)",
+            stored.len()
+        );
+        rows.append(&mut stored);
+    }
+    let seeds = rows.len();
+    Ok((mean_over_seeds(label, rows)?, seeds))
+}
+
+/// The row of a candidate measured once per training seed (`rows`, on the same tasks with
+/// the same sampler): every metric is the mean over the seeds, task by task too
+/// ([`StageMetrics::seed_mean`]; the fewest feasible tasks of any seed), the worst goal error,
+/// and the mean of the medians for the raw TJ and the plan time. The rule then compares
+/// candidates on their per-task seed means, as `cargo xtask seeds` compares methods.
+fn mean_over_seeds(label: &str, rows: Vec<Row>) -> anyhow::Result<Row> {
+    let first = rows
+        .first()
+        .context("a candidate needs at least one file")?;
+    for r in &rows[1..] {
+        anyhow::ensure!(
+            r.settings == first.settings && r.result.tasks_total == first.result.tasks_total,
+            "the seeds of '{label}' were not measured alike: '{}' and '{}' differ in sampler \
+             settings or tasks",
+            first.label,
+            r.label
+        );
+    }
+    let seeds = rows.len() as f64;
+    let mean = |value: fn(&Row) -> f64| rows.iter().map(value).sum::<f64>() / seeds;
+    let stage = |stage: fn(&Row) -> &StageMetrics| {
+        let stages: Vec<&StageMetrics> = rows.iter().map(stage).collect();
+        StageMetrics::seed_mean(&stages)
+            .with_context(|| format!("the seeds of '{label}' have different per-task lists"))
+    };
+    let result = MethodResult {
+        metrics: stage(|r| &r.result.metrics)?,
+        without_repair: stage(|r| &r.result.without_repair)?,
+        tasks_total: first.result.tasks_total,
+        sample_success_rate_raw: mean(|r| r.result.sample_success_rate_raw),
+        sample_repaired_rate: mean(|r| r.result.sample_repaired_rate),
+        goal_error_max: rows
+            .iter()
+            .map(|r| r.result.goal_error_max)
+            .fold(0.0, f64::max),
+        plan_time_median_s: mean(|r| r.result.plan_time_median_s),
+        plan_time_std_s: mean(|r| r.result.plan_time_std_s),
+        threads: first.result.threads,
+    };
+    Ok(Row {
+        label: format!(
+            "{label} ({} seed{})",
+            rows.len(),
+            if rows.len() == 1 { "" } else { "s" }
+        ),
+        settings: first.settings.clone(),
+        field_evals: mean(|r| r.field_evals),
+        network_evals: mean(|r| r.network_evals),
+        mmd_raw: mean(|r| r.mmd_raw),
+        tj_raw_median: mean(|r| r.tj_raw_median),
+        result,
+    })
 }
 
 /// The value of [`Row::network_evals`] not yet counted.
@@ -525,19 +627,35 @@ fn finish(
     groups: &[TaskGroup],
     rows: Vec<Row>,
     threads: usize,
+    seeds: usize,
 ) -> anyhow::Result<()> {
-    let name = format!("ablation-{}-{}", args.bench.key(), args.method.key());
+    let kind = if args.compare.is_empty() {
+        "ablation"
+    } else {
+        "comparison"
+    };
+    let name = format!("{kind}-{}-{}", args.bench.key(), args.method.key());
     let json = workspace_root().join(format!("target/verify/{name}.json"));
     std::fs::create_dir_all(json.parent().context("no folder")?)?;
     write_atomic(&json, serde_json::to_string_pretty(&rows)?.as_bytes())?;
     let (experts_tj, _) = expert_stats(groups)?;
-    let best =
-        best_row(&rows, groups.len() * args.n, experts_tj.mean).context("no ablation rows")?;
+    // Every sample of every seed counts towards the binomial standard error.
+    let samples = groups.len() * args.n * seeds;
+    let best = best_row(&rows, samples, experts_tj.mean).context("no ablation rows")?;
+    let subject = if args.compare.is_empty() {
+        Subject::Samplers {
+            weights: file_label(weights),
+        }
+    } else {
+        Subject::Models {
+            sampler: sampler_label(&rows[0].settings)?,
+        }
+    };
     let mut md = markdown(
         args.bench,
         args.split,
+        &subject,
         &rows,
-        weights,
         groups.len(),
         args.n,
         threads,
@@ -724,11 +842,24 @@ fn tied_with_lowest<'a>(
         .collect()
 }
 
+/// What the rows of a table are.
+enum Subject {
+    /// Samplers of one weights file (its name).
+    Samplers { weights: String },
+    /// Trained models under one sampler (its settings), each the mean over its seeds.
+    Models { sampler: String },
+}
+
+/// The settings of a row as one line of JSON, for the table's heading.
+fn sampler_label(settings: &SamplerSettings) -> anyhow::Result<String> {
+    Ok(serde_json::to_string(settings)?)
+}
+
 fn markdown(
     bench: Bench,
     split: Split,
+    subject: &Subject,
     rows: &[Row],
-    weights: &std::path::Path,
     tasks: usize,
     n: usize,
     threads: usize,
@@ -750,11 +881,25 @@ fn markdown(
         ),
     };
     let plural = if threads == 1 { "" } else { "s" };
-    let file = file_label(weights);
+    let (intro, command, first_column) = match subject {
+        Subject::Samplers { weights } => (
+            format!("Sampler ablation of `{weights}`"),
+            "cargo xtask ablate --write",
+            "sampler",
+        ),
+        Subject::Models { sampler } => (
+            format!(
+                "Comparison of trained models, each row the mean over its training seeds task by \
+                 task, with the sampler `{sampler}`,"
+            ),
+            "cargo xtask ablate --compare",
+            "model",
+        ),
+    };
     let _ = writeln!(
         s,
-        "Sampler ablation of `{file}` on {tasks} {split}, {n} samples each, {threads} rayon thread{plural} \
-         (`cargo xtask ablate --write`). \"raw\" is the network's output with endpoints set; the \
+        "{intro} on {tasks} {split}, {n} samples each, {threads} rayon thread{plural} \
+         (`{command}`). \"raw\" is the network's output with endpoints set; the \
          \"before repair\" columns are after the projection; the others after projection and \
          repair. β is the projection's derivative \
          tracking (`SamplerSettings::derivative_tracking`; 0 = Euclidean projection of the \
@@ -762,7 +907,7 @@ fn markdown(
     );
     let _ = writeln!(
         s,
-        "| sampler | β | network evals | MMD | MMD raw | MMD before repair | TJ | TJ before repair | EC | TJ raw median | feasible tasks | samples ok (raw) | time median (s) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "| {first_column} | β | network evals | MMD | MMD raw | MMD before repair | TJ | TJ before repair | EC | TJ raw median | feasible tasks | samples ok (raw) | time median (s) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for r in rows {
         let _ = writeln!(
@@ -791,7 +936,7 @@ fn markdown(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::verify::StageMetrics;
+    use approx::assert_relative_eq;
 
     /// A row measured on four tasks, its per-task MMD [`per_task`]`(mmd, 0)` after repair and,
     /// unless a test says otherwise, before it (the repair leaves the MMD alone), with TJ 1.
@@ -1149,6 +1294,79 @@ mod tests {
         );
         let err = stored_rows(&path, &mut xflowmp, 5).unwrap_err().to_string();
         assert!(err.contains("4 tasks"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_compared_candidate_is_the_mean_of_its_seeds_task_by_task() {
+        // Seed 0: per-task MMD (0.7, 1.3, 0.9, 1.1); seed 1: 2 + noise 0.1, i.e.
+        // (1.8, 2.2, 2.0, 2.0). Their task means: (1.25, 1.75, 1.45, 1.55), mean 1.5.
+        let mut seed0 = row("20000 steps, seed 0", 0.9, 10, 20.0, 1.0);
+        let mut seed1 = noisy(row("20000 steps, seed 1", 0.7, 9, 20.0, 2.0), 0.1);
+        seed0.result.goal_error_max = 1e-9;
+        seed1.result.goal_error_max = 3e-9;
+        let mean = mean_over_seeds("20000 steps", vec![seed0, seed1]).unwrap();
+        assert_eq!(mean.label, "20000 steps (2 seeds)");
+        let m = &mean.result.metrics;
+        assert_relative_eq!(m.mmd, 1.5);
+        for (got, want) in m.per_task.mmd.iter().zip([1.25, 1.75, 1.45, 1.55]) {
+            assert_relative_eq!(*got, want, epsilon = 1e-12);
+        }
+        assert_relative_eq!(mean.result.without_repair.per_task.mmd[1], 1.75);
+        assert_relative_eq!(m.sample_success_rate, 0.8);
+        // A count of tasks is not averaged: the fewest any seed had.
+        assert_eq!(m.tasks_feasible, 9);
+        assert_eq!(mean.result.goal_error_max, 3e-9);
+        // Seeds measured with other settings, or on other tasks, are not one candidate.
+        let mut other = row("seed 1", 1.0, 10, 20.0, 1.0);
+        other.settings.derivative_tracking = 0.5;
+        let err = mean_over_seeds("x", vec![row("seed 0", 1.0, 10, 20.0, 1.0), other])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("not measured alike"), "{err}");
+        let mut short = row("seed 1", 1.0, 10, 20.0, 1.0);
+        short.result.metrics.per_task.mmd.pop();
+        assert!(mean_over_seeds("x", vec![row("seed 0", 1.0, 10, 20.0, 1.0), short]).is_err());
+        assert!(mean_over_seeds("x", vec![]).is_err());
+    }
+
+    #[test]
+    fn compare_reads_one_stored_row_per_seed() {
+        let dir =
+            std::env::temp_dir().join(format!("xflowmp-ablate-compare-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let store = |name: &str, rows: &[Row]| {
+            let path = dir.join(name);
+            std::fs::write(&path, serde_json::to_string(rows).unwrap()).unwrap();
+            path.display().to_string()
+        };
+        let one = |mmd: f64| {
+            let mut r = row("recorded settings", 1.0, 4, 20.0, mmd);
+            r.result.tasks_total = 4;
+            r
+        };
+        let a = store("a.json", &[one(1.0)]);
+        let b = store("b.json", &[one(2.0)]);
+        let two = store("two.json", &[one(1.0), one(2.0)]);
+        let mut planner = load_planner(
+            Bench::Rpm,
+            &shipped_weights(Bench::Rpm, Method::XFlowMp),
+            None,
+        )
+        .unwrap();
+        let (r, seeds) =
+            compared_candidate(&format!("25000 steps={a},{b}"), &mut planner, 4).unwrap();
+        assert_eq!((seeds, r.label.as_str()), (2, "25000 steps (2 seeds)"));
+        assert_relative_eq!(r.result.metrics.mmd, 1.5);
+        let err = compared_candidate(&format!("x={a},{two}"), &mut planner, 4)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("one row per file"), "{err}");
+        let err = compared_candidate(&a, &mut planner, 4)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("LABEL=FILE"), "{err}");
+        assert!(compared_candidate(&format!("x={a}"), &mut planner, 5).is_err());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -163,21 +163,31 @@ pub fn seed_table(
             cells.join(" | ")
         );
     }
-    let mean = |xs: &[f64]| xs.iter().sum::<f64>() / xs.len() as f64;
+    // Seed means, task by task too: the seeds share their test tasks, so methods compare
+    // task by task, as `verify`'s claims do for one seed.
+    let means: std::collections::HashMap<Method, StageMetrics> = methods
+        .iter()
+        .map(|&m| {
+            let stages: Vec<&StageMetrics> = runs.iter().map(|r| get(r, m)).collect();
+            let mean = StageMetrics::seed_mean(&stages).context("no seeds")?;
+            Ok((m, mean))
+        })
+        .collect::<anyhow::Result<_>>()?;
     for &m in &methods {
-        let mmd: Vec<f64> = runs.iter().map(|r| get(r, m).mmd).collect();
-        let mmd_mean = mean(&mmd);
+        let mean = &means[&m];
         let sd = if seeds > 1 {
-            (mmd.iter().map(|x| (x - mmd_mean).powi(2)).sum::<f64>() / (seeds - 1) as f64).sqrt()
+            let var = runs
+                .iter()
+                .map(|r| (get(r, m).mmd - mean.mmd).powi(2))
+                .sum::<f64>()
+                / (seeds - 1) as f64;
+            var.sqrt()
         } else {
             0.0
         };
         let cells: Vec<String> = METRICS
             .iter()
-            .map(|(name, value, _)| {
-                let xs: Vec<f64> = runs.iter().map(|r| value(get(r, m))).collect();
-                fmt(name, mean(&xs))
-            })
+            .map(|(name, value, _)| fmt(name, value(mean)))
             .collect();
         let _ = writeln!(
             t,
@@ -188,18 +198,11 @@ pub fn seed_table(
             cells[2]
         );
     }
-    // Per-task means over the seeds: the seeds share their test tasks, so methods compare
-    // task by task, as `verify`'s claims do for one seed.
-    let seed_means = |m: Method, per_task: fn(&StageMetrics) -> &[f64]| -> Vec<f64> {
-        (0..tasks)
-            .map(|k| runs.iter().map(|r| per_task(get(r, m))[k]).sum::<f64>() / seeds as f64)
-            .collect()
-    };
     for &other in methods.iter().filter(|&&m| m != against) {
         let cells: Vec<String> = METRICS
             .iter()
             .map(|&(_, _, per_task)| {
-                match paired_t(&seed_means(other, per_task), &seed_means(against, per_task)) {
+                match paired_t(per_task(&means[&other]), per_task(&means[&against])) {
                     Some((_, t, critical)) if t.abs() > critical => format!("**{t:+.2}**"),
                     Some((_, t, _)) => format!("{t:+.2} (tie)"),
                     None => "–".to_string(),

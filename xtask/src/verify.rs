@@ -107,6 +107,47 @@ pub struct PerTask {
     pub ec_mean: Vec<f64>,
 }
 
+impl StageMetrics {
+    /// The mean over training seeds of one method's `stages`, measured on the same tasks in
+    /// the same order: every value `x̄ = Σ_s x_s / S` and every per-task value
+    /// `x̄_k = Σ_s x_{s,k} / S`, except `tasks_feasible`, the fewest any seed had (a count of
+    /// tasks is not averaged). The standard deviations are averaged too, so `tj_std` is the
+    /// mean spread within a seed, not that of the pooled samples. `None` when `stages` is empty
+    /// or their per-task lists differ in length.
+    pub fn seed_mean(stages: &[&StageMetrics]) -> Option<StageMetrics> {
+        let first = stages.first()?;
+        let seeds = stages.len() as f64;
+        let mean = |value: fn(&StageMetrics) -> f64| -> f64 {
+            stages.iter().map(|s| value(s)).sum::<f64>() / seeds
+        };
+        let per_task_mean = |values: fn(&StageMetrics) -> &[f64]| -> Option<Vec<f64>> {
+            let tasks = values(first).len();
+            if stages.iter().any(|s| values(s).len() != tasks) {
+                return None;
+            }
+            Some(
+                (0..tasks)
+                    .map(|k| stages.iter().map(|s| values(s)[k]).sum::<f64>() / seeds)
+                    .collect(),
+            )
+        };
+        Some(StageMetrics {
+            mmd: mean(|s| s.mmd),
+            tj_mean: mean(|s| s.tj_mean),
+            tj_std: mean(|s| s.tj_std),
+            ec_mean: mean(|s| s.ec_mean),
+            ec_std: mean(|s| s.ec_std),
+            tasks_feasible: stages.iter().map(|s| s.tasks_feasible).min()?,
+            sample_success_rate: mean(|s| s.sample_success_rate),
+            per_task: PerTask {
+                mmd: per_task_mean(|s| &s.per_task.mmd)?,
+                tj_mean: per_task_mean(|s| &s.per_task.tj_mean)?,
+                ec_mean: per_task_mean(|s| &s.per_task.ec_mean)?,
+            },
+        })
+    }
+}
+
 /// Two-sided 5 % critical values of Student's t for 1..=30 degrees of freedom (beyond: the
 /// normal 1.96). A table of 30 numbers rather than a statistics crate for one quantile.
 const T_975: [f64; 30] = [
