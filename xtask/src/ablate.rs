@@ -82,7 +82,8 @@ pub struct AblateArgs {
     /// stored (its `target/verify/ablation-<bench>-<method>.json`) instead of measuring them
     /// again, e.g. after the rule changed. `--bench`, `--weights`, `--tasks`, `--n` and
     /// `--split` must be the stored run's: the tasks are rebuilt for the experts' TJ the rule
-    /// needs, and a different task count is refused. Rows stored before session 15 lack the
+    /// needs, and a different task count is refused, as is another `--n` where the rows record
+    /// theirs (since session 17). Rows stored before session 15 lack the
     /// network passes; they are counted from each row's settings
     /// ([`xflowmp::Planner::evaluates_score`]).
     #[arg(long, conflicts_with_all = ["single", "solver", "time_grid", "tracking", "repair_weight"])]
@@ -121,6 +122,10 @@ struct Row {
     network_evals: f64,
     mmd_raw: f64,
     tj_raw_median: f64,
+    /// Samples drawn per task (`--n`); `None` in rows stored before session 17, which did not
+    /// record it.
+    #[serde(default)]
+    samples_per_task: Option<usize>,
     #[serde(flatten)]
     result: MethodResult,
 }
@@ -375,7 +380,7 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
     let mut planner = load_planner(args.bench, &weights, Some(&SamplerSettings::default()))?;
     let (rows, threads) = match &args.from_json {
         Some(path) => {
-            let rows = stored_rows(path, &mut planner, groups.len())?;
+            let rows = stored_rows(path, &mut planner, groups.len(), args.n)?;
             let threads = rows.first().map_or(1, |r| r.result.threads);
             (rows, threads)
         }
@@ -383,7 +388,7 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
             let rows = args
                 .compare
                 .iter()
-                .map(|c| compared_candidate(c, &mut planner, groups.len()))
+                .map(|c| compared_candidate(c, &mut planner, groups.len(), args.n))
                 .collect::<anyhow::Result<Vec<_>>>()?;
             let threads = rows.first().map_or(1, |(r, _)| r.result.threads);
             let seeds = rows.iter().map(|(_, s)| *s).min().unwrap_or(1);
@@ -407,6 +412,7 @@ fn compared_candidate(
     spec: &str,
     planner: &mut xflowmp::Planner,
     tasks: usize,
+    n: usize,
 ) -> anyhow::Result<(Row, usize)> {
     let (label, files) = spec.split_once('=').with_context(|| {
         format!("--compare '{spec}' is not LABEL=FILE[,FILE…] (one stored row per seed)")
@@ -414,7 +420,7 @@ fn compared_candidate(
     let mut rows = Vec::new();
     for file in files.split(',').filter(|f| !f.is_empty()) {
         let path = std::path::Path::new(file);
-        let mut stored = stored_rows(path, planner, tasks)?;
+        let mut stored = stored_rows(path, planner, tasks, n)?;
         anyhow::ensure!(
             stored.len() == 1,
             "{file} holds {} rows: --compare takes one row per file (from `ablate --single`)",
@@ -437,7 +443,9 @@ fn mean_over_seeds(label: &str, rows: Vec<Row>) -> anyhow::Result<Row> {
         .context("a candidate needs at least one file")?;
     for r in &rows[1..] {
         anyhow::ensure!(
-            r.settings == first.settings && r.result.tasks_total == first.result.tasks_total,
+            r.settings == first.settings
+                && r.result.tasks_total == first.result.tasks_total
+                && r.samples_per_task == first.samples_per_task,
             "the seeds of '{label}' were not measured alike: '{}' and '{}' differ in sampler \
              settings or tasks",
             first.label,
@@ -476,6 +484,7 @@ fn mean_over_seeds(label: &str, rows: Vec<Row>) -> anyhow::Result<Row> {
         network_evals: mean(|r| r.network_evals),
         mmd_raw: mean(|r| r.mmd_raw),
         tj_raw_median: mean(|r| r.tj_raw_median),
+        samples_per_task: first.samples_per_task,
         result,
     })
 }
@@ -495,11 +504,13 @@ fn count_network_passes(rows: &mut [Row], planner: &mut xflowmp::Planner) {
     }
 }
 
-/// The rows stored at `path` by an earlier run on `tasks` tasks, with their network passes.
+/// The rows stored at `path` by an earlier run on `tasks` tasks with `n` samples each (checked
+/// where the rows record it), with their network passes.
 fn stored_rows(
     path: &std::path::Path,
     planner: &mut xflowmp::Planner,
     tasks: usize,
+    n: usize,
 ) -> anyhow::Result<Vec<Row>> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
@@ -514,6 +525,14 @@ fn stored_rows(
             r.label,
             path.display(),
             r.result.tasks_total
+        );
+        anyhow::ensure!(
+            r.samples_per_task.is_none_or(|stored| stored == n),
+            "row '{}' of {} drew {} samples per task, not the {n} asked for (pass the stored \
+             run's --n)",
+            r.label,
+            path.display(),
+            r.samples_per_task.unwrap_or_default()
         );
     }
     count_network_passes(&mut rows, planner);
@@ -612,6 +631,7 @@ fn measure_rows(
             network_evals: e.network_evals,
             mmd_raw: e.mmd_raw,
             tj_raw_median: e.tj_raw_median,
+            samples_per_task: Some(args.n),
             result: e.result,
         });
     }
@@ -959,6 +979,7 @@ mod tests {
             network_evals: evals,
             mmd_raw: mmd,
             tj_raw_median: 0.0,
+            samples_per_task: Some(25),
             result: MethodResult {
                 metrics: stage(mmd),
                 tasks_total: 10,
@@ -1261,7 +1282,9 @@ mod tests {
         }
         let mut json: serde_json::Value = serde_json::to_value(&rows).unwrap();
         for r in json.as_array_mut().unwrap() {
-            r.as_object_mut().unwrap().remove("network_evals").unwrap();
+            let r = r.as_object_mut().unwrap();
+            r.remove("network_evals").unwrap();
+            r.remove("samples_per_task").unwrap();
         }
         std::fs::write(&path, serde_json::to_string(&json).unwrap()).unwrap();
         // XFlowMP's SDE evaluates the score net at every field pass; its ODE does not.
@@ -1271,7 +1294,8 @@ mod tests {
             None,
         )
         .unwrap();
-        let read = stored_rows(&path, &mut xflowmp, 4).unwrap();
+        // Nor the samples per task: any --n is taken on trust.
+        let read = stored_rows(&path, &mut xflowmp, 4, 10).unwrap();
         assert_eq!(read.len(), 2);
         assert_eq!((read[0].network_evals, read[1].network_evals), (20.0, 80.0));
         assert_eq!(read[1].settings, sde);
@@ -1279,7 +1303,7 @@ mod tests {
         // FM's path has g = 0 and no score net: the SDE form costs its field passes only.
         let mut fm =
             load_planner(Bench::Rpm, &shipped_weights(Bench::Rpm, Method::Fm), None).unwrap();
-        let read = stored_rows(&path, &mut fm, 4).unwrap();
+        let read = stored_rows(&path, &mut fm, 4, 25).unwrap();
         assert_eq!(read[1].network_evals, 40.0);
         // A count already stored is kept, and the wrong task count is refused.
         let stored = serde_json::to_string(&rows).unwrap();
@@ -1289,11 +1313,18 @@ mod tests {
         )
         .unwrap();
         assert_eq!(
-            stored_rows(&path, &mut xflowmp, 4).unwrap()[1].network_evals,
+            stored_rows(&path, &mut xflowmp, 4, 25).unwrap()[1].network_evals,
             7.0
         );
-        let err = stored_rows(&path, &mut xflowmp, 5).unwrap_err().to_string();
+        let err = stored_rows(&path, &mut xflowmp, 5, 25)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("4 tasks"), "{err}");
+        // Rows that record their samples per task refuse another --n.
+        let err = stored_rows(&path, &mut xflowmp, 4, 10)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("25 samples per task"), "{err}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
@@ -1355,18 +1386,18 @@ mod tests {
         )
         .unwrap();
         let (r, seeds) =
-            compared_candidate(&format!("25000 steps={a},{b}"), &mut planner, 4).unwrap();
+            compared_candidate(&format!("25000 steps={a},{b}"), &mut planner, 4, 25).unwrap();
         assert_eq!((seeds, r.label.as_str()), (2, "25000 steps (2 seeds)"));
         assert_relative_eq!(r.result.metrics.mmd, 1.5);
-        let err = compared_candidate(&format!("x={a},{two}"), &mut planner, 4)
+        let err = compared_candidate(&format!("x={a},{two}"), &mut planner, 4, 25)
             .unwrap_err()
             .to_string();
         assert!(err.contains("one row per file"), "{err}");
-        let err = compared_candidate(&a, &mut planner, 4)
+        let err = compared_candidate(&a, &mut planner, 4, 25)
             .unwrap_err()
             .to_string();
         assert!(err.contains("LABEL=FILE"), "{err}");
-        assert!(compared_candidate(&format!("x={a}"), &mut planner, 5).is_err());
+        assert!(compared_candidate(&format!("x={a}"), &mut planner, 5, 25).is_err());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
