@@ -1,6 +1,6 @@
 //! `cargo xtask train`: trains the field (and score) networks of one method on one benchmark.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
@@ -60,6 +60,19 @@ pub struct TrainArgs {
     /// Continue from the checkpoint.
     #[arg(long)]
     pub resume: bool,
+    /// With `--resume`: continue from this checkpoint (e.g. a `--snapshot-at` copy of another
+    /// run) instead of the run's own; checkpoints and loss log are then written under this
+    /// run's name. One prefix so trains several lengths: the run to 20000 steps cooled down
+    /// from 15000 keeps a snapshot at 15000, and `--resume --resume-from SNAPSHOT --steps 25000
+    /// --lr-cooldown-from 20000 --tag …` branches the 25000-step model from it, bit for bit the
+    /// run that never stopped.
+    #[arg(long, requires = "resume")]
+    pub resume_from: Option<PathBuf>,
+    /// Also keep the checkpoint as it stands after this many steps, as
+    /// `<run>.step<N>.ckpt.safetensors` beside the run's checkpoint (with its loss log), for
+    /// `--resume-from`.
+    #[arg(long)]
+    pub snapshot_at: Option<u64>,
     /// Use the small smoke-test dataset.
     #[arg(long)]
     pub quick: bool,
@@ -202,7 +215,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let ckpt = run_dir.join(format!("{run_name}.ckpt.safetensors"));
     std::fs::create_dir_all(ckpt.parent().context("checkpoint path has no folder")?)?;
     let mut trainer = if args.resume {
-        Trainer::resume(&ckpt).with_context(|| format!("resuming from {}", ckpt.display()))?
+        let from = args.resume_from.as_deref().unwrap_or(&ckpt);
+        Trainer::resume(from).with_context(|| format!("resuming from {}", from.display()))?
     } else {
         Trainer::new(&arch, bridge, layout, Some(normaliser.clone()), cfg)?
             .with_channel_scale(scale)
@@ -231,6 +245,19 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         }
     );
     let t0 = Instant::now();
+    if let Some(at) = args.snapshot_at {
+        anyhow::ensure!(
+            trainer.step_count() < at && at < args.steps,
+            "--snapshot-at {at} is not between the run's current step {} and its end {}",
+            trainer.step_count(),
+            args.steps
+        );
+        // Two legs of one trainer are one run: the state, RNG included, carries over.
+        trainer.train_until(&mut source, at, Some(&ckpt))?;
+        let snapshot = snapshot_path(&run_dir, &run_name, at);
+        trainer.save_checkpoint(&snapshot)?;
+        eprintln!("step {at} snapshot → {}", snapshot.display());
+    }
     trainer.train_until(&mut source, args.steps, Some(&ckpt))?;
     let out = args.out.unwrap_or_else(|| {
         if args.validation_model {
@@ -285,6 +312,11 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Where `--snapshot-at` keeps the checkpoint of run `run_name` at `step`.
+pub fn snapshot_path(run_dir: &Path, run_name: &str, step: u64) -> PathBuf {
+    run_dir.join(format!("{run_name}.step{step}.ckpt.safetensors"))
+}
+
 /// The CPU model and core count.
 fn machine() -> String {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -308,5 +340,60 @@ mod tests {
             let err = run(args).unwrap_err().to_string();
             assert!(err.contains("--validation-model is for LASA"), "{err}");
         }
+    }
+
+    #[test]
+    fn a_run_branched_from_a_snapshot_is_the_run_that_never_stopped() {
+        let dir = std::env::temp_dir().join(format!("xflowmp-train-snap-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let run = |tag: &str, out: &str| {
+            let mut args = TrainArgs::defaults(Bench::Rpm, Method::XFlowMp, 6);
+            args.quick = true;
+            args.preset = Some(ArchPreset::Tiny);
+            args.batch = 8;
+            args.tag = Some(format!("{tag}-{}", std::process::id()));
+            args.out = Some(dir.join(out));
+            args
+        };
+        // Six steps in one run, keeping the step-3 checkpoint...
+        let mut whole = run("snap-whole", "whole.safetensors");
+        whole.snapshot_at = Some(3);
+        super::run(whole).unwrap();
+        let run_dir = workspace_root().join("target/xflowmp-train");
+        let whole_name = format!("rpm-xflowmp-snap-whole-{}", std::process::id());
+        let snapshot = snapshot_path(&run_dir, &whole_name, 3);
+        assert_eq!(Trainer::resume(&snapshot).unwrap().step_count(), 3);
+        // ...and a second run under another name continued from that snapshot.
+        let mut branch = run("snap-branch", "branch.safetensors");
+        branch.resume = true;
+        branch.resume_from = Some(snapshot.clone());
+        super::run(branch).unwrap();
+        let load = |f: &str| xflowmp_nets::Model::load(&dir.join(f)).unwrap();
+        let (a, b) = (load("whole.safetensors"), load("branch.safetensors"));
+        assert_eq!(
+            a.field.params(),
+            b.field.params(),
+            "EMA field weights differ"
+        );
+        assert_eq!(
+            a.score.as_ref().unwrap().params(),
+            b.score.as_ref().unwrap().params()
+        );
+        // A snapshot outside the run's steps is refused before training.
+        let mut late = run("snap-late", "late.safetensors");
+        late.snapshot_at = Some(6);
+        let err = super::run(late).unwrap_err().to_string();
+        assert!(err.contains("--snapshot-at 6"), "{err}");
+        for name in [
+            whole_name,
+            format!("rpm-xflowmp-snap-branch-{}", std::process::id()),
+        ] {
+            let ckpt = run_dir.join(format!("{name}.ckpt.safetensors"));
+            std::fs::remove_file(Trainer::log_path(&ckpt)).ok();
+            std::fs::remove_file(ckpt).ok();
+        }
+        std::fs::remove_file(Trainer::log_path(&snapshot)).ok();
+        std::fs::remove_file(snapshot).ok();
+        std::fs::remove_dir_all(&dir).ok();
     }
 }
