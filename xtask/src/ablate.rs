@@ -385,14 +385,9 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
             (rows, threads)
         }
         None if !args.compare.is_empty() => {
-            let rows = args
-                .compare
-                .iter()
-                .map(|c| compared_candidate(c, &mut planner, groups.len(), args.n))
-                .collect::<anyhow::Result<Vec<_>>>()?;
-            let threads = rows.first().map_or(1, |(r, _)| r.result.threads);
-            let seeds = rows.iter().map(|(_, s)| *s).min().unwrap_or(1);
-            let rows = rows.into_iter().map(|(r, _)| r).collect();
+            let (rows, seeds) =
+                compared_candidates(&args.compare, &mut planner, groups.len(), args.n)?;
+            let threads = rows.first().map_or(1, |r| r.result.threads);
             return finish(&args, &weights, &planner, &groups, rows, threads, seeds);
         }
         None => {
@@ -404,6 +399,33 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
         }
     };
     finish(&args, &weights, &planner, &groups, rows, threads, 1)
+}
+
+/// The candidates of `--compare` ([`compared_candidate`]), which must share their sampler, and
+/// the fewest seeds any of them has.
+fn compared_candidates(
+    specs: &[String],
+    planner: &mut xflowmp::Planner,
+    tasks: usize,
+    n: usize,
+) -> anyhow::Result<(Vec<Row>, usize)> {
+    let mut rows: Vec<Row> = Vec::new();
+    let mut seeds = usize::MAX;
+    for spec in specs {
+        let (row, row_seeds) = compared_candidate(spec, planner, tasks, n)?;
+        if let Some(first) = rows.first() {
+            anyhow::ensure!(
+                row.settings == first.settings,
+                "'{}' and '{}' were measured with different samplers: --compare compares \
+                 models under one sampler",
+                first.label,
+                row.label
+            );
+        }
+        seeds = seeds.min(row_seeds);
+        rows.push(row);
+    }
+    Ok((rows, seeds))
 }
 
 /// One candidate of `--compare`, `LABEL=FILE,FILE,…`: the mean over its files' rows (one row
@@ -1398,6 +1420,24 @@ mod tests {
             .to_string();
         assert!(err.contains("LABEL=FILE"), "{err}");
         assert!(compared_candidate(&format!("x={a}"), &mut planner, 5, 25).is_err());
+        // Candidates share one sampler; the fewest seeds count for the standard error.
+        let mut other = one(1.0);
+        other.settings.derivative_tracking = 0.5;
+        let c = store("c.json", &[other]);
+        let specs = |third: &str| {
+            vec![
+                format!("20000 steps={a},{b}"),
+                format!("25000 steps={a}"),
+                third.to_string(),
+            ]
+        };
+        let (rows, seeds) =
+            compared_candidates(&specs(&format!("30000 steps={b}")), &mut planner, 4, 25).unwrap();
+        assert_eq!((rows.len(), seeds), (3, 1));
+        let err = compared_candidates(&specs(&format!("β 0.5={c}")), &mut planner, 4, 25)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("different samplers"), "{err}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
