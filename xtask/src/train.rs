@@ -62,7 +62,7 @@ pub struct TrainArgs {
     pub resume: bool,
     /// With `--resume`: continue from this checkpoint (e.g. a `--snapshot-at` copy of another
     /// run) instead of the run's own; checkpoints and loss log are then written under this
-    /// run's name. One prefix so trains several lengths: the run to 20000 steps cooled down
+    /// run's name. So one prefix trains several lengths: the run to 20000 steps cooled down
     /// from 15000 keeps a snapshot at 15000, and `--resume --resume-from SNAPSHOT --steps 25000
     /// --lr-cooldown-from 20000 --tag …` branches the 25000-step model from it, bit for bit the
     /// run that never stopped.
