@@ -85,9 +85,13 @@ pub struct AblateArgs {
     /// needs, and a different task count is refused, as is another `--n` where the rows record
     /// theirs (since session 17). Rows stored before session 15 lack the
     /// network passes; they are counted from each row's settings
-    /// ([`xflowmp::Planner::evaluates_score`]).
-    #[arg(long, conflicts_with_all = ["single", "solver", "time_grid", "tracking", "repair_weight"])]
-    pub from_json: Option<PathBuf>,
+    /// ([`xflowmp::Planner::evaluates_score`]). Several files, comma-separated, one per
+    /// training seed (the same grid measured on each seed's model, rows in the same order):
+    /// each row is then the mean over the files, task by task ([`mean_over_seeds`]), so the
+    /// rule chooses one sampler over seeds ([`seed_mean_rows`]); `--adopt` records it in
+    /// `--weights`.
+    #[arg(long, value_delimiter = ',', conflicts_with_all = ["single", "solver", "time_grid", "tracking", "repair_weight"])]
+    pub from_json: Vec<PathBuf>,
     /// Choose among trained models (training lengths, σ, k, …) instead of samplers, from rows
     /// measured earlier with `--single` on the same tasks and stored (copy each run's
     /// `target/verify/ablation-<bench>-<method>.json` away): `LABEL=seed0.json,seed1.json,…`,
@@ -378,27 +382,73 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
         Split::Train => train_groups(args.bench, args.tasks)?,
     };
     let mut planner = load_planner(args.bench, &weights, Some(&SamplerSettings::default()))?;
-    let (rows, threads) = match &args.from_json {
-        Some(path) => {
-            let rows = stored_rows(path, &mut planner, groups.len(), args.n)?;
-            let threads = rows.first().map_or(1, |r| r.result.threads);
-            (rows, threads)
-        }
-        None if !args.compare.is_empty() => {
-            let (rows, seeds) =
-                compared_candidates(&args.compare, &mut planner, groups.len(), args.n)?;
-            let threads = rows.first().map_or(1, |r| r.result.threads);
-            return finish(&args, &weights, &planner, &groups, rows, threads, seeds);
-        }
-        None => {
+    let (rows, threads) = match args.from_json.as_slice() {
+        [] if args.compare.is_empty() => {
             let threads = rayon::current_num_threads();
             (
                 measure_rows(&args, &weights, &mut planner, &groups, threads)?,
                 threads,
             )
         }
+        [] => {
+            let (rows, seeds) =
+                compared_candidates(&args.compare, &mut planner, groups.len(), args.n)?;
+            let threads = rows.first().map_or(1, |r| r.result.threads);
+            return finish(&args, &weights, &planner, &groups, rows, threads, seeds);
+        }
+        paths => {
+            let rows = seed_mean_rows(paths, &mut planner, groups.len(), args.n)?;
+            let threads = rows.first().map_or(1, |r| r.result.threads);
+            return finish(
+                &args,
+                &weights,
+                &planner,
+                &groups,
+                rows,
+                threads,
+                paths.len(),
+            );
+        }
     };
     finish(&args, &weights, &planner, &groups, rows, threads, 1)
+}
+
+/// The rows of `--from-json`: one stored run's as they are, or, for one run per training seed
+/// (the same grid, the same rows in the same order), each row's mean over the runs
+/// ([`mean_over_seeds`]), so that one sampler is chosen for every seed's model.
+fn seed_mean_rows(
+    paths: &[PathBuf],
+    planner: &mut xflowmp::Planner,
+    tasks: usize,
+    n: usize,
+) -> anyhow::Result<Vec<Row>> {
+    let mut runs = Vec::with_capacity(paths.len());
+    for path in paths {
+        runs.push(stored_rows(path, planner, tasks, n)?);
+    }
+    if runs.len() == 1 {
+        return Ok(runs.remove(0));
+    }
+    let labels: Vec<String> = runs[0].iter().map(|r| r.label.clone()).collect();
+    for (path, run) in paths.iter().zip(&runs).skip(1) {
+        anyhow::ensure!(
+            run.len() == labels.len() && run.iter().zip(&labels).all(|(r, l)| &r.label == l),
+            "{} holds other rows than {}: one run per seed, of the same grid in the same order",
+            path.display(),
+            paths[0].display()
+        );
+    }
+    let mut per_row: Vec<Vec<Row>> = labels.iter().map(|_| Vec::new()).collect();
+    for run in runs {
+        for (i, row) in run.into_iter().enumerate() {
+            per_row[i].push(row);
+        }
+    }
+    labels
+        .iter()
+        .zip(per_row)
+        .map(|(label, rows)| mean_over_seeds(label, rows))
+        .collect()
 }
 
 /// The candidates of `--compare` ([`compared_candidate`]), which must share their sampler, and
@@ -1381,6 +1431,55 @@ mod tests {
         short.result.metrics.per_task.mmd.pop();
         assert!(mean_over_seeds("x", vec![row("seed 0", 1.0, 10, 20.0, 1.0), short]).is_err());
         assert!(mean_over_seeds("x", vec![]).is_err());
+    }
+
+    #[test]
+    fn from_json_with_one_run_per_seed_averages_each_row_over_the_runs() {
+        let dir = std::env::temp_dir().join(format!("xflowmp-ablate-seeds-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let store = |name: &str, rows: &[Row]| {
+            let path = dir.join(name);
+            std::fs::write(&path, serde_json::to_string(rows).unwrap()).unwrap();
+            path
+        };
+        let grid = |label: &str, mmd: f64| {
+            let mut r = row(label, 1.0, 4, 20.0, mmd);
+            r.result.tasks_total = 4;
+            r
+        };
+        let seed0 = store("s0.json", &[grid("euler", 1.0), grid("rk4", 3.0)]);
+        let seed1 = store("s1.json", &[grid("euler", 2.0), grid("rk4", 1.0)]);
+        let swapped = store("sw.json", &[grid("rk4", 1.0), grid("euler", 2.0)]);
+        let mut planner = load_planner(
+            Bench::Rpm,
+            &shipped_weights(Bench::Rpm, Method::XFlowMp),
+            None,
+        )
+        .unwrap();
+        // One file: its rows as stored.
+        let one = seed_mean_rows(std::slice::from_ref(&seed0), &mut planner, 4, 25).unwrap();
+        assert_eq!(one[1].label, "rk4");
+        assert_relative_eq!(one[1].result.metrics.mmd, 3.0);
+        // Two: each row the mean of its seeds, (1 + 2) / 2 and (3 + 1) / 2.
+        let both = seed_mean_rows(&[seed0.clone(), seed1], &mut planner, 4, 25).unwrap();
+        assert_eq!(both[0].label, "euler (2 seeds)");
+        assert_relative_eq!(both[0].result.metrics.mmd, 1.5);
+        assert_relative_eq!(both[1].result.metrics.mmd, 2.0);
+        // Rows in another order are not the same grid.
+        let err = seed_mean_rows(&[seed0, swapped], &mut planner, 4, 25)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("other rows"), "{err}");
+        // The flag takes a comma-separated list.
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            args: AblateArgs,
+        }
+        use clap::Parser;
+        let cli = Cli::try_parse_from(["ablate", "--from-json", "a.json,b.json"]).unwrap();
+        assert_eq!(cli.args.from_json.len(), 2);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
