@@ -382,34 +382,20 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
         Split::Train => train_groups(args.bench, args.tasks)?,
     };
     let mut planner = load_planner(args.bench, &weights, Some(&SamplerSettings::default()))?;
-    let (rows, threads) = match args.from_json.as_slice() {
-        [] if args.compare.is_empty() => {
-            let threads = rayon::current_num_threads();
-            (
-                measure_rows(&args, &weights, &mut planner, &groups, threads)?,
-                threads,
-            )
-        }
-        [] => {
-            let (rows, seeds) =
-                compared_candidates(&args.compare, &mut planner, groups.len(), args.n)?;
-            let threads = rows.first().map_or(1, |r| r.result.threads);
-            return finish(&args, &weights, &planner, &groups, rows, threads, seeds);
-        }
-        paths => {
-            let rows = seed_mean_rows(paths, &mut planner, groups.len(), args.n)?;
-            let threads = rows.first().map_or(1, |r| r.result.threads);
-            return finish(
-                &args,
-                &weights,
-                &planner,
-                &groups,
-                rows,
-                threads,
-                paths.len(),
-            );
-        }
-    };
+    let stored_threads = |rows: &[Row]| rows.first().map_or(1, |r| r.result.threads);
+    if !args.from_json.is_empty() {
+        let rows = seed_mean_rows(&args.from_json, &mut planner, groups.len(), args.n)?;
+        let threads = stored_threads(&rows);
+        let seeds = args.from_json.len();
+        return finish(&args, &weights, &planner, &groups, rows, threads, seeds);
+    }
+    if !args.compare.is_empty() {
+        let (rows, seeds) = compared_candidates(&args.compare, &mut planner, groups.len(), args.n)?;
+        let threads = stored_threads(&rows);
+        return finish(&args, &weights, &planner, &groups, rows, threads, seeds);
+    }
+    let threads = rayon::current_num_threads();
+    let rows = measure_rows(&args, &weights, &mut planner, &groups, threads)?;
     finish(&args, &weights, &planner, &groups, rows, threads, 1)
 }
 
