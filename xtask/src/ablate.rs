@@ -723,6 +723,7 @@ fn finish(
     let subject = if args.compare.is_empty() {
         Subject::Samplers {
             weights: file_label(weights),
+            seeds,
         }
     } else {
         Subject::Models {
@@ -922,8 +923,9 @@ fn tied_with_lowest<'a>(
 
 /// What the rows of a table are.
 enum Subject {
-    /// Samplers of one weights file (its name).
-    Samplers { weights: String },
+    /// Samplers of one weights file (its name), or the means over `seeds` stored runs, one per
+    /// training seed's model (`--from-json A,B`), whose choice `--adopt` records in it.
+    Samplers { weights: String, seeds: usize },
     /// Trained models under one sampler (its settings), each the mean over its seeds.
     Models { sampler: String },
 }
@@ -960,8 +962,16 @@ fn markdown(
     };
     let plural = if threads == 1 { "" } else { "s" };
     let (intro, command, first_column) = match subject {
-        Subject::Samplers { weights } => (
+        Subject::Samplers { weights, seeds: 1 } => (
             format!("Sampler ablation of `{weights}`"),
+            "cargo xtask ablate --write",
+            "sampler",
+        ),
+        Subject::Samplers { weights, seeds } => (
+            format!(
+                "Sampler ablation over {seeds} training seeds' models, each row the mean of one \
+                 stored run per seed task by task (`--from-json`; the choice is for `{weights}`),"
+            ),
             "cargo xtask ablate --write",
             "sampler",
         ),
@@ -1451,6 +1461,16 @@ mod tests {
         assert_eq!(both[0].label, "euler (2 seeds)");
         assert_relative_eq!(both[0].result.metrics.mmd, 1.5);
         assert_relative_eq!(both[1].result.metrics.mmd, 2.0);
+        // Its table says the rows are means over seeds, not one file's.
+        let subject = Subject::Samplers {
+            weights: "rpm-xflowmp.safetensors".into(),
+            seeds: 2,
+        };
+        let table = markdown(Bench::Rpm, Split::Validation, &subject, &both, 4, 25, 2);
+        assert!(
+            table.starts_with("Sampler ablation over 2 training seeds' models"),
+            "{table}"
+        );
         // Rows in another order are not the same grid.
         let err = seed_mean_rows(&[seed0, swapped], &mut planner, 4, 25)
             .unwrap_err()
