@@ -1,6 +1,8 @@
 //! `cargo xtask seeds`: one benchmark's test results over several training seeds of every
 //! method, as the table in `docs/results.md` ("Training seeds"): each seed's MMD, TJ and EC,
-//! their means, and a paired t of one method against each other over the per-task seed means.
+//! their means, a paired t of one method against each other over the per-task seed means (the
+//! trained models held fixed), and a Welch t over the seeds' values (whether a gap exceeds what
+//! retraining moves).
 //!
 //! The inputs are the `results.json` files `cargo xtask verify` writes, one per seed (seed 0 the
 //! shipped weights' run, the others `verify --weights-dir DIR`), so the table is computed from
@@ -93,8 +95,9 @@ const METRICS: [Metric; 3] = [
 /// values per seed, its mean over seeds `x̄ = Σ_s x_s / S` (with the seeds' sample standard
 /// deviation of MMD), and for every other method `o` the paired t over tasks of
 /// `d_k = x̄_{o,k} − x̄_{against,k}`, the per-task seed means (positive: `against` is lower),
-/// with its 5 % critical value for `K − 1` degrees of freedom. Only methods present in every
-/// run are shown; every run must cover the same number of tasks.
+/// with its 5 % critical value for `K − 1` degrees of freedom, then the same pairs by
+/// [`welch_t`] over the seeds' values. Only methods present in every run are shown; every run
+/// must cover the same number of tasks.
 pub fn seed_table(
     label: &str,
     runs: &[BTreeMap<String, StageMetrics>],
@@ -217,17 +220,81 @@ pub fn seed_table(
             cells.join(" | ")
         );
     }
+    // The paired t above holds the trained models fixed; whether another training run of each
+    // method would come out in the same order is a question about the seeds' spread.
+    for &other in methods.iter().filter(|&&m| m != against) {
+        let cells: Vec<String> = METRICS
+            .iter()
+            .map(|&(_, value, _)| {
+                let of = |m: Method| runs.iter().map(|r| value(get(r, m))).collect::<Vec<_>>();
+                match welch_t(&of(other), &of(against)) {
+                    Some(w) if w.t.abs() > w.critical => {
+                        format!("**{:+.2}** (ν {:.1})", w.t, w.dof)
+                    }
+                    Some(w) => format!("{:+.2} (tie, ν {:.1})", w.t, w.dof),
+                    None => "–".to_string(),
+                }
+            })
+            .collect();
+        let _ = writeln!(
+            t,
+            "| {} against {}, over seeds (Welch t) | {} |",
+            against.short_name(),
+            other.short_name(),
+            cells.join(" | ")
+        );
+    }
     if tasks >= 2 {
-        let c = critical_t(tasks - 1);
+        let c = critical_t((tasks - 1) as f64);
         let _ = writeln!(
             t,
             "\nPaired t over the {tasks} tasks' seed means ({} degrees of freedom, 5 % critical \
-             {c}; positive: {} lower; bold: significant).",
+             {c:.3}; positive: {} lower; bold: significant): the trained models held fixed. Welch t \
+             over the {seeds} seeds' values of each method (ν: Welch–Satterthwaite degrees of \
+             freedom): whether the gap exceeds what retraining moves.",
             tasks - 1,
             against.short_name()
         );
     }
     Ok(t)
+}
+
+/// Welch's unpaired comparison of two samples, here one method's per-seed values against
+/// another's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Welch {
+    /// `t = (ā − b̄) / √(s_a²/n_a + s_b²/n_b)`.
+    pub t: f64,
+    /// Welch–Satterthwaite `ν = (v_a + v_b)² / (v_a²/(n_a − 1) + v_b²/(n_b − 1))`, `v = s²/n`.
+    pub dof: f64,
+    /// Two-sided 5 % critical value at `ν` degrees of freedom.
+    pub critical: f64,
+}
+
+/// Welch's t of `a` against `b` (positive: `b` lower); `None` with fewer than two values on a
+/// side or when neither side varies (the standard error is then 0).
+pub fn welch_t(a: &[f64], b: &[f64]) -> Option<Welch> {
+    fn mean_and_var_of_mean(x: &[f64]) -> Option<(f64, f64)> {
+        let n = x.len();
+        if n < 2 {
+            return None;
+        }
+        let mean = x.iter().sum::<f64>() / n as f64;
+        let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+        Some((mean, var / n as f64))
+    }
+    let (ma, va) = mean_and_var_of_mean(a)?;
+    let (mb, vb) = mean_and_var_of_mean(b)?;
+    let se2 = va + vb;
+    if se2 <= 0.0 || !se2.is_finite() {
+        return None;
+    }
+    let dof = se2.powi(2) / (va.powi(2) / (a.len() - 1) as f64 + vb.powi(2) / (b.len() - 1) as f64);
+    Some(Welch {
+        t: (ma - mb) / se2.sqrt(),
+        dof,
+        critical: critical_t(dof),
+    })
 }
 
 #[cfg(test)]
@@ -287,6 +354,36 @@ mod tests {
             "{t}"
         );
         assert!(t.contains("critical 4.303"), "{t}");
+        // Over seeds FM's MMD (2, 2) does not vary and XFlowMP's (1, 4/3) has variance 1/18:
+        // se² = (1/18)/2, t = (2 − 7/6)/(1/6) = 5, ν = 1 (critical 12.706): a tie.
+        assert!(
+            t.contains(
+                "| XFlowMP against FM, over seeds (Welch t) | +5.00 (tie, ν 1.0) | \
+                 +5.00 (tie, ν 1.0) | +5.00 (tie, ν 1.0) |"
+            ),
+            "{t}"
+        );
+    }
+
+    #[test]
+    fn welch_t_matches_a_hand_computed_case() {
+        // a = (4, 6): mean 5, s² 2; b = (1, 2, 3): mean 2, s² 1. se² = 2/2 + 1/3 = 4/3,
+        // t = 3/√(4/3) = 2.598; ν = (4/3)² / (1²/1 + (1/3)²/2) = 32/19 = 1.684.
+        let w = welch_t(&[4.0, 6.0], &[1.0, 2.0, 3.0]).unwrap();
+        approx::assert_relative_eq!(w.t, 3.0 / (4.0f64 / 3.0).sqrt(), max_relative = 1e-12);
+        approx::assert_relative_eq!(w.dof, 32.0 / 19.0, max_relative = 1e-12);
+        // Between the whole-ν values 12.706 (ν 1) and 4.303 (ν 2).
+        assert!(4.303 < w.critical && w.critical < 12.706, "{}", w.critical);
+        // Swapping the sides flips the sign only.
+        let back = welch_t(&[1.0, 2.0, 3.0], &[4.0, 6.0]).unwrap();
+        assert_eq!((back.t, back.dof), (-w.t, w.dof));
+        // Equal sizes and variances: ν = 2(n − 1), the pooled test's.
+        let w = welch_t(&[1.0, 2.0, 3.0], &[2.0, 3.0, 4.0]).unwrap();
+        approx::assert_relative_eq!(w.dof, 4.0, max_relative = 1e-12);
+        approx::assert_abs_diff_eq!(w.critical, 2.776, epsilon = 5e-4);
+        // One seed a side, or no spread anywhere, leaves nothing to test.
+        assert!(welch_t(&[1.0], &[1.0, 2.0]).is_none());
+        assert!(welch_t(&[1.0, 1.0], &[2.0, 2.0]).is_none());
     }
 
     #[test]

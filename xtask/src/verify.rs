@@ -7,6 +7,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use serde::Serialize;
+use statrs::distribution::ContinuousCDF as _;
 use xflowmp::Planner;
 use xflowmp_bridge::Method;
 use xflowmp_eval::{energy, jerkiness, mmd, Stats};
@@ -148,14 +149,6 @@ impl StageMetrics {
     }
 }
 
-/// Two-sided 5 % critical values of Student's t for 1..=30 degrees of freedom (beyond: the
-/// normal 1.96). A table of 30 numbers rather than a statistics crate for one quantile.
-const T_975: [f64; 30] = [
-    12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
-    2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
-    2.052, 2.048, 2.045, 2.042,
-];
-
 /// Paired comparison over tasks: the differences `d_k = a_k − b_k`, their mean, and the t
 /// statistic `d̄ / (s_d/√K)` with the 5 % two-sided critical value for `K − 1` degrees of
 /// freedom. `None` when fewer than two tasks are paired or the lengths differ.
@@ -168,16 +161,15 @@ pub fn paired_t(a: &[f64], b: &[f64]) -> Option<(f64, f64, f64)> {
     let mean = d.iter().sum::<f64>() / k as f64;
     let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (k - 1) as f64;
     let t = mean / (var / k as f64).sqrt();
-    Some((mean, t, critical_t(k - 1)))
+    Some((mean, t, critical_t((k - 1) as f64)))
 }
 
-/// Student's two-sided 5 % critical value for `dof ≥ 1` degrees of freedom (the normal 1.96
-/// beyond 30).
-pub fn critical_t(dof: usize) -> f64 {
-    dof.checked_sub(1)
-        .and_then(|i| T_975.get(i))
-        .copied()
-        .unwrap_or(1.96)
+/// Student's two-sided 5 % critical value `t_{0.975, ν}` for `ν > 0` degrees of freedom, not
+/// necessarily whole (Welch's ν is not); infinite, so nothing is significant, for `ν ≤ 0`.
+pub fn critical_t(dof: f64) -> f64 {
+    statrs::distribution::StudentsT::new(0.0, 1.0, dof)
+        .map(|t| t.inverse_cdf(0.975))
+        .unwrap_or(f64::INFINITY)
 }
 
 pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
@@ -1147,13 +1139,18 @@ mod tests {
         let (mean, t, critical) = paired_t(&[2.0, 4.0, 6.0], &[1.0, 2.0, 3.0]).unwrap();
         assert!((mean - 2.0).abs() < 1e-12);
         assert!((t - 2.0 * 3f64.sqrt()).abs() < 1e-12, "{t}");
-        assert_eq!(critical, 4.303);
+        approx::assert_abs_diff_eq!(critical, 4.3027, epsilon = 1e-4);
         assert!(paired_t(&[1.0], &[2.0]).is_none());
         assert!(paired_t(&[1.0, 2.0], &[2.0]).is_none());
-        // 40 tasks: beyond the table, the normal quantile.
+        // 40 tasks: t_{0.975, 39} = 2.0227, above the normal 1.96 it tends to.
         let a: Vec<f64> = (0..40).map(f64::from).collect();
         let b: Vec<f64> = a.iter().map(|x| x - 1.0 + 0.01 * (x % 3.0)).collect();
-        assert_eq!(paired_t(&a, &b).unwrap().2, 1.96);
+        approx::assert_abs_diff_eq!(paired_t(&a, &b).unwrap().2, 2.0227, epsilon = 1e-4);
+        approx::assert_abs_diff_eq!(critical_t(1e6), 1.96, epsilon = 1e-3);
+        // Whole ν of the old table, and no critical value without degrees of freedom.
+        approx::assert_abs_diff_eq!(critical_t(1.0), 12.706, epsilon = 5e-4);
+        approx::assert_abs_diff_eq!(critical_t(19.0), 2.093, epsilon = 5e-4);
+        assert_eq!(critical_t(0.0), f64::INFINITY);
     }
 
     #[test]
