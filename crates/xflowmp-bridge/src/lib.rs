@@ -46,6 +46,7 @@
 //! assert!(t.score.is_some());
 //! ```
 
+#![warn(missing_docs)]
 mod bridge;
 pub mod coupling;
 mod error;

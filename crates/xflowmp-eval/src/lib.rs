@@ -15,6 +15,7 @@
 //! Nothing here knows how a motion was made: it judges motions, and takes the environment
 //! through the [`SampleChecker`] trait.
 
+#![warn(missing_docs)]
 mod error;
 mod feasibility;
 mod metrics;

@@ -102,6 +102,7 @@
 //! # Ok::<(), LimitsError>(())
 //! ```
 
+#![warn(missing_docs)]
 mod constraints;
 mod error;
 mod limits;

@@ -13,6 +13,7 @@
 //!
 //! This crate depends on nothing else of the workspace; every other layer depends on it.
 
+#![warn(missing_docs)]
 pub mod diff;
 mod error;
 mod layout;

@@ -17,6 +17,7 @@
 //! ([`Planner::load`]); the environment ([`Environment`]) and the physical limits are the
 //! caller's. Every sample drawn is reported, failures included.
 
+#![warn(missing_docs)]
 mod environment;
 mod error;
 mod planner;
