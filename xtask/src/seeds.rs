@@ -13,6 +13,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use anyhow::Context;
+use statrs::statistics::Statistics;
 use xflowmp_bridge::Method;
 
 use crate::bench::Bench;
@@ -179,12 +180,7 @@ pub fn seed_table(
     for &m in &methods {
         let mean = &means[&m];
         let sd = if seeds > 1 {
-            let var = runs
-                .iter()
-                .map(|r| (get(r, m).mmd - mean.mmd).powi(2))
-                .sum::<f64>()
-                / (seeds - 1) as f64;
-            var.sqrt()
+            runs.iter().map(|r| get(r, m).mmd).std_dev()
         } else {
             0.0
         };
@@ -274,14 +270,9 @@ pub struct Welch {
 /// Welch's t of `a` against `b` (positive: `b` lower); `None` with fewer than two values on a
 /// side or when neither side varies (the standard error is then 0).
 pub fn welch_t(a: &[f64], b: &[f64]) -> Option<Welch> {
+    // Sample variance with the n − 1 divisor (statrs), over n: the squared standard error.
     fn mean_and_var_of_mean(x: &[f64]) -> Option<(f64, f64)> {
-        let n = x.len();
-        if n < 2 {
-            return None;
-        }
-        let mean = x.iter().sum::<f64>() / n as f64;
-        let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
-        Some((mean, var / n as f64))
+        (x.len() >= 2).then(|| (x.mean(), x.variance() / x.len() as f64))
     }
     let (ma, va) = mean_and_var_of_mean(a)?;
     let (mb, vb) = mean_and_var_of_mean(b)?;
