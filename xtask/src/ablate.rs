@@ -752,6 +752,8 @@ fn finish(
         MMD_PRACTICAL_MARGIN * 100.0,
         rows[best].label
     );
+    let stages = rule_stages(&rows, samples, experts_tj.mean);
+    let _ = write!(md, "\n{}", rule_trace(&rows, &stages));
     if args.adopt {
         let target = args.adopt_into.as_deref().unwrap_or(weights);
         let mut model = xflowmp_nets::Model::load(target)
@@ -829,6 +831,29 @@ pub const MMD_PRACTICAL_MARGIN: f64 = 0.01;
 /// `n` steps costs `2n`; until session 15 only the field passes counted), then the lowest MMD
 /// win.
 fn best_row(rows: &[Row], samples: usize, experts_tj: f64) -> Option<usize> {
+    let tied = rule_stages(rows, samples, experts_tj)
+        .pop()
+        .map(|(_, kept)| kept)
+        .unwrap_or_default();
+    let key = |r: &Row| {
+        (
+            -(r.result.metrics.tasks_feasible as f64),
+            r.network_evals,
+            r.result.metrics.mmd,
+        )
+    };
+    tied.into_iter().min_by(|&a, &b| {
+        key(&rows[a])
+            .partial_cmp(&key(&rows[b]))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    })
+}
+
+/// The rows [`best_row`]'s rule keeps after each of its stages, in order, each named: the
+/// smoothness guard, the success rate, then the MMD after repair, the MMD before it, the TJ
+/// and the EC. The last stage's rows are the ones the cost decides among; printed under the
+/// ablation table so a reader sees where every other row dropped out.
+fn rule_stages(rows: &[Row], samples: usize, experts_tj: f64) -> Vec<(&'static str, Vec<usize>)> {
     let all: Vec<usize> = (0..rows.len()).collect();
     let smooth: Vec<usize> = all
         .iter()
@@ -842,37 +867,56 @@ fn best_row(rows: &[Row], samples: usize, experts_tj: f64) -> Option<usize> {
         .fold(f64::NAN, f64::max);
     let se = (best * (1.0 - best) / samples.max(1) as f64).sqrt();
     let successful: Vec<usize> = candidates
-        .into_iter()
+        .iter()
+        .copied()
         .filter(|&i| rows[i].result.metrics.sample_success_rate >= best - se)
         .collect();
+    let mut stages = vec![
+        ("smoothness guard", candidates),
+        ("success rate", successful),
+    ];
     // The same tie test on each per-task metric in turn: MMD after repair, MMD before it (both
     // with the practical margin), TJ, EC.
-    let per_task_metrics: [(PerTaskMetric, f64); 4] = [
-        (|r| &r.result.metrics.per_task.mmd, MMD_PRACTICAL_MARGIN),
+    let per_task_metrics: [(&str, PerTaskMetric, f64); 4] = [
         (
+            "MMD after repair",
+            |r| &r.result.metrics.per_task.mmd,
+            MMD_PRACTICAL_MARGIN,
+        ),
+        (
+            "MMD before repair",
             |r| &r.result.without_repair.per_task.mmd,
             MMD_PRACTICAL_MARGIN,
         ),
-        (|r| &r.result.metrics.per_task.tj_mean, 0.0),
-        (|r| &r.result.metrics.per_task.ec_mean, 0.0),
+        ("TJ", |r| &r.result.metrics.per_task.tj_mean, 0.0),
+        ("EC", |r| &r.result.metrics.per_task.ec_mean, 0.0),
     ];
-    let tied = per_task_metrics
-        .iter()
-        .fold(successful, |candidates, (metric, margin)| {
-            tied_with_lowest(&candidates, *margin, |i| metric(&rows[i]))
-        });
-    let key = |r: &Row| {
-        (
-            -(r.result.metrics.tasks_feasible as f64),
-            r.network_evals,
-            r.result.metrics.mmd,
-        )
-    };
-    tied.into_iter().min_by(|&a, &b| {
-        key(&rows[a])
-            .partial_cmp(&key(&rows[b]))
-            .unwrap_or(std::cmp::Ordering::Equal)
-    })
+    for (name, metric, margin) in per_task_metrics {
+        let kept = tied_with_lowest(&stages[stages.len() - 1].1, margin, |i| metric(&rows[i]));
+        stages.push((name, kept));
+    }
+    stages
+}
+
+/// One line per stage of the rule: the rows each stage dropped, by label.
+fn rule_trace(rows: &[Row], stages: &[(&str, Vec<usize>)]) -> String {
+    let mut before: Vec<usize> = (0..rows.len()).collect();
+    let mut s = String::from("How the rule got there, stage by stage:\n");
+    for (name, kept) in stages {
+        let dropped: Vec<&str> = before
+            .iter()
+            .filter(|i| !kept.contains(i))
+            .map(|&i| rows[i].label.as_str())
+            .collect();
+        let dropped = if dropped.is_empty() {
+            "none".to_string()
+        } else {
+            dropped.join("; ")
+        };
+        let _ = writeln!(s, "- {name}: {} left; dropped: {dropped}", kept.len());
+        before = kept.clone();
+    }
+    s
 }
 
 /// One per-task metric of a row (the values of its tasks, in order).
@@ -1166,6 +1210,35 @@ mod tests {
         assert_eq!(best_row(&rows(4.0), 250, 1e3), Some(2));
         // ...unless its EC is 0.1 above on every task: the EC step drops it.
         assert_eq!(best_row(&rows(4.1), 250, 1e3), Some(0));
+    }
+
+    #[test]
+    fn the_trace_names_the_stage_each_row_dropped_at() {
+        let mut rows = vec![
+            jerky(row("white noise", 1.0, 10, 10.0, 1.30), 2e4),
+            smoothness(row("smooth", 1.0, 10, 40.0, 1.34), 100.0, 4.0),
+            smoothness(row("cheap, jerkier", 1.0, 10, 10.0, 1.34), 110.0, 4.0),
+            smoothness(row("rarely feasible", 0.5, 10, 10.0, 1.34), 100.0, 4.0),
+        ];
+        rows[0].result.metrics.per_task.tj_mean = per_task(2e4, 0.0);
+        let stages = rule_stages(&rows, 250, 1e3);
+        assert_eq!(
+            stages,
+            vec![
+                ("smoothness guard", vec![1, 2, 3]),
+                ("success rate", vec![1, 2]),
+                ("MMD after repair", vec![1, 2]),
+                ("MMD before repair", vec![1, 2]),
+                ("TJ", vec![1]),
+                ("EC", vec![1]),
+            ]
+        );
+        assert_eq!(best_row(&rows, 250, 1e3), Some(1));
+        let trace = rule_trace(&rows, &stages);
+        assert!(trace.contains("- smoothness guard: 3 left; dropped: white noise\n"));
+        assert!(trace.contains("- success rate: 2 left; dropped: rarely feasible\n"));
+        assert!(trace.contains("- MMD after repair: 2 left; dropped: none\n"));
+        assert!(trace.contains("- TJ: 1 left; dropped: cheap, jerkier\n"));
     }
 
     #[test]
