@@ -96,7 +96,7 @@ pub struct AblateArgs {
     /// measured earlier with `--single` on the same tasks and stored (copy each run's
     /// `target/verify/ablation-<bench>-<method>.json` away): `LABEL=seed0.json,seed1.json,…`,
     /// once per candidate, one file per training seed. A candidate's row is the mean over its
-    /// seeds, task by task ([`mean_over_seeds`]), and the rule ([`best_row`]) decides among the
+    /// seeds, task by task ([`mean_over_seeds`]), and the rule ([`rule_stages`]) decides among the
     /// candidates as among samplers. Give every candidate the same seeds, so that the rows
     /// differ by the model alone. `--tasks`, `--n` and `--split` must be the stored runs';
     /// `--write` writes docs/comparison-<bench>-<method>.md.
@@ -120,7 +120,7 @@ struct Row {
     label: String,
     settings: SamplerSettings,
     field_evals: f64,
-    /// Field plus score passes per planning call: the cost [`best_row`] compares. NaN in rows
+    /// Field plus score passes per planning call: the cost [`cheapest_of_the_last_stage`] compares. NaN in rows
     /// read from a file written before it existed, until [`count_network_passes`] fills it.
     #[serde(default = "not_counted")]
     network_evals: f64,
@@ -719,7 +719,8 @@ fn finish(
     let (experts_tj, _) = expert_stats(groups)?;
     // Every sample of every seed counts towards the binomial standard error.
     let samples = groups.len() * args.n * seeds;
-    let best = best_row(&rows, samples, experts_tj.mean).context("no ablation rows")?;
+    let stages = rule_stages(&rows, samples, experts_tj.mean);
+    let best = cheapest_of_the_last_stage(&rows, &stages).context("no ablation rows")?;
     let subject = if args.compare.is_empty() {
         Subject::Samplers {
             weights: file_label(weights),
@@ -752,7 +753,6 @@ fn finish(
         MMD_PRACTICAL_MARGIN * 100.0,
         rows[best].label
     );
-    let stages = rule_stages(&rows, samples, experts_tj.mean);
     let _ = write!(md, "\n{}", rule_trace(&rows, &stages));
     if args.adopt {
         let target = args.adopt_into.as_deref().unwrap_or(weights);
@@ -813,7 +813,9 @@ pub const SMOOTHNESS_GUARD: f64 = 10.0;
 /// consistent 0.1 % difference decided alone, before TJ and EC were weighed (session 14).
 pub const MMD_PRACTICAL_MARGIN: f64 = 0.01;
 
-/// Index of the best row. Smoothness first: rows whose mean TJ is above
+/// The rule that chooses a row, in stages, each keeping the rows it does not drop (returned in
+/// order and named, for [`rule_trace`]; [`cheapest_of_the_last_stage`] then picks the winner).
+/// Smoothness first: rows whose mean TJ is above
 /// [`SMOOTHNESS_GUARD`] × `experts_tj` are dropped (unless every row is). Then quality, each
 /// step keeping the rows that tie with the best: the sample success rate within one binomial
 /// standard error `√(p(1−p)/N)` of the best rate `p` (`N` samples drawn); the MMD after repair
@@ -829,30 +831,7 @@ pub const MMD_PRACTICAL_MARGIN: f64 = 0.01;
 /// Among what is left, the most feasible tasks, then the fewest network passes per plan (the
 /// cost, deterministic unlike wall time: field passes plus score passes, so XFlowMP's SDE at
 /// `n` steps costs `2n`; until session 15 only the field passes counted), then the lowest MMD
-/// win.
-fn best_row(rows: &[Row], samples: usize, experts_tj: f64) -> Option<usize> {
-    let tied = rule_stages(rows, samples, experts_tj)
-        .pop()
-        .map(|(_, kept)| kept)
-        .unwrap_or_default();
-    let key = |r: &Row| {
-        (
-            -(r.result.metrics.tasks_feasible as f64),
-            r.network_evals,
-            r.result.metrics.mmd,
-        )
-    };
-    tied.into_iter().min_by(|&a, &b| {
-        key(&rows[a])
-            .partial_cmp(&key(&rows[b]))
-            .unwrap_or(std::cmp::Ordering::Equal)
-    })
-}
-
-/// The rows [`best_row`]'s rule keeps after each of its stages, in order, each named: the
-/// smoothness guard, the success rate, then the MMD after repair, the MMD before it, the TJ
-/// and the EC. The last stage's rows are the ones the cost decides among; printed under the
-/// ablation table so a reader sees where every other row dropped out.
+/// win ([`cheapest_of_the_last_stage`]).
 fn rule_stages(rows: &[Row], samples: usize, experts_tj: f64) -> Vec<(&'static str, Vec<usize>)> {
     let all: Vec<usize> = (0..rows.len()).collect();
     let smooth: Vec<usize> = all
@@ -896,6 +875,24 @@ fn rule_stages(rows: &[Row], samples: usize, experts_tj: f64) -> Vec<(&'static s
         stages.push((name, kept));
     }
     stages
+}
+
+/// The index of the best row: among those the last of [`rule_stages`] kept, the most feasible
+/// tasks, then the fewest network passes, then the lowest MMD.
+fn cheapest_of_the_last_stage(rows: &[Row], stages: &[(&str, Vec<usize>)]) -> Option<usize> {
+    let tied = stages.last().map_or(&[][..], |(_, kept)| kept.as_slice());
+    let key = |r: &Row| {
+        (
+            -(r.result.metrics.tasks_feasible as f64),
+            r.network_evals,
+            r.result.metrics.mmd,
+        )
+    };
+    tied.iter().copied().min_by(|&a, &b| {
+        key(&rows[a])
+            .partial_cmp(&key(&rows[b]))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    })
 }
 
 /// One line per stage of the rule: the rows each stage dropped, by label.
@@ -1129,6 +1126,11 @@ mod tests {
     fn jerky(mut r: Row, tj: f64) -> Row {
         r.result.metrics.tj_mean = tj;
         r
+    }
+
+    /// The rule end to end, as `finish` applies it.
+    fn best_row(rows: &[Row], samples: usize, experts_tj: f64) -> Option<usize> {
+        cheapest_of_the_last_stage(rows, &rule_stages(rows, samples, experts_tj))
     }
 
     #[test]
