@@ -120,8 +120,9 @@ struct Row {
     label: String,
     settings: SamplerSettings,
     field_evals: f64,
-    /// Field plus score passes per planning call: the cost [`cheapest_of_the_last_stage`] compares. NaN in rows
-    /// read from a file written before it existed, until [`count_network_passes`] fills it.
+    /// Field plus score passes per planning call: the cost [`cheapest_of_the_last_stage`]
+    /// compares. NaN in rows read from a file written before it existed, until
+    /// [`count_network_passes`] fills it.
     #[serde(default = "not_counted")]
     network_evals: f64,
     mmd_raw: f64,
@@ -832,7 +833,7 @@ pub const MMD_PRACTICAL_MARGIN: f64 = 0.01;
 /// cost, deterministic unlike wall time: field passes plus score passes, so XFlowMP's SDE at
 /// `n` steps costs `2n`; until session 15 only the field passes counted), then the lowest MMD
 /// win ([`cheapest_of_the_last_stage`]).
-fn rule_stages(rows: &[Row], samples: usize, experts_tj: f64) -> Vec<(&'static str, Vec<usize>)> {
+fn rule_stages(rows: &[Row], samples: usize, experts_tj: f64) -> Vec<Stage> {
     let all: Vec<usize> = (0..rows.len()).collect();
     let smooth: Vec<usize> = all
         .iter()
@@ -879,7 +880,7 @@ fn rule_stages(rows: &[Row], samples: usize, experts_tj: f64) -> Vec<(&'static s
 
 /// The index of the best row: among those the last of [`rule_stages`] kept, the most feasible
 /// tasks, then the fewest network passes, then the lowest MMD.
-fn cheapest_of_the_last_stage(rows: &[Row], stages: &[(&str, Vec<usize>)]) -> Option<usize> {
+fn cheapest_of_the_last_stage(rows: &[Row], stages: &[Stage]) -> Option<usize> {
     let tied = stages.last().map_or(&[][..], |(_, kept)| kept.as_slice());
     let key = |r: &Row| {
         (
@@ -896,7 +897,7 @@ fn cheapest_of_the_last_stage(rows: &[Row], stages: &[(&str, Vec<usize>)]) -> Op
 }
 
 /// One line per stage of the rule: the rows each stage dropped, by label.
-fn rule_trace(rows: &[Row], stages: &[(&str, Vec<usize>)]) -> String {
+fn rule_trace(rows: &[Row], stages: &[Stage]) -> String {
     let mut before: Vec<usize> = (0..rows.len()).collect();
     let mut s = String::from("How the rule got there, stage by stage:\n");
     for (name, kept) in stages {
@@ -915,6 +916,9 @@ fn rule_trace(rows: &[Row], stages: &[(&str, Vec<usize>)]) -> String {
     }
     s
 }
+
+/// One stage of the rule: its name and the rows (indices) it kept.
+type Stage = (&'static str, Vec<usize>);
 
 /// One per-task metric of a row (the values of its tasks, in order).
 type PerTaskMetric = fn(&Row) -> &[f64];
