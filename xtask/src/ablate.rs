@@ -102,6 +102,15 @@ pub struct AblateArgs {
     /// `--write` writes docs/comparison-<bench>-<method>.md.
     #[arg(long, conflicts_with_all = ["single", "solver", "time_grid", "tracking", "repair_weight", "from_json", "adopt"])]
     pub compare: Vec<String>,
+    /// Store the rows in this file as each is measured (the format of
+    /// `target/verify/ablation-<bench>-<method>.json`, so `--from-json` reads it) and, when it
+    /// already holds rows of this grid, measure only the rows after them: a grid longer than
+    /// one sitting (LASA's is ≈ 1.5 h on one core) survives an interruption. The stored rows
+    /// must be the first rows of the grid asked for (labels and settings, in order), measured
+    /// on the same weights (SHA-256), split, tasks and samples ([`resumed_rows`]); else the run
+    /// stops before measuring anything. Two grids run at once need one file each.
+    #[arg(long, conflicts_with_all = ["from_json", "compare"])]
+    pub rows_file: Option<PathBuf>,
 }
 
 /// Which tasks `ablate` evaluates on.
@@ -112,6 +121,16 @@ pub enum Split {
     Validation,
     /// Tasks of the training split (seen in training; [`train_groups`]).
     Train,
+}
+
+impl Split {
+    /// The split's name on the command line and in stored rows.
+    fn key(self) -> &'static str {
+        match self {
+            Split::Validation => "validation",
+            Split::Train => "train",
+        }
+    }
 }
 
 /// One row of the ablation.
@@ -131,8 +150,22 @@ struct Row {
     /// record it.
     #[serde(default)]
     samples_per_task: Option<usize>,
+    /// What the row was measured on (`None` in rows stored before session 23 and in rows
+    /// averaged over seeds): [`resumed_rows`] checks it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    measured_on: Option<MeasuredOn>,
     #[serde(flatten)]
     result: MethodResult,
+}
+
+/// The weights and split a row was measured on; with the row's task count and samples per
+/// task, what a resumed grid must share with the rows it keeps.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+struct MeasuredOn {
+    /// SHA-256 of the weights file, lowercase hex.
+    weights_sha256: String,
+    /// `validation` or `train` ([`Split`]).
+    split: String,
 }
 
 /// The validation split: tasks in neither the training nor the test set, with their experts
@@ -544,6 +577,7 @@ fn mean_over_seeds(label: &str, rows: Vec<Row>) -> anyhow::Result<Row> {
         mmd_raw: mean(|r| r.mmd_raw),
         tj_raw_median: mean(|r| r.tj_raw_median),
         samples_per_task: first.samples_per_task,
+        measured_on: None,
         result,
     })
 }
@@ -662,7 +696,24 @@ fn measure_rows(
             .unwrap_or(SamplerSettings::default().derivative_tracking);
         grid(has_score, beta)
     };
-    for (label, settings) in rows_to_run {
+    let measured_on = MeasuredOn {
+        weights_sha256: xflowmp_data::lasa::sha256_file(weights)
+            .with_context(|| format!("hashing {}", weights.display()))?,
+        split: args.split.key().into(),
+    };
+    if let Some(path) = args.rows_file.as_deref().filter(|p| p.exists()) {
+        rows = stored_rows(path, planner, groups.len(), args.n)?;
+        resumed_rows(&rows, &rows_to_run, &measured_on)
+            .with_context(|| format!("resuming the grid stored in {}", path.display()))?;
+        eprintln!(
+            "{} of {} rows already measured in {}",
+            rows.len(),
+            rows_to_run.len(),
+            path.display()
+        );
+    }
+    let done = rows.len();
+    for (label, settings) in rows_to_run.into_iter().skip(done) {
         planner.settings = settings.clone();
         let e = evaluate_planner(planner, groups, args.n, threads)
             .with_context(|| format!("ablation row '{label}'"))?;
@@ -691,10 +742,63 @@ fn measure_rows(
             mmd_raw: e.mmd_raw,
             tj_raw_median: e.tj_raw_median,
             samples_per_task: Some(args.n),
+            measured_on: Some(measured_on.clone()),
             result: e.result,
         });
+        if let Some(path) = &args.rows_file {
+            write_atomic(path, serde_json::to_string_pretty(&rows)?.as_bytes())
+                .with_context(|| format!("storing the rows in {}", path.display()))?;
+        }
     }
     Ok(rows)
+}
+
+/// Checks that `stored`, rows an interrupted run kept in its `--rows-file`, are the first rows
+/// of `grid` (same labels and settings, in order) measured on `measured_on` (same weights and
+/// split), so that measuring the rest completes the same grid. The task count and samples per
+/// task are checked where the rows are read ([`stored_rows`]).
+fn resumed_rows(
+    stored: &[Row],
+    grid: &[(String, SamplerSettings)],
+    measured_on: &MeasuredOn,
+) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        stored.len() <= grid.len(),
+        "{} rows stored, the grid asked for has {}",
+        stored.len(),
+        grid.len()
+    );
+    for (i, (row, (label, settings))) in stored.iter().zip(grid).enumerate() {
+        anyhow::ensure!(
+            &row.label == label,
+            "stored row {i} is '{}', the grid's row {i} is '{label}' (another grid: pass another \
+             --rows-file)",
+            row.label
+        );
+        anyhow::ensure!(
+            &row.settings == settings,
+            "stored row {i} '{label}' was measured with other settings than the grid's ({} \
+             against {}; another --tracking?)",
+            serde_json::to_string(&row.settings)?,
+            serde_json::to_string(settings)?
+        );
+        match &row.measured_on {
+            Some(on) if on == measured_on => {}
+            Some(on) => anyhow::bail!(
+                "stored row '{label}' was measured on weights {} ({} split), not on {} ({} \
+                 split)",
+                on.weights_sha256,
+                on.split,
+                measured_on.weights_sha256,
+                measured_on.split
+            ),
+            None => anyhow::bail!(
+                "stored row '{label}' does not record the weights it was measured on, so it \
+                 cannot be resumed"
+            ),
+        }
+    }
+    Ok(())
 }
 
 /// Stores `rows`, chooses the best, prints the table and, as asked, writes it and adopts the
@@ -1093,6 +1197,7 @@ mod tests {
             mmd_raw: mmd,
             tj_raw_median: 0.0,
             samples_per_task: Some(25),
+            measured_on: None,
             result: MethodResult {
                 metrics: stage(mmd),
                 tasks_total: 10,
@@ -1623,5 +1728,50 @@ mod tests {
             .to_string();
         assert!(err.contains("different samplers"), "{err}");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// `--rows-file`: rows an interrupted run stored resume the grid only if they are its
+    /// first rows, measured on the same weights and split; anything else is refused.
+    #[test]
+    fn a_grid_resumes_only_from_its_own_first_rows() {
+        let on = |sha: &str, split: &str| MeasuredOn {
+            weights_sha256: sha.into(),
+            split: split.into(),
+        };
+        let grid: Vec<(String, SamplerSettings)> = grid(true, 1.0);
+        let stored = |labels: &[&str], measured_on: Option<MeasuredOn>| -> Vec<Row> {
+            labels
+                .iter()
+                .map(|l| {
+                    let settings = grid.iter().find(|(g, _)| g == l).unwrap().1.clone();
+                    Row {
+                        settings,
+                        measured_on: measured_on.clone(),
+                        ..row(l, 1.0, 10, 10.0, 1.0)
+                    }
+                })
+                .collect()
+        };
+        let first: Vec<&str> = grid.iter().take(3).map(|(l, _)| l.as_str()).collect();
+        let here = on("ab12", "validation");
+        resumed_rows(&[], &grid, &here).unwrap();
+        resumed_rows(&stored(&first, Some(here.clone())), &grid, &here).unwrap();
+        let all: Vec<&str> = grid.iter().map(|(l, _)| l.as_str()).collect();
+        resumed_rows(&stored(&all, Some(here.clone())), &grid, &here).unwrap();
+
+        let refused = |rows: Vec<Row>| resumed_rows(&rows, &grid, &here).unwrap_err().to_string();
+        let skipped = [first[0], first[2]];
+        assert!(refused(stored(&skipped, Some(here.clone()))).contains("stored row 1"));
+        let other_weights = refused(stored(&first, Some(on("cd34", "validation"))));
+        assert!(other_weights.contains("cd34"), "{other_weights}");
+        let other_split = refused(stored(&first, Some(on("ab12", "train"))));
+        assert!(other_split.contains("train split"), "{other_split}");
+        assert!(refused(stored(&first, None)).contains("does not record"));
+        let mut retuned = stored(&first, Some(here.clone()));
+        retuned[1].settings.derivative_tracking += 1.0;
+        assert!(refused(retuned).contains("other settings"));
+        let mut too_many = stored(&all, Some(here.clone()));
+        too_many.push(stored(&first, Some(here.clone())).remove(0));
+        assert!(refused(too_many).contains("rows stored"));
     }
 }
