@@ -154,6 +154,10 @@ struct Row {
     /// averaged over seeds): [`resumed_rows`] checks it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     measured_on: Option<MeasuredOn>,
+    /// In a row averaged over seeds ([`mean_over_seeds`]), the rayon threads each seed's row
+    /// was measured with (`result.threads` keeps the first's); empty otherwise.
+    #[serde(skip)]
+    seed_threads: Vec<usize>,
     #[serde(flatten)]
     result: MethodResult,
 }
@@ -416,21 +420,18 @@ pub fn run(args: AblateArgs) -> anyhow::Result<()> {
         Split::Train => train_groups(args.bench, args.tasks)?,
     };
     let mut planner = load_planner(args.bench, &weights, Some(&SamplerSettings::default()))?;
-    let stored_threads = |rows: &[Row]| rows.first().map_or(1, |r| r.result.threads);
     if !args.from_json.is_empty() {
         let rows = seed_mean_rows(&args.from_json, &mut planner, groups.len(), args.n)?;
-        let threads = stored_threads(&rows);
         let seeds = args.from_json.len();
-        return finish(&args, &weights, &planner, &groups, rows, threads, seeds);
+        return finish(&args, &weights, &planner, &groups, rows, seeds);
     }
     if !args.compare.is_empty() {
         let (rows, seeds) = compared_candidates(&args.compare, &mut planner, groups.len(), args.n)?;
-        let threads = stored_threads(&rows);
-        return finish(&args, &weights, &planner, &groups, rows, threads, seeds);
+        return finish(&args, &weights, &planner, &groups, rows, seeds);
     }
     let threads = rayon::current_num_threads();
     let rows = measure_rows(&args, &weights, &mut planner, &groups, threads)?;
-    finish(&args, &weights, &planner, &groups, rows, threads, 1)
+    finish(&args, &weights, &planner, &groups, rows, 1)
 }
 
 /// The rows of `--from-json`: one stored run's as they are, or, for one run per training seed
@@ -578,8 +579,27 @@ fn mean_over_seeds(label: &str, rows: Vec<Row>) -> anyhow::Result<Row> {
         tj_raw_median: mean(|r| r.tj_raw_median),
         samples_per_task: first.samples_per_task,
         measured_on: None,
+        seed_threads: thread_counts(&rows),
         result,
     })
+}
+
+/// The distinct rayon thread counts `rows` were measured with, each seed's for rows averaged
+/// over seeds, in increasing order.
+fn thread_counts(rows: &[Row]) -> Vec<usize> {
+    let mut counts: Vec<usize> = rows
+        .iter()
+        .flat_map(|r| {
+            if r.seed_threads.is_empty() {
+                vec![r.result.threads]
+            } else {
+                r.seed_threads.clone()
+            }
+        })
+        .collect();
+    counts.sort_unstable();
+    counts.dedup();
+    counts
 }
 
 /// The value of [`Row::network_evals`] not yet counted.
@@ -743,6 +763,7 @@ fn measure_rows(
             tj_raw_median: e.tj_raw_median,
             samples_per_task: Some(args.n),
             measured_on: Some(measured_on.clone()),
+            seed_threads: Vec::new(),
             result: e.result,
         });
         if let Some(path) = &args.rows_file {
@@ -809,7 +830,6 @@ fn finish(
     planner: &xflowmp::Planner,
     groups: &[TaskGroup],
     rows: Vec<Row>,
-    threads: usize,
     seeds: usize,
 ) -> anyhow::Result<()> {
     let kind = if args.compare.is_empty() {
@@ -843,7 +863,7 @@ fn finish(
         &rows,
         groups.len(),
         args.n,
-        threads,
+        &thread_counts(&rows),
     );
     let _ = writeln!(
         md,
@@ -1091,7 +1111,7 @@ fn markdown(
     rows: &[Row],
     tasks: usize,
     n: usize,
-    threads: usize,
+    threads: &[usize],
 ) -> String {
     let mut s = String::new();
     let split = match split {
@@ -1109,7 +1129,20 @@ fn markdown(
             bench.key()
         ),
     };
-    let plural = if threads == 1 { "" } else { "s" };
+    let threads = match threads {
+        [1] => "1 rayon thread".to_string(),
+        [one] => format!("{one} rayon threads"),
+        [first @ .., last] => format!(
+            "{} and {last} rayon threads, rows or seeds measured with different counts and \
+             the time column mixing them",
+            first
+                .iter()
+                .map(usize::to_string)
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        [] => "no rows".to_string(),
+    };
     let (intro, command, first_column) = match subject {
         Subject::Samplers { weights, seeds: 1 } => (
             format!("Sampler ablation of `{weights}`"),
@@ -1135,7 +1168,7 @@ fn markdown(
     };
     let _ = writeln!(
         s,
-        "{intro} on {tasks} {split}, {n} samples each, {threads} rayon thread{plural} \
+        "{intro} on {tasks} {split}, {n} samples each, {threads} \
          (`{command}`). \"raw\" is the network's output with endpoints set; the \
          \"before repair\" columns are after the projection; the others after projection and \
          repair. β is the projection's derivative \
@@ -1198,6 +1231,7 @@ mod tests {
             tj_raw_median: 0.0,
             samples_per_task: Some(25),
             measured_on: None,
+            seed_threads: Vec::new(),
             result: MethodResult {
                 metrics: stage(mmd),
                 tasks_total: 10,
@@ -1625,10 +1659,18 @@ mod tests {
         let grid = |label: &str, mmd: f64| {
             let mut r = row(label, 1.0, 4, 20.0, mmd);
             r.result.tasks_total = 4;
+            r.result.threads = 2;
+            r
+        };
+        let on_one_thread = |mut r: Row| {
+            r.result.threads = 1;
             r
         };
         let seed0 = store("s0.json", &[grid("euler", 1.0), grid("rk4", 3.0)]);
-        let seed1 = store("s1.json", &[grid("euler", 2.0), grid("rk4", 1.0)]);
+        let seed1 = store(
+            "s1.json",
+            &[grid("euler", 2.0), grid("rk4", 1.0)].map(on_one_thread),
+        );
         let swapped = store("sw.json", &[grid("rk4", 1.0), grid("euler", 2.0)]);
         let mut planner = load_planner(
             Bench::Rpm,
@@ -1650,11 +1692,24 @@ mod tests {
             weights: "rpm-xflowmp.safetensors".into(),
             seeds: 2,
         };
-        let table = markdown(Bench::Rpm, Split::Validation, &subject, &both, 4, 25, 2);
+        let threads = thread_counts(&both);
+        assert_eq!(threads, [1, 2]);
+        let table = markdown(
+            Bench::Rpm,
+            Split::Validation,
+            &subject,
+            &both,
+            4,
+            25,
+            &threads,
+        );
         assert!(
             table.starts_with("Sampler ablation over 2 training seeds' models"),
             "{table}"
         );
+        // Seeds measured with different thread counts are said to be.
+        assert!(table.contains("1 and 2 rayon threads"), "{table}");
+        assert_eq!(thread_counts(&one), [2]);
         // Rows in another order are not the same grid.
         let err = seed_mean_rows(&[seed0, swapped], &mut planner, 4, 25)
             .unwrap_err()
