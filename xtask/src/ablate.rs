@@ -850,6 +850,7 @@ fn finish(
         Subject::Samplers {
             weights: file_label(weights),
             seeds,
+            adopted_into: args.adopt_into.as_deref().map(file_label),
         }
     } else {
         Subject::Models {
@@ -1093,8 +1094,13 @@ fn tied_with_lowest<'a>(
 /// What the rows of a table are.
 enum Subject {
     /// Samplers of one weights file (its name), or the means over `seeds` stored runs, one per
-    /// training seed's model (`--from-json A,B`), whose choice `--adopt` records in it.
-    Samplers { weights: String, seeds: usize },
+    /// training seed's model (`--from-json A,B`), whose choice `--adopt` records in it or, with
+    /// `--adopt-into`, in `adopted_into` (LASA's validation model measures for the shipped one).
+    Samplers {
+        weights: String,
+        seeds: usize,
+        adopted_into: Option<String>,
+    },
     /// Trained models under one sampler (its settings), each the mean over its seeds.
     Models { sampler: String },
 }
@@ -1144,15 +1150,29 @@ fn markdown(
         [] => "no rows".to_string(),
     };
     let (intro, command, first_column) = match subject {
-        Subject::Samplers { weights, seeds: 1 } => (
-            format!("Sampler ablation of `{weights}`"),
+        Subject::Samplers {
+            weights,
+            seeds: 1,
+            adopted_into,
+        } => (
+            match adopted_into {
+                Some(target) => {
+                    format!("Sampler ablation of `{weights}` (the choice adopted into `{target}`)")
+                }
+                None => format!("Sampler ablation of `{weights}`"),
+            },
             "cargo xtask ablate --write",
             "sampler",
         ),
-        Subject::Samplers { weights, seeds } => (
+        Subject::Samplers {
+            weights,
+            seeds,
+            adopted_into,
+        } => (
             format!(
                 "Sampler ablation over {seeds} training seeds' models, each row the mean of one \
-                 stored run per seed task by task (`--from-json`; the choice is for `{weights}`),"
+                 stored run per seed task by task (`--from-json`; the choice is for `{}`),",
+                adopted_into.as_ref().unwrap_or(weights)
             ),
             "cargo xtask ablate --write",
             "sampler",
@@ -1691,6 +1711,7 @@ mod tests {
         let subject = Subject::Samplers {
             weights: "rpm-xflowmp.safetensors".into(),
             seeds: 2,
+            adopted_into: None,
         };
         let threads = thread_counts(&both);
         assert_eq!(threads, [1, 2]);
@@ -1707,8 +1728,37 @@ mod tests {
             table.starts_with("Sampler ablation over 2 training seeds' models"),
             "{table}"
         );
+        assert!(
+            table.contains("the choice is for `rpm-xflowmp.safetensors`"),
+            "{table}"
+        );
         // Seeds measured with different thread counts are said to be.
         assert!(table.contains("1 and 2 rayon threads"), "{table}");
+        // A choice adopted into another file (LASA's validation model measures for the
+        // shipped one) names the file that receives it, for one seed and for several.
+        for seeds in [1, 2] {
+            let adopted = Subject::Samplers {
+                weights: "lasa-xflowmp-seed0.safetensors".into(),
+                seeds,
+                adopted_into: Some("lasa-xflowmp.safetensors".into()),
+            };
+            let table = markdown(
+                Bench::Lasa,
+                Split::Validation,
+                &adopted,
+                &both,
+                4,
+                25,
+                &threads,
+            );
+            let named = if seeds == 1 {
+                "Sampler ablation of `lasa-xflowmp-seed0.safetensors` (the choice adopted into \
+                 `lasa-xflowmp.safetensors`)"
+            } else {
+                "the choice is for `lasa-xflowmp.safetensors`"
+            };
+            assert!(table.contains(named), "{table}");
+        }
         assert_eq!(thread_counts(&one), [2]);
         // Rows in another order are not the same grid.
         let err = seed_mean_rows(&[seed0, swapped], &mut planner, 4, 25)

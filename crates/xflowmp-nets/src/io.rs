@@ -166,11 +166,36 @@ pub(crate) fn write_file(
                 })
         })
         .collect::<Result<Vec<_>, _>>()?;
-    let buf = safetensors::serialize(views, &Some(meta)).map_err(|e| NetError::Format {
+    let format_error = |problem: String| NetError::Format {
         path: path.display().to_string(),
-        problem: e.to_string(),
-    })?;
-    write_atomic(path, &buf)
+        problem,
+    };
+    let buf =
+        safetensors::serialize(views, &Some(meta)).map_err(|e| format_error(e.to_string()))?;
+    write_atomic(path, &with_sorted_header(&buf).map_err(format_error)?)
+}
+
+/// The safetensors file `buf` with its JSON header's keys in sorted order, so that one model
+/// saved twice gives the same bytes. (The crate writes the metadata in `HashMap` order, which
+/// changes from process to process; its API takes no ordered map.) The header is re-padded
+/// with spaces to a multiple of 8 bytes, as the crate pads it; the data are untouched, and the
+/// tensors' offsets point into them, so only the header's text changes.
+fn with_sorted_header(buf: &[u8]) -> Result<Vec<u8>, String> {
+    let len_bytes: [u8; 8] = buf
+        .get(..8)
+        .and_then(|b| b.try_into().ok())
+        .ok_or("shorter than its header length")?;
+    let n = usize::try_from(u64::from_le_bytes(len_bytes)).map_err(|e| e.to_string())?;
+    let header = buf.get(8..8 + n).ok_or("header runs past the end")?;
+    // serde_json's `Value` keeps object keys in a BTreeMap (no `preserve_order` feature here).
+    let value: serde_json::Value = serde_json::from_slice(header).map_err(|e| e.to_string())?;
+    let mut sorted = serde_json::to_vec(&value).map_err(|e| e.to_string())?;
+    sorted.resize(sorted.len().div_ceil(8) * 8, b' ');
+    let mut out = Vec::with_capacity(8 + sorted.len() + buf.len() - 8 - n);
+    out.extend_from_slice(&(sorted.len() as u64).to_le_bytes());
+    out.extend_from_slice(&sorted);
+    out.extend_from_slice(&buf[8 + n..]);
+    Ok(out)
 }
 
 /// Writes `bytes` to `path` via `path.<pid>.tmp` + fsync + rename.

@@ -236,6 +236,37 @@ fn save_load_round_trip_is_bit_exact() {
 }
 
 #[test]
+fn one_model_saved_twice_is_the_same_bytes_with_its_header_keys_sorted() {
+    let m = sample_model();
+    let (a, b) = (tmp("twice-a.safetensors"), tmp("twice-b.safetensors"));
+    m.save(&a).unwrap();
+    m.save(&b).unwrap();
+    let bytes = std::fs::read(&a).unwrap();
+    assert_eq!(bytes, std::fs::read(&b).unwrap());
+    // The header as written: its length, a multiple of 8, then keys in sorted order (the
+    // metadata keys among them), which a HashMap's order would break.
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    assert_eq!(n % 8, 0);
+    let header = std::str::from_utf8(&bytes[8..8 + n]).unwrap();
+    let meta_keys: Vec<usize> = [
+        "xflowmp.arch",
+        "xflowmp.bridge",
+        "xflowmp.channel_scale",
+        "xflowmp.format",
+        "xflowmp.layout",
+        "xflowmp.normaliser",
+        "xflowmp.training",
+    ]
+    .iter()
+    .map(|k| header.find(&format!("\"{k}\"")).unwrap())
+    .collect();
+    assert!(meta_keys.windows(2).all(|w| w[0] < w[1]), "{header}");
+    assert!(header.find("\"__metadata__\"").unwrap() < header.find("\"field.").unwrap());
+    // And the file still reads back as the model.
+    assert_eq!(Model::load(&b).unwrap().info, m.info);
+}
+
+#[test]
 fn bad_files_are_typed_errors() {
     let m = sample_model();
     let p = tmp("bad-source.safetensors");
