@@ -470,3 +470,20 @@ pub fn plan_experts<C: CollisionChecker + ?Sized>(
     }
     Ok(experts)
 }
+
+/// [`plan_experts`] for a dataset slot, which needs all `n` experts of a task or another task:
+/// `Err` carries why this task gave fewer, for the slot's "last failure" report.
+pub(crate) fn all_experts_or_why<C: CollisionChecker + ?Sized>(
+    checker: &C,
+    start: &[f64],
+    goal: &[f64],
+    n: usize,
+    seed: u64,
+    cfg: &ExpertConfig,
+) -> Result<Vec<Expert>, String> {
+    match plan_experts(checker, start, goal, n, seed, cfg) {
+        Ok(e) if e.len() == n => Ok(e),
+        Ok(e) => Err(format!("only {} of {n} experts", e.len())),
+        Err(e) => Err(e.to_string()),
+    }
+}

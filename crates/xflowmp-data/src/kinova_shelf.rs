@@ -30,7 +30,7 @@ use xflowmp_motion::{Channel, MotionLayout, Normaliser};
 use crate::assemble::{check_disjoint, plan_split, task_bar, SlotResult};
 use crate::checker::first_collision;
 use crate::dataset::{cache_dir, Dataset, DatasetMeta, FORMAT_VERSION};
-use crate::expert::{plan_experts, ExpertConfig, PLANNER_VERSION};
+use crate::expert::{all_experts_or_why, ExpertConfig, PLANNER_VERSION};
 use crate::pointmass::mix_seed;
 use crate::rrt::RrtConfig;
 use crate::{CollisionChecker, DataError};
@@ -394,17 +394,10 @@ impl KinovaShelfConfig {
                 last = format!("goal of mode {mode} has clearance {phi:.4} m ≤ {want} m");
                 continue;
             }
-            match plan_experts(
-                checker,
-                &start,
-                &goal,
-                self.experts_per_task,
-                plan_seed,
-                &self.planner,
-            ) {
-                Ok(e) if e.len() == self.experts_per_task => return Ok((start, goal, e)),
-                Ok(e) => last = format!("only {} of {} experts", e.len(), self.experts_per_task),
-                Err(e) => last = e.to_string(),
+            let n = self.experts_per_task;
+            match all_experts_or_why(checker, &start, &goal, n, plan_seed, &self.planner) {
+                Ok(e) => return Ok((start, goal, e)),
+                Err(why) => last = why,
             }
         }
         Err(DataError::NoExpert {

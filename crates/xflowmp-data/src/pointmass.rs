@@ -19,7 +19,7 @@ use xflowmp_motion::{MotionLayout, Normaliser};
 
 use crate::assemble::{check_disjoint, plan_split, task_bar, SlotResult};
 use crate::dataset::{cache_dir, Dataset, DatasetMeta, FORMAT_VERSION};
-use crate::expert::{plan_experts, ExpertConfig, PLANNER_VERSION};
+use crate::expert::{all_experts_or_why, ExpertConfig, PLANNER_VERSION};
 use crate::{CollisionChecker, DataError, EnvKind};
 
 /// Settings of a RobotPointMass dataset.
@@ -115,9 +115,11 @@ pub fn sample_task<C: CollisionChecker + ?Sized, R: Rng>(
     )))
 }
 
-/// Start, goal and experts of one task slot.
-/// The experts of one task slot, from that slot's own stream; retries with a new task when a
-/// task yields fewer than `n` experts.
+/// Tasks one slot tries before it reports [`DataError::NoExpert`].
+const SLOT_ATTEMPTS: usize = 20;
+
+/// Start, goal and experts of one task slot, from that slot's own stream; retries with a new
+/// task when a task yields fewer than `experts_per_task` experts.
 fn plan_slot<C: CollisionChecker + ?Sized>(
     checker: &C,
     cfg: &PointMassConfig,
@@ -125,26 +127,19 @@ fn plan_slot<C: CollisionChecker + ?Sized>(
     slot: u64,
 ) -> Result<SlotResult, DataError> {
     let mut rng = ChaCha8Rng::seed_from_u64(mix_seed(cfg.seed, stream, slot));
-    let mut last = String::new();
-    for _ in 0..20 {
+    let mut last = String::from("no attempt made");
+    for _ in 0..SLOT_ATTEMPTS {
         let (s, g) = sample_task(checker, cfg.min_distance, cfg.endpoint_clearance, &mut rng)?;
         let plan_seed = rng.gen::<u64>();
-        match plan_experts(
-            checker,
-            &s,
-            &g,
-            cfg.experts_per_task,
-            plan_seed,
-            &cfg.planner,
-        ) {
-            Ok(e) if e.len() == cfg.experts_per_task => return Ok((s, g, e)),
-            Ok(e) => last = format!("only {} of {} experts", e.len(), cfg.experts_per_task),
-            Err(e) => last = e.to_string(),
+        let n = cfg.experts_per_task;
+        match all_experts_or_why(checker, &s, &g, n, plan_seed, &cfg.planner) {
+            Ok(e) => return Ok((s, g, e)),
+            Err(why) => last = why,
         }
     }
     Err(DataError::NoExpert {
-        attempts: 20,
-        reason: format!("20 tasks of slot {slot} failed, last: {last}"),
+        attempts: SLOT_ATTEMPTS,
+        reason: format!("{SLOT_ATTEMPTS} tasks of slot {slot} failed, last: {last}"),
     })
 }
 
