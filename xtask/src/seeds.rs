@@ -304,6 +304,7 @@ mod tests {
                 mmd: per_task.to_vec(),
                 tj_mean: per_task.iter().map(|x| 10.0 * x).collect(),
                 ec_mean: per_task.to_vec(),
+                ..PerTask::default()
             },
             ..StageMetrics::default()
         }

@@ -10,7 +10,7 @@ use serde::Serialize;
 use statrs::distribution::ContinuousCDF as _;
 use xflowmp::Planner;
 use xflowmp_bridge::Method;
-use xflowmp_eval::{energy, jerkiness, mmd, Stats};
+use xflowmp_eval::{energy, jerkiness, mmd_terms, Stats};
 
 use crate::bench::{file_label, load_planner, shipped_weights, workspace_root, Bench, SamplerArgs};
 use crate::sample::write_atomic;
@@ -106,6 +106,15 @@ pub struct PerTask {
     pub mmd: Vec<f64>,
     pub tj_mean: Vec<f64>,
     pub ec_mean: Vec<f64>,
+    /// The MMD's kernel means ([`xflowmp_eval::MmdTerms`]; `mmd = generated − 2 cross +
+    /// reference`), to tell a method whose samples spread more from one that misses the
+    /// experts. Empty in results files written before session 25.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub mmd_generated: Vec<f64>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub mmd_cross: Vec<f64>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub mmd_reference: Vec<f64>,
 }
 
 impl StageMetrics {
@@ -144,6 +153,10 @@ impl StageMetrics {
                 mmd: per_task_mean(|s| &s.per_task.mmd)?,
                 tj_mean: per_task_mean(|s| &s.per_task.tj_mean)?,
                 ec_mean: per_task_mean(|s| &s.per_task.ec_mean)?,
+                // Optional: empty unless every seed's file has them.
+                mmd_generated: per_task_mean(|s| &s.per_task.mmd_generated).unwrap_or_default(),
+                mmd_cross: per_task_mean(|s| &s.per_task.mmd_cross).unwrap_or_default(),
+                mmd_reference: per_task_mean(|s| &s.per_task.mmd_reference).unwrap_or_default(),
             },
         })
     }
@@ -446,14 +459,17 @@ impl Tally {
         experts: &[Vec<f32>],
     ) -> anyhow::Result<()> {
         let rows: Vec<Vec<f32>> = (0..motions.batch()).map(|i| motions.row_vec(i)).collect();
-        let task_mmd = mmd(layout, &rows, experts)?;
+        let terms = mmd_terms(layout, &rows, experts)?;
         let (tj0, ec0) = (self.tjs.len(), self.ecs.len());
         for m in &rows {
             self.tjs.push(jerkiness(layout, m)?);
             self.ecs.push(energy(layout, m)?);
         }
         let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
-        self.per_task.mmd.push(task_mmd);
+        self.per_task.mmd.push(terms.mmd());
+        self.per_task.mmd_generated.push(terms.generated);
+        self.per_task.mmd_cross.push(terms.cross);
+        self.per_task.mmd_reference.push(terms.reference);
         self.per_task.tj_mean.push(mean(&self.tjs[tj0..]));
         self.per_task.ec_mean.push(mean(&self.ecs[ec0..]));
         let ok = verdicts.iter().filter(|v| v.success()).count();
@@ -988,6 +1004,7 @@ fn results_markdown(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use approx::assert_relative_eq;
 
     fn result(mmd: f64, tj: f64, ec: f64, feasible: usize, ok: f64) -> MethodResult {
         MethodResult {
@@ -1131,6 +1148,36 @@ mod tests {
             PathBuf::from("runs/seed1/rpm-xflowmp.safetensors")
         );
         assert!(Cli::try_parse_from(["verify", "--weights-dir", "d", "--retrain"]).is_err());
+    }
+
+    #[test]
+    fn seed_means_keep_the_mmd_terms_only_when_every_seed_has_them() {
+        let stage = |mmd: f64, terms: bool| StageMetrics {
+            mmd,
+            per_task: PerTask {
+                mmd: vec![mmd, mmd],
+                tj_mean: vec![1.0, 1.0],
+                ec_mean: vec![1.0, 1.0],
+                mmd_generated: if terms { vec![mmd + 1.0; 2] } else { vec![] },
+                mmd_cross: if terms { vec![0.5; 2] } else { vec![] },
+                mmd_reference: if terms { vec![0.0; 2] } else { vec![] },
+            },
+            ..StageMetrics::default()
+        };
+        let (a, b, old) = (stage(0.2, true), stage(0.4, true), stage(0.6, false));
+        let both = StageMetrics::seed_mean(&[&a, &b]).unwrap();
+        assert_relative_eq!(both.per_task.mmd[1], 0.3, epsilon = 1e-12);
+        assert_relative_eq!(both.per_task.mmd_generated[0], 1.3, epsilon = 1e-12);
+        assert_eq!(both.per_task.mmd_cross, vec![0.5, 0.5]);
+        // A file from before the terms existed still averages; the terms are then dropped.
+        let mixed = StageMetrics::seed_mean(&[&a, &old]).unwrap();
+        assert_relative_eq!(mixed.mmd, 0.4, epsilon = 1e-12);
+        assert!(mixed.per_task.mmd_generated.is_empty() && mixed.per_task.mmd_cross.is_empty());
+        // and such a file reads without them.
+        let json = serde_json::to_string(&old).unwrap();
+        assert!(!json.contains("mmd_generated"));
+        let back: StageMetrics = serde_json::from_str(&json).unwrap();
+        assert!(back.per_task.mmd_reference.is_empty());
     }
 
     #[test]

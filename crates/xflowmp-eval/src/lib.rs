@@ -23,7 +23,9 @@ mod stats;
 
 pub use error::EvalError;
 pub use feasibility::{judge_sample, SampleChecker, SampleVerdict, TaskVerdict, GOAL_TOLERANCE};
-pub use metrics::{consistency_error, energy, jerkiness, mmd, positions, MMD_BANDWIDTHS};
+pub use metrics::{
+    consistency_error, energy, jerkiness, mmd, mmd_terms, positions, MmdTerms, MMD_BANDWIDTHS,
+};
 pub use stats::Stats;
 
 /// The types most users need.

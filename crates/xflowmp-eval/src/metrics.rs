@@ -36,17 +36,38 @@ fn mean_kernel(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
     total / (a.len() * b.len()) as f64
 }
 
-/// Maximum mean discrepancy between generated motions and expert motions of one task (paper
-/// Eq. 14, the biased estimator, diagonal terms included):
+/// The three mean kernels of the biased MMD estimator (paper Eq. 14) of one task, kept apart
+/// so a difference in MMD can be read as spread or as distance: with `M` generated motions
+/// `q_i` and `N` expert motions `q_j`,
 ///
-/// `MMD = 1/M² Σ_{i,i'} k(q_i, q_i') − 2/(MN) Σ_{i,j} k(q_i, q_j) + 1/N² Σ_{j,j'} k(q_j, q_j')`
-///
-/// over the flattened positions ([`positions`]). It is ≥ 0 and 0 for identical sets.
-pub fn mmd(
+/// - `generated = 1/M² Σ_{i,i'} k(q_i, q_i')`: how alike the samples are (high when they
+///   cluster, `5/M` at least from the diagonal alone),
+/// - `cross = 1/(MN) Σ_{i,j} k(q_i, q_j)`: how close they come to the experts,
+/// - `reference = 1/N² Σ_{j,j'} k(q_j, q_j')`: the experts' own (the same for every method).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MmdTerms {
+    /// `1/M² Σ_{i,i'} k(q_i, q_i')`.
+    pub generated: f64,
+    /// `1/(MN) Σ_{i,j} k(q_i, q_j)`.
+    pub cross: f64,
+    /// `1/N² Σ_{j,j'} k(q_j, q_j')`.
+    pub reference: f64,
+}
+
+impl MmdTerms {
+    /// `MMD = generated − 2 cross + reference`, clamped at 0 against rounding.
+    pub fn mmd(&self) -> f64 {
+        (self.generated - 2.0 * self.cross + self.reference).max(0.0)
+    }
+}
+
+/// The [`MmdTerms`] of generated motions against the expert motions of one task, over the
+/// flattened positions ([`positions`]).
+pub fn mmd_terms(
     layout: &MotionLayout,
     generated: &[Vec<f32>],
     experts: &[Vec<f32>],
-) -> Result<f64, EvalError> {
+) -> Result<MmdTerms, EvalError> {
     if generated.is_empty() {
         return Err(EvalError::Empty("generated motions for MMD"));
     }
@@ -60,7 +81,25 @@ pub fn mmd(
     if g.iter().chain(&e).flatten().any(|v| !v.is_finite()) {
         return Err(EvalError::NonFinite("MMD input"));
     }
-    Ok((mean_kernel(&g, &g) - 2.0 * mean_kernel(&g, &e) + mean_kernel(&e, &e)).max(0.0))
+    Ok(MmdTerms {
+        generated: mean_kernel(&g, &g),
+        cross: mean_kernel(&g, &e),
+        reference: mean_kernel(&e, &e),
+    })
+}
+
+/// Maximum mean discrepancy between generated motions and expert motions of one task (paper
+/// Eq. 14, the biased estimator, diagonal terms included):
+///
+/// `MMD = 1/M² Σ_{i,i'} k(q_i, q_i') − 2/(MN) Σ_{i,j} k(q_i, q_j) + 1/N² Σ_{j,j'} k(q_j, q_j')`
+///
+/// over the flattened positions ([`positions`]). It is ≥ 0 and 0 for identical sets.
+pub fn mmd(
+    layout: &MotionLayout,
+    generated: &[Vec<f32>],
+    experts: &[Vec<f32>],
+) -> Result<f64, EvalError> {
+    Ok(mmd_terms(layout, generated, experts)?.mmd())
 }
 
 /// Trapezoidal `∫₀¹ f(u) du` of samples with step `Δu`.
@@ -167,6 +206,21 @@ mod tests {
             assert!(v > last, "MMD {v} at shift {shift} should exceed {last}");
             last = v;
         }
+    }
+
+    #[test]
+    fn mmd_terms_of_one_sample_against_one_expert_are_the_kernel_values() {
+        // One motion each: generated = reference = k(0) = 5 (five bandwidths), cross = k(d²).
+        let lay = MotionLayout::new(2, 2).unwrap();
+        let (a, mut b) = (vec![0.0f32; lay.width()], vec![0.0f32; lay.width()]);
+        b[lay.index(1, Channel::Position, 0)] = 1.0;
+        let t = mmd_terms(&lay, std::slice::from_ref(&a), std::slice::from_ref(&b)).unwrap();
+        let k1: f64 = MMD_BANDWIDTHS.iter().map(|w| (-0.5 / w).exp()).sum();
+        assert_relative_eq!(t.generated, 5.0, epsilon = 1e-12);
+        assert_relative_eq!(t.reference, 5.0, epsilon = 1e-12);
+        assert_relative_eq!(t.cross, k1, epsilon = 1e-12);
+        assert_relative_eq!(t.mmd(), 10.0 - 2.0 * k1, epsilon = 1e-12);
+        assert_relative_eq!(t.mmd(), mmd(&lay, &[a], &[b]).unwrap(), epsilon = 1e-15);
     }
 
     #[test]
