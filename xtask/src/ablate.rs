@@ -717,7 +717,7 @@ fn measure_rows(
         grid(has_score, beta)
     };
     let measured_on = MeasuredOn {
-        weights_sha256: xflowmp_data::lasa::sha256_file(weights)
+        weights_sha256: xflowmp_data::hash::sha256_file(weights)
             .with_context(|| format!("hashing {}", weights.display()))?,
         split: args.split.key().into(),
     };

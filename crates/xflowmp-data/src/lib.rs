@@ -30,6 +30,7 @@ mod env2d;
 mod error;
 pub mod expert;
 mod geometry;
+pub mod hash;
 pub mod kinova_shelf;
 pub mod lasa;
 pub mod plot;

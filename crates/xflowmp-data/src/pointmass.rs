@@ -170,12 +170,9 @@ impl PointMassConfig {
     /// File name of this configuration's dataset in the cache: environment, sizes, `L`, seed
     /// and planner version, plus a short hash of the full configuration.
     pub fn file_name(&self) -> String {
-        use sha2::{Digest, Sha256};
         let mut c = self.clone();
         c.progress = false;
-        let json = serde_json::to_string(&c).unwrap_or_default();
-        let h = Sha256::digest(json.as_bytes());
-        let short: String = h[..4].iter().map(|b| format!("{b:02x}")).collect();
+        let short = crate::hash::short_config_hash(&c);
         format!(
             "rpm-{}-L{}-{}x{}-test{}-seed{}-{}-{short}.safetensors",
             self.env.name(),

@@ -234,7 +234,7 @@ fn corrupted_cache_is_detected_and_offline_says_what_to_run() {
     assert!(!wheel.exists());
     // A cached file with the expected hash is used as is, without any fetch.
     std::fs::write(&wheel, b"stand-in").unwrap();
-    let h = lasa::sha256_file(&wheel).unwrap();
+    let h = xflowmp_data::hash::sha256_file(&wheel).unwrap();
     assert_eq!(
         ensure_wheel(&dir, "/nonexistent/python3", &h).unwrap(),
         wheel
