@@ -16,6 +16,8 @@
 //!   loader gives a [`MotionBatch`](xflowmp_motion::MotionBatch), the tasks and the
 //!   [`Normaliser`](xflowmp_motion::Normaliser), and experts grouped per test task.
 //! * SVG plots of an environment with motions over it ([`plot`]).
+//! * SHA-256 digests of files and configurations ([`hash`]): the LASA wheel's check, the
+//!   weights an ablation row was measured on, the cache's file names.
 //!
 //! All motions are stored in the normalised units of SPEC §2: positions `q̃ = (q − c)/r`,
 //! derivatives with respect to normalised time `u = t/T`, computed as finite differences of the
