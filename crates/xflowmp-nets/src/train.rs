@@ -217,6 +217,18 @@ impl Trainer {
         &self.log
     }
 
+    /// Seconds spent in the logged steps, `Σ batch / samples_per_s` over the log: a resumed
+    /// run's earlier legs count too (their rows come back from the checkpoint's loss log, whose
+    /// throughput keeps two decimals), checkpoint writes and data loading do not.
+    pub fn train_time_s(&self) -> f64 {
+        let batch = self.cfg.batch_size as f64;
+        self.log
+            .iter()
+            .filter(|s| s.samples_per_s > 0.0)
+            .map(|s| batch / s.samples_per_s)
+            .sum()
+    }
+
     /// The current (raw) networks as a model.
     pub fn model(&self) -> Model {
         Model {

@@ -91,10 +91,20 @@ fn resume_continues_exactly() {
     let mut src = dataset(layout, 5, 1.0);
     let mut b = Trainer::new(&arch, bridge, layout, None, cfg).unwrap();
     b.train_until(&mut src, 4, Some(&ckpt)).unwrap();
+    let first_leg_s = b.train_time_s();
     drop(b);
     let mut c = Trainer::resume(&ckpt).unwrap();
     assert_eq!(c.step_count(), 4);
     c.train_until(&mut src, 8, Some(&ckpt)).unwrap();
+    // The resumed run's training time holds both legs: the first from the checkpoint's log
+    // (throughput rounded to two decimals there), the second from its own steps.
+    let second_leg_s: f64 = c.log()[4..].iter().map(|s| 6.0 / s.samples_per_s).sum();
+    let both = c.train_time_s();
+    assert!(first_leg_s > 0.0 && second_leg_s > 0.0);
+    assert!(
+        (both - (first_leg_s + second_leg_s)).abs() <= 1e-3 * both,
+        "{both} s against {first_leg_s} + {second_leg_s} s"
+    );
 
     let (ma, mc) = (a.model(), c.model());
     assert_eq!(
