@@ -219,7 +219,8 @@ impl Trainer {
 
     /// Seconds spent in the logged steps, `Σ batch / samples_per_s` over the log: a resumed
     /// run's earlier legs count too (their rows come back from the checkpoint's loss log, whose
-    /// throughput keeps two decimals), checkpoint writes and data loading do not.
+    /// throughput keeps two decimals), checkpoint writes and data loading do not. A process
+    /// stopped (SIGSTOP) inside a step counts the stop in that step's time.
     pub fn train_time_s(&self) -> f64 {
         let batch = self.cfg.batch_size as f64;
         self.log
