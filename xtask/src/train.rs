@@ -271,6 +271,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     }
     let mut model = trainer.ema_model()?;
     let wall = t0.elapsed().as_secs_f64();
+    let train_time = trainer.train_time_s();
     // What reproduces these weights: the command's settings, the data, the machine. The wall
     // time is this leg's; `train_time_s` sums every logged step, a resumed run's earlier legs too.
     let record = serde_json::json!({
@@ -291,7 +292,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         "dataset": data.meta.generator_config,
         "dataset_seed": data.meta.seed,
         "wall_time_s": wall,
-        "train_time_s": trainer.train_time_s(),
+        "train_time_s": train_time,
         "threads": rayon::current_num_threads(),
         "machine": machine(),
         "final_loss": trainer.log().last().map(|s| s.loss),
@@ -306,10 +307,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     model.save(&out)?;
     let last = trainer.log().last().map(|s| s.loss).unwrap_or(f64::NAN);
     eprintln!(
-        "trained {} steps in {wall:.1} s ({:.1} s of steps over every leg; final loss {last:.4}); \
-         weights → {}",
+        "trained {} steps in {wall:.1} s ({train_time:.1} s of steps over every leg; final loss \
+         {last:.4}); weights → {}",
         trainer.step_count(),
-        trainer.train_time_s(),
         out.display()
     );
     Ok(())

@@ -220,7 +220,9 @@ impl Trainer {
     /// Seconds spent in the logged steps, `Σ batch / samples_per_s` over the log: a resumed
     /// run's earlier legs count too (their rows come back from the checkpoint's loss log, whose
     /// throughput keeps two decimals), checkpoint writes and data loading do not. A process
-    /// stopped (SIGSTOP) inside a step counts the stop in that step's time.
+    /// stopped (SIGSTOP) inside a step counts the stop in that step's time. Rows whose logged
+    /// throughput reads 0 (a step over `batch / 0.005` s, rounded away in a resumed log) have no
+    /// finite time and are left out.
     pub fn train_time_s(&self) -> f64 {
         let batch = self.cfg.batch_size as f64;
         self.log
