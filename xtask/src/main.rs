@@ -3,6 +3,7 @@
 
 mod ablate;
 mod bench;
+mod compare;
 mod perf;
 mod plot;
 mod sample;
@@ -53,6 +54,9 @@ enum Command {
     /// One benchmark's test results over several training seeds (from `verify`'s results.json
     /// files): per-seed values, means, and paired t of one method against the others.
     Seeds(seeds::SeedsArgs),
+    /// Two test runs of the same methods (say two training lengths): each metric before →
+    /// after and the paired t over the tasks of after − before.
+    Compare(compare::CompareArgs),
     /// Opt-in benchmark against a PyTorch re-implementation of the U-Net on the same weights
     /// (creates target/bench-venv with torch from PyPI when missing: several GB).
     Bench(perf::BenchArgs),
@@ -79,6 +83,7 @@ fn main() -> anyhow::Result<()> {
         Command::Plot(args) => plot::run(args),
         Command::Ablate(args) => ablate::run(args),
         Command::Seeds(args) => seeds::run(args),
+        Command::Compare(args) => compare::run(args),
         Command::Bench(args) => perf::run(args),
     }
 }

@@ -10,7 +10,7 @@
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use statrs::statistics::Statistics;
@@ -42,28 +42,11 @@ pub struct SeedsArgs {
 }
 
 pub fn run(args: SeedsArgs) -> anyhow::Result<()> {
-    let mut runs = Vec::new();
-    for path in &args.results {
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        let all: BTreeMap<String, BTreeMap<String, MethodResult>> = serde_json::from_str(&text)
-            .with_context(|| format!("{} is not a `verify` results.json", path.display()))?;
-        let bench = all
-            .get(args.bench.key())
-            .with_context(|| format!("{} holds no {} results", path.display(), args.bench.key()))?;
-        let stage: BTreeMap<String, StageMetrics> = bench
-            .iter()
-            .map(|(m, r)| {
-                let s = if args.before_repair {
-                    r.without_repair.clone()
-                } else {
-                    r.metrics.clone()
-                };
-                (m.clone(), s)
-            })
-            .collect();
-        runs.push(stage);
-    }
+    let runs = args
+        .results
+        .iter()
+        .map(|path| read_stage(path, args.bench, args.before_repair))
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let stage = if args.before_repair {
         ", before repair"
     } else {
@@ -78,15 +61,42 @@ pub fn run(args: SeedsArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// One benchmark's metrics per method key from a `verify` results.json: after the repair, or
+/// before it (after integration and projection) with `before_repair`.
+pub fn read_stage(
+    path: &Path,
+    bench: Bench,
+    before_repair: bool,
+) -> anyhow::Result<BTreeMap<String, StageMetrics>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let all: BTreeMap<String, BTreeMap<String, MethodResult>> = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not a `verify` results.json", path.display()))?;
+    let results = all
+        .get(bench.key())
+        .with_context(|| format!("{} holds no {} results", path.display(), bench.key()))?;
+    Ok(results
+        .iter()
+        .map(|(m, r)| {
+            let s = if before_repair {
+                r.without_repair.clone()
+            } else {
+                r.metrics.clone()
+            };
+            (m.clone(), s)
+        })
+        .collect())
+}
+
 /// A metric of the table: its name, its value over the tasks, and its per-task values.
-type Metric = (
+pub(crate) type Metric = (
     &'static str,
     fn(&StageMetrics) -> f64,
     fn(&StageMetrics) -> &[f64],
 );
 
 /// The metrics the table shows: SPEC §9's MMD, TJ and EC.
-const METRICS: [Metric; 3] = [
+pub(crate) const METRICS: [Metric; 3] = [
     ("MMD", |s| s.mmd, |s| &s.per_task.mmd),
     ("TJ", |s| s.tj_mean, |s| &s.per_task.tj_mean),
     ("EC", |s| s.ec_mean, |s| &s.per_task.ec_mean),
