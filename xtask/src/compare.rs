@@ -13,8 +13,7 @@ use std::path::PathBuf;
 use xflowmp_bridge::Method;
 
 use crate::bench::Bench;
-use crate::sample::write_atomic;
-use crate::seeds::{read_stage, METRICS};
+use crate::seeds::{print_and_write, read_stage, table_label, METRICS};
 use crate::verify::{paired_t, StageMetrics};
 
 /// Options of `compare`.
@@ -38,24 +37,18 @@ pub struct CompareArgs {
 pub fn run(args: CompareArgs) -> anyhow::Result<()> {
     let before = read_stage(&args.before, args.bench, args.before_repair)?;
     let after = read_stage(&args.after, args.bench, args.before_repair)?;
-    let stage = if args.before_repair {
-        ", before repair"
-    } else {
-        ""
-    };
-    let mut table = change_table(&format!("{}{stage}", args.bench.key()), &before, &after)?;
+    let mut table = change_table(
+        &table_label(args.bench, args.before_repair),
+        &before,
+        &after,
+    )?;
     let _ = writeln!(
         table,
         "\nBefore: `{}`; after: `{}`.",
         args.before.display(),
         args.after.display()
     );
-    print!("{table}");
-    if let Some(out) = &args.out {
-        write_atomic(out, table.as_bytes())?;
-        eprintln!("table → {}", out.display());
-    }
-    Ok(())
+    print_and_write(&table, args.out.as_deref())
 }
 
 /// Markdown table of the methods present in both runs: per metric `x_before → x_after` and the
@@ -129,24 +122,7 @@ pub fn change_table(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::verify::PerTask;
-
-    /// A stage whose per-task MMD is `per_task`, its TJ ten times that and its EC the same.
-    fn stage(per_task: &[f64]) -> StageMetrics {
-        let mean = per_task.iter().sum::<f64>() / per_task.len() as f64;
-        StageMetrics {
-            mmd: mean,
-            tj_mean: 10.0 * mean,
-            ec_mean: mean,
-            per_task: PerTask {
-                mmd: per_task.to_vec(),
-                tj_mean: per_task.iter().map(|x| 10.0 * x).collect(),
-                ec_mean: per_task.to_vec(),
-                ..PerTask::default()
-            },
-            ..StageMetrics::default()
-        }
-    }
+    use crate::seeds::tests::stage;
 
     #[test]
     fn the_change_table_pairs_after_minus_before_task_by_task() {

@@ -47,14 +47,24 @@ pub fn run(args: SeedsArgs) -> anyhow::Result<()> {
         .iter()
         .map(|path| read_stage(path, args.bench, args.before_repair))
         .collect::<anyhow::Result<Vec<_>>>()?;
-    let stage = if args.before_repair {
-        ", before repair"
-    } else {
-        ""
-    };
-    let table = seed_table(&format!("{}{stage}", args.bench.key()), &runs, args.against)?;
+    let table = seed_table(
+        &table_label(args.bench, args.before_repair),
+        &runs,
+        args.against,
+    )?;
+    print_and_write(&table, args.out.as_deref())
+}
+
+/// A table's label: the benchmark, and which stage of the motions it reads.
+pub fn table_label(bench: Bench, before_repair: bool) -> String {
+    let stage = if before_repair { ", before repair" } else { "" };
+    format!("{}{stage}", bench.key())
+}
+
+/// Prints `table` and, with `out`, also writes it there (atomically).
+pub fn print_and_write(table: &str, out: Option<&Path>) -> anyhow::Result<()> {
     print!("{table}");
-    if let Some(out) = &args.out {
+    if let Some(out) = out {
         write_atomic(out, table.as_bytes())?;
         eprintln!("table → {}", out.display());
     }
@@ -299,12 +309,13 @@ pub fn welch_t(a: &[f64], b: &[f64]) -> Option<Welch> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::verify::PerTask;
 
-    /// A stage whose per-task MMD is `per_task`, its TJ ten times that and its EC the same.
-    fn stage(per_task: &[f64]) -> StageMetrics {
+    /// A stage whose per-task MMD is `per_task`, its TJ ten times that and its EC the same
+    /// (also used by `compare`'s tests).
+    pub(crate) fn stage(per_task: &[f64]) -> StageMetrics {
         let mean = per_task.iter().sum::<f64>() / per_task.len() as f64;
         StageMetrics {
             mmd: mean,
