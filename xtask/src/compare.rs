@@ -13,8 +13,8 @@ use std::path::PathBuf;
 use xflowmp_bridge::Method;
 
 use crate::bench::Bench;
-use crate::seeds::{print_and_write, read_stage, table_label, METRICS};
-use crate::verify::{paired_t, StageMetrics};
+use crate::seeds::{format_metric, print_and_write, read_stage, table_label, METRICS};
+use crate::verify::{critical_t, paired_t, StageMetrics};
 
 /// Options of `compare`.
 #[derive(Debug, clap::Args)]
@@ -85,30 +85,28 @@ pub fn change_table(
         t,
         "| {label}, {tasks} test tasks, before → after | MMD | TJ | EC |\n|---|---|---|---|"
     );
-    let mut critical = f64::NAN;
+    // The same tasks on both sides, so one critical value serves every cell.
+    let critical = (tasks >= 2).then(|| critical_t((tasks - 1) as f64));
     for &m in &methods {
         let (b, a) = (&before[m.key()], &after[m.key()]);
         let cells: Vec<String> = METRICS
             .iter()
             .map(|&(name, value, per_task)| {
-                let digits = if name == "TJ" { 0 } else { 3 };
-                let change = format!("{:.digits$} → {:.digits$}", value(b), value(a));
+                let change = format!(
+                    "{} → {}",
+                    format_metric(name, value(b)),
+                    format_metric(name, value(a))
+                );
                 match paired_t(per_task(a), per_task(b)) {
-                    Some((_, t, c)) => {
-                        critical = c;
-                        if t.abs() > c {
-                            format!("{change} (**t {t:+.2}**)")
-                        } else {
-                            format!("{change} (t {t:+.2}, tie)")
-                        }
-                    }
+                    Some((_, t, c)) if t.abs() > c => format!("{change} (**t {t:+.2}**)"),
+                    Some((_, t, _)) => format!("{change} (t {t:+.2}, tie)"),
                     None => change,
                 }
             })
             .collect();
         let _ = writeln!(t, "| {} | {} |", m.short_name(), cells.join(" | "));
     }
-    if critical.is_finite() {
+    if let Some(critical) = critical {
         let _ = writeln!(
             t,
             "\nPaired t over the {tasks} tasks of after − before ({} degrees of freedom, 5 % \

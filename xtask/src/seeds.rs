@@ -112,6 +112,16 @@ pub(crate) const METRICS: [Metric; 3] = [
     ("EC", |s| s.ec_mean, |s| &s.per_task.ec_mean),
 ];
 
+/// A metric's value as the tables print it: TJ (hundreds, its spread in the tens) with no
+/// decimals, MMD and EC with three.
+pub fn format_metric(name: &str, v: f64) -> String {
+    if name == "TJ" {
+        format!("{v:.0}")
+    } else {
+        format!("{v:.3}")
+    }
+}
+
 /// Markdown table of `runs` (one map method key → metrics per seed, seed order): each method's
 /// values per seed, its mean over seeds `x̄ = Σ_s x_s / S` (with the seeds' sample standard
 /// deviation of MMD), and for every other method `o` the paired t over tasks of
@@ -163,19 +173,12 @@ pub fn seed_table(
         t,
         "| {label}, {tasks} test tasks | MMD | TJ | EC |\n|---|---|---|---|"
     );
-    let fmt = |name: &str, v: f64| {
-        if name == "TJ" {
-            format!("{v:.0}")
-        } else {
-            format!("{v:.3}")
-        }
-    };
     for &m in &methods {
         let cells: Vec<String> = METRICS
             .iter()
             .map(|(name, value, _)| {
                 runs.iter()
-                    .map(|r| fmt(name, value(get(r, m))))
+                    .map(|r| format_metric(name, value(get(r, m))))
                     .collect::<Vec<_>>()
                     .join(" / ")
             })
@@ -206,7 +209,7 @@ pub fn seed_table(
         };
         let cells: Vec<String> = METRICS
             .iter()
-            .map(|(name, value, _)| fmt(name, value(mean)))
+            .map(|(name, value, _)| format_metric(name, value(mean)))
             .collect();
         let _ = writeln!(
             t,
