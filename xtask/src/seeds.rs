@@ -123,9 +123,10 @@ pub fn format_metric(name: &str, v: f64) -> String {
 }
 
 /// Markdown table of `runs` (one map method key → metrics per seed, seed order): each method's
-/// values per seed, its mean over seeds `x̄ = Σ_s x_s / S` (with the seeds' sample standard
-/// deviation of MMD), and for every other method `o` the paired t over tasks of
-/// `d_k = x̄_{o,k} − x̄_{against,k}`, the per-task seed means (positive: `against` is lower),
+/// values per seed, its mean over seeds `x̄ = Σ_s x_s / S` (bold where it is the methods'
+/// lowest; with the seeds' sample standard deviation of MMD), and for every other method `o`
+/// the paired t over tasks of `d_k = x̄_{o,k} − x̄_{against,k}`, the per-task seed means
+/// (positive: `against` is lower),
 /// with its 5 % critical value for `K − 1` degrees of freedom, then the same pairs by
 /// [`welch_t`] over the seeds' values. Only methods present in every run are shown; every run
 /// must cover the same number of tasks.
@@ -200,6 +201,11 @@ pub fn seed_table(
             Ok((m, mean))
         })
         .collect::<anyhow::Result<_>>()?;
+    // The lowest mean of each metric, bold in its row (all three metrics: lower is better).
+    let lowest: Vec<f64> = METRICS
+        .iter()
+        .map(|(_, value, _)| means.values().map(value).fold(f64::INFINITY, f64::min))
+        .collect();
     for &m in &methods {
         let mean = &means[&m];
         let sd = if seeds > 1 {
@@ -209,7 +215,15 @@ pub fn seed_table(
         };
         let cells: Vec<String> = METRICS
             .iter()
-            .map(|(name, value, _)| format_metric(name, value(mean)))
+            .zip(&lowest)
+            .map(|((name, value, _), &low)| {
+                let cell = format_metric(name, value(mean));
+                if value(mean) == low {
+                    format!("**{cell}**")
+                } else {
+                    cell
+                }
+            })
             .collect();
         let _ = writeln!(
             t,
@@ -268,7 +282,8 @@ pub fn seed_table(
         let _ = writeln!(
             t,
             "\nPaired t over the {tasks} tasks' seed means ({} degrees of freedom, 5 % critical \
-             {c:.3}; positive: {} lower; bold: significant): the trained models held fixed. Welch t \
+             {c:.3}; positive: {} lower; bold: significant, or in the means' rows the lowest): the \
+             trained models held fixed. Welch t \
              over the {seeds} seeds' values of each method (ν: Welch–Satterthwaite degrees of \
              freedom): whether the gap exceeds what retraining moves.",
             tasks - 1,
@@ -361,7 +376,14 @@ pub(crate) mod tests {
         );
         // Mean MMD 7/6 and seed sd |4/3 − 1| / √2 = 0.236.
         assert!(
-            t.contains("| XFlowMP, mean (seed sd of MMD) | 1.167 (0.236) | 12 | 1.167 |"),
+            t.contains(
+                "| XFlowMP, mean (seed sd of MMD) | **1.167** (0.236) | **12** | **1.167** |"
+            ),
+            "{t}"
+        );
+        // FM's means (2, 20, 2) are the higher: not bold.
+        assert!(
+            t.contains("| FM, mean (seed sd of MMD) | 2.000 (0.000) | 20 | 2.000 |"),
             "{t}"
         );
         // t is scale-free: TJ's (ten times) is the same 5.
