@@ -126,10 +126,9 @@ pub fn format_metric(name: &str, v: f64) -> String {
 /// values per seed, its mean over seeds `x̄ = Σ_s x_s / S` (bold where it is the methods'
 /// lowest; with the seeds' sample standard deviation of MMD), and for every other method `o`
 /// the paired t over tasks of `d_k = x̄_{o,k} − x̄_{against,k}`, the per-task seed means
-/// (positive: `against` is lower),
-/// with its 5 % critical value for `K − 1` degrees of freedom, then the same pairs by
-/// [`welch_t`] over the seeds' values. Only methods present in every run are shown; every run
-/// must cover the same number of tasks.
+/// (positive: `against` is lower), with its 5 % critical value for `K − 1` degrees of freedom,
+/// then the same pairs by [`welch_t`] over the seeds' values. Only methods present in every run
+/// are shown; every run must cover the same number of tasks.
 pub fn seed_table(
     label: &str,
     runs: &[BTreeMap<String, StageMetrics>],
@@ -283,9 +282,9 @@ pub fn seed_table(
             t,
             "\nPaired t over the {tasks} tasks' seed means ({} degrees of freedom, 5 % critical \
              {c:.3}; positive: {} lower; bold: significant, or in the means' rows the lowest): the \
-             trained models held fixed. Welch t \
-             over the {seeds} seeds' values of each method (ν: Welch–Satterthwaite degrees of \
-             freedom): whether the gap exceeds what retraining moves.",
+             trained models held fixed. Welch t over the {seeds} seeds' values of each method (ν: \
+             Welch–Satterthwaite degrees of freedom): whether the gap exceeds what retraining \
+             moves.",
             tasks - 1,
             against.short_name()
         );
