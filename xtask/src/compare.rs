@@ -13,7 +13,9 @@ use std::path::PathBuf;
 use xflowmp_bridge::Method;
 
 use crate::bench::Bench;
-use crate::seeds::{format_metric, print_and_write, read_stage, table_label, METRICS};
+use crate::seeds::{
+    ensure_shared_tasks, format_metric, print_and_write, read_stage, table_label, METRICS,
+};
 use crate::verify::{critical_t, paired_t, StageMetrics};
 
 /// Options of `compare`.
@@ -54,7 +56,8 @@ pub fn run(args: CompareArgs) -> anyhow::Result<()> {
 /// Markdown table of the methods present in both runs: per metric `x_before → x_after` and the
 /// paired t over the `K` tasks of `d_k = x_{after,k} − x_{before,k}` (negative: the later run
 /// is lower), bold when `|t|` exceeds the 5 % critical value for `K − 1` degrees of freedom.
-/// Both runs must cover the same number of tasks (the same test tasks, in order).
+/// Both runs must cover the same test tasks in the same order: as many, and the same
+/// [`task_id`](crate::verify::task_id)s where both files record them.
 pub fn change_table(
     label: &str,
     before: &BTreeMap<String, StageMetrics>,
@@ -65,21 +68,16 @@ pub fn change_table(
         .filter(|m| before.contains_key(m.key()) && after.contains_key(m.key()))
         .collect();
     anyhow::ensure!(!methods.is_empty(), "the two runs share no method");
-    let tasks = before[methods[0].key()].per_task.mmd.len();
-    for &m in &methods {
-        for (name, _, per_task) in METRICS {
-            for (run, st) in [("before", &before[m.key()]), ("after", &after[m.key()])] {
-                anyhow::ensure!(
-                    per_task(st).len() == tasks,
-                    "{run}: {} has {} per-task {name} values, {}'s before-run has {tasks}: \
-                     the runs must share their test tasks",
-                    m.key(),
-                    per_task(st).len(),
-                    methods[0].key()
-                );
-            }
-        }
-    }
+    let stages: Vec<(String, &StageMetrics)> = methods
+        .iter()
+        .flat_map(|m| {
+            [
+                (format!("the before-run's {}", m.key()), &before[m.key()]),
+                (format!("the after-run's {}", m.key()), &after[m.key()]),
+            ]
+        })
+        .collect();
+    let tasks = ensure_shared_tasks(&stages)?;
     let mut t = String::new();
     let _ = writeln!(
         t,

@@ -112,6 +112,43 @@ pub(crate) const METRICS: [Metric; 3] = [
     ("EC", |s| s.ec_mean, |s| &s.per_task.ec_mean),
 ];
 
+/// The number of tasks every stage in `stages` (a label for the messages, the metrics) covers,
+/// after checking that they share their test tasks: every metric has as many per-task values
+/// as the first stage's MMD and, where two stages both record [`task_id`]s (files written since
+/// session 31), the ids are the same in the same order.
+///
+/// [`task_id`]: crate::verify::task_id
+pub(crate) fn ensure_shared_tasks(stages: &[(String, &StageMetrics)]) -> anyhow::Result<usize> {
+    let (first_label, first) = stages.first().context("no results to compare")?;
+    let tasks = first.per_task.mmd.len();
+    let ids = stages
+        .iter()
+        .find(|(_, st)| !st.per_task.task_ids.is_empty());
+    for (label, st) in stages {
+        for (name, _, per_task) in METRICS {
+            anyhow::ensure!(
+                per_task(st).len() == tasks,
+                "{label} has {} per-task {name} values, {first_label} has {tasks}: the runs \
+                 must share their test tasks",
+                per_task(st).len()
+            );
+        }
+        if let Some((id_label, with_ids)) = ids {
+            let (theirs, ours) = (&with_ids.per_task.task_ids, &st.per_task.task_ids);
+            if let Some(k) = (0..tasks).find(|&k| !ours.is_empty() && ours.get(k) != theirs.get(k))
+            {
+                anyhow::bail!(
+                    "task {k} is {} in {label} and {} in {id_label}: the runs must share their \
+                     test tasks",
+                    ours.get(k).map_or("missing", String::as_str),
+                    theirs.get(k).map_or("missing", String::as_str),
+                );
+            }
+        }
+    }
+    Ok(tasks)
+}
+
 /// A metric's value as the tables print it: TJ (hundreds, its spread in the tens) with no
 /// decimals, MMD and EC with three.
 pub fn format_metric(name: &str, v: f64) -> String {
@@ -147,22 +184,15 @@ pub fn seed_table(
     fn get(run: &BTreeMap<String, StageMetrics>, m: Method) -> &StageMetrics {
         &run[m.key()]
     }
-    let tasks = get(&runs[0], against).per_task.mmd.len();
-    for (s, run) in runs.iter().enumerate() {
-        for &m in &methods {
-            let st = get(run, m);
-            for (name, _, per_task) in METRICS {
-                anyhow::ensure!(
-                    per_task(st).len() == tasks,
-                    "seed {s}: {} has {} per-task {name} values, seed 0's {} has {tasks}: \
-                     the runs must share their test tasks",
-                    m.key(),
-                    per_task(st).len(),
-                    against.key()
-                );
-            }
-        }
-    }
+    let stages: Vec<(String, &StageMetrics)> = std::iter::once(against)
+        .chain(methods.iter().copied())
+        .flat_map(|m| {
+            runs.iter()
+                .enumerate()
+                .map(move |(s, run)| (format!("seed {s}'s {}", m.key()), get(run, m)))
+        })
+        .collect();
+    let tasks = ensure_shared_tasks(&stages)?;
     let seeds = runs.len();
     let seed_list = (0..seeds)
         .map(|s| s.to_string())
@@ -436,5 +466,41 @@ pub(crate) mod tests {
             .to_string();
         assert!(err.contains("si is not in every results file"), "{err}");
         assert!(seed_table("rpm", &[], Method::XFlowMp).is_err());
+    }
+
+    #[test]
+    fn runs_with_as_many_but_other_tasks_are_refused_by_their_ids() {
+        let with_ids = |ids: &[&str]| {
+            let mut st = stage(&[1.0, 2.0]);
+            st.per_task.task_ids = ids.iter().map(|s| s.to_string()).collect();
+            st
+        };
+        let (a, b) = (with_ids(&["0:aa", "1:bb"]), with_ids(&["0:aa", "1:bb"]));
+        let (other, old) = (with_ids(&["0:aa", "1:cc"]), stage(&[1.0, 2.0]));
+        let label = |l: &str| l.to_string();
+        assert_eq!(
+            ensure_shared_tasks(&[(label("a"), &a), (label("b"), &b)]).unwrap(),
+            2
+        );
+        let err = ensure_shared_tasks(&[(label("a"), &a), (label("other"), &other)])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("task 1 is 1:cc in other and 1:bb in a") && err.contains("share their"),
+            "{err}"
+        );
+        // Files from before the ids pass on their counts alone, beside either kind.
+        ensure_shared_tasks(&[(label("old"), &old), (label("a"), &a), (label("b"), &b)]).unwrap();
+        let err =
+            ensure_shared_tasks(&[(label("old"), &old), (label("a"), &a), (label("o"), &other)])
+                .unwrap_err()
+                .to_string();
+        assert!(err.contains("task 1 is 1:cc in o and 1:bb in a"), "{err}");
+        // And through the table.
+        let runs = [
+            BTreeMap::from([("xflowmp".to_string(), a.clone())]),
+            BTreeMap::from([("xflowmp".to_string(), other.clone())]),
+        ];
+        assert!(seed_table("rpm", &runs, Method::XFlowMp).is_err());
     }
 }

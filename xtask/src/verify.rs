@@ -103,6 +103,10 @@ pub struct StageMetrics {
 /// Per-task values of one stage's metrics (beyond the schema).
 #[derive(Debug, Clone, Default, Serialize, serde::Deserialize)]
 pub struct PerTask {
+    /// Each task's [`task_id`], so runs compared task by task can be checked to hold the same
+    /// tasks, not just as many. Empty in results files written before session 31.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub task_ids: Vec<String>,
     pub mmd: Vec<f64>,
     pub tj_mean: Vec<f64>,
     pub ec_mean: Vec<f64>,
@@ -122,10 +126,16 @@ impl StageMetrics {
     /// the same order: every value `x̄ = Σ_s x_s / S` and every per-task value
     /// `x̄_k = Σ_s x_{s,k} / S`, except `tasks_feasible`, the fewest any seed had (a count of
     /// tasks is not averaged). The standard deviations are averaged too, so `tj_std` is the
-    /// mean spread within a seed, not that of the pooled samples. `None` when `stages` is empty
-    /// or their per-task lists differ in length.
+    /// mean spread within a seed, not that of the pooled samples. `None` when `stages` is empty,
+    /// their per-task lists differ in length, or their task ids differ (where every stage has
+    /// them).
     pub fn seed_mean(stages: &[&StageMetrics]) -> Option<StageMetrics> {
         let first = stages.first()?;
+        let ids = &first.per_task.task_ids;
+        let every_has_ids = stages.iter().all(|s| !s.per_task.task_ids.is_empty());
+        if every_has_ids && stages.iter().any(|s| &s.per_task.task_ids != ids) {
+            return None;
+        }
         let seeds = stages.len() as f64;
         let mean = |value: fn(&StageMetrics) -> f64| -> f64 {
             stages.iter().map(|s| value(s)).sum::<f64>() / seeds
@@ -150,6 +160,11 @@ impl StageMetrics {
             tasks_feasible: stages.iter().map(|s| s.tasks_feasible).min()?,
             sample_success_rate: mean(|s| s.sample_success_rate),
             per_task: PerTask {
+                task_ids: if every_has_ids {
+                    ids.clone()
+                } else {
+                    Vec::new()
+                },
                 mmd: per_task_mean(|s| &s.per_task.mmd)?,
                 tj_mean: per_task_mean(|s| &s.per_task.tj_mean)?,
                 ec_mean: per_task_mean(|s| &s.per_task.ec_mean)?,
@@ -160,6 +175,32 @@ impl StageMetrics {
             },
         })
     }
+}
+
+/// A task's identity in `results.json`: `"{index}:{hash}"`, its index in its split and the
+/// 64-bit FNV-1a hash of the bits of its start and goal (f32) and its class id. Two runs can
+/// have as many tasks and not the same ones (LASA's validation and test splits both have 30).
+/// FNV-1a is written out because std's `DefaultHasher` is not promised to hash alike across
+/// Rust releases, and stored ids must stay comparable.
+pub fn task_id(index: usize, task: &xflowmp_motion::Task) -> String {
+    let class = task.class_id.map_or(u64::MAX, |c| c as u64);
+    let words = task
+        .start
+        .iter()
+        .chain(&task.goal)
+        .map(|x| u64::from(x.to_bits()))
+        .chain([task.start.len() as u64, class]);
+    let hash = fnv1a_64(words.flat_map(u64::to_le_bytes));
+    format!("{index}:{hash:016x}")
+}
+
+/// 64-bit FNV-1a: `h ← (h ⊕ byte) · 0x100000001b3` from the offset basis `0xcbf29ce484222325`.
+fn fnv1a_64(bytes: impl IntoIterator<Item = u8>) -> u64 {
+    const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+    const PRIME: u64 = 0x0100_0000_01b3;
+    bytes
+        .into_iter()
+        .fold(OFFSET, |h, byte| (h ^ u64::from(byte)).wrapping_mul(PRIME))
 }
 
 /// Paired comparison over tasks: the differences `d_k = a_k − b_k`, their mean, and the t
@@ -457,6 +498,7 @@ impl Tally {
         motions: &xflowmp_motion::MotionBatch,
         verdicts: &[xflowmp_eval::SampleVerdict],
         experts: &[Vec<f32>],
+        task_id: &str,
     ) -> anyhow::Result<()> {
         let rows: Vec<Vec<f32>> = (0..motions.batch()).map(|i| motions.row_vec(i)).collect();
         let terms = mmd_terms(layout, &rows, experts)?;
@@ -466,6 +508,7 @@ impl Tally {
             self.ecs.push(energy(layout, m)?);
         }
         let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+        self.per_task.task_ids.push(task_id.to_string());
         self.per_task.mmd.push(terms.mmd());
         self.per_task.mmd_generated.push(terms.generated);
         self.per_task.mmd_cross.push(terms.cross);
@@ -535,9 +578,16 @@ pub fn evaluate_planner(
         let experts: Vec<Vec<f32>> = (0..g.experts.batch())
             .map(|i| g.experts.row_vec(i))
             .collect();
-        fin.add(&layout, &plan.motions, &plan.verdicts, &experts)?;
-        projected.add(&layout, &plan.projected, &plan.projected_verdicts, &experts)?;
-        raw.add(&layout, &plan.raw, &plan.raw_verdicts, &experts)?;
+        let id = task_id(g.index, &g.task);
+        fin.add(&layout, &plan.motions, &plan.verdicts, &experts, &id)?;
+        projected.add(
+            &layout,
+            &plan.projected,
+            &plan.projected_verdicts,
+            &experts,
+            &id,
+        )?;
+        raw.add(&layout, &plan.raw, &plan.raw_verdicts, &experts, &id)?;
         repaired += plan.repaired.iter().filter(|&&r| r).count();
         goal_max = plan
             .verdicts
@@ -1161,6 +1211,7 @@ mod tests {
                 mmd_generated: if terms { vec![mmd + 1.0; 2] } else { vec![] },
                 mmd_cross: if terms { vec![0.5; 2] } else { vec![] },
                 mmd_reference: if terms { vec![0.0; 2] } else { vec![] },
+                ..PerTask::default()
             },
             ..StageMetrics::default()
         };
@@ -1178,6 +1229,67 @@ mod tests {
         assert!(!json.contains("mmd_generated"));
         let back: StageMetrics = serde_json::from_str(&json).unwrap();
         assert!(back.per_task.mmd_reference.is_empty());
+    }
+
+    #[test]
+    fn fnv1a_matches_the_published_test_vectors() {
+        // The FNV reference's 64-bit FNV-1a values.
+        assert_eq!(fnv1a_64([]), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(fnv1a_64(*b"a"), 0xaf63_dc4c_8601_ec8c);
+        assert_eq!(fnv1a_64(*b"foobar"), 0x8594_4171_f739_67e8);
+    }
+
+    #[test]
+    fn task_ids_tell_tasks_apart_and_repeat_for_the_same_task() {
+        let task = |start: [f32; 2], goal: [f32; 2], class: Option<usize>| {
+            xflowmp_motion::Task::with_class(start.to_vec(), goal.to_vec(), class).unwrap()
+        };
+        let a = task([0.1, 0.2], [0.9, 0.8], None);
+        let id = task_id(3, &a);
+        assert!(id.starts_with("3:") && id.len() == 2 + 16, "{id}");
+        assert_eq!(task_id(3, &a.clone()), id);
+        // Another index, start, goal (a swap too) or class is another task.
+        assert_eq!(task_id(4, &a), format!("4:{}", &id[2..]));
+        let moved = [
+            // One ulp off.
+            task(
+                [0.1, f32::from_bits(0.2f32.to_bits() + 1)],
+                [0.9, 0.8],
+                None,
+            ),
+            task([0.9, 0.8], [0.1, 0.2], None),
+            task([0.1, 0.2], [0.9, 0.8], Some(0)),
+        ];
+        for other in &moved {
+            assert_ne!(task_id(3, other), id, "{other:?}");
+        }
+    }
+
+    #[test]
+    fn seed_means_refuse_seeds_on_other_tasks() {
+        let stage = |ids: &[&str]| StageMetrics {
+            per_task: PerTask {
+                task_ids: ids.iter().map(|s| s.to_string()).collect(),
+                mmd: vec![1.0, 2.0],
+                tj_mean: vec![1.0, 2.0],
+                ec_mean: vec![1.0, 2.0],
+                ..PerTask::default()
+            },
+            ..StageMetrics::default()
+        };
+        let (a, b, c, old) = (
+            stage(&["0:aa", "1:bb"]),
+            stage(&["0:aa", "1:bb"]),
+            stage(&["0:aa", "1:cc"]),
+            stage(&[]),
+        );
+        let same = StageMetrics::seed_mean(&[&a, &b]).unwrap();
+        assert_eq!(same.per_task.task_ids, a.per_task.task_ids);
+        assert!(StageMetrics::seed_mean(&[&a, &c]).is_none());
+        // A file from before the ids existed still averages, without ids.
+        let mixed = StageMetrics::seed_mean(&[&a, &old]).unwrap();
+        assert!(mixed.per_task.task_ids.is_empty());
+        assert!(!serde_json::to_string(&old).unwrap().contains("task_ids"));
     }
 
     #[test]
