@@ -171,27 +171,68 @@ impl Bridge {
         if !self.score_head || sigma <= 0.0 || !(0.0..=1.0).contains(&s) {
             return None;
         }
+        let m = self.noise_weights(s, false);
+        let inv = inverse3(&covariance(&m, &m, sigma * sigma))?;
+        let trace_inv = inv[0][0] + inv[1][1] + inv[2][2];
+        Some(1.0 - sigma * sigma * trace_inv / 3.0)
+    }
+
+    /// The lowest field loss `E‖v_θ − u‖²` (per coordinate, as the trainer averages it) that
+    /// any field network can reach at flow time `s ∈ (0, 1)` when the task fixes the data `x1`
+    /// (one expert per task, as on LASA) and the noise `x0 ~ N(0, I)` is independent of it.
+    /// `None` outside `(0, 1)`.
+    ///
+    /// At one sample and coordinate `x_s − b(s)x1 = M z + σ_s ε` and `u − ḃ(s)x1 = Ṁ z + σ̇_s ε`,
+    /// with `z ~ N(0, I₃)` x0's three channels and `M`, `Ṁ` the path's noise weights and their
+    /// s-derivatives (as in [`Bridge::score_loss_floor`]). The best field is `E[u | x_s]`, linear
+    /// for Gaussians, and the loss it leaves is the conditional variance
+    ///
+    /// `floor(s) = tr(Σ_uu − Σ_ux Σ_xx⁻¹ Σ_xu) / 3`,  `Σ_xx = MMᵀ + σ_s² I`,
+    /// `Σ_ux = ṀMᵀ + σ̇_s σ_s I`,  `Σ_uu = ṀṀᵀ + σ̇_s² I`.
+    ///
+    /// Without bridge noise (FM, OT-CFM and SI at σ = 0) `x_s` determines `z`, so the floor is 0:
+    /// a known `x1` leaves nothing unpredictable. XFlowMP's `σ̇_s ε` is not: for k = 1 the
+    /// floor is `σ² / (4s(1 − s + σ² s))`, which grows as `1/s` near `s = 0`, where `σ̇_s`
+    /// diverges and `ε` hides under `x0`. Several experts per task only raise the floor.
+    pub fn field_loss_floor(&self, s: f64) -> Option<f64> {
+        if !(s > 0.0 && s < 1.0) {
+            return None;
+        }
+        let (sigma, sigma_dot) = (self.noise.sigma(s), self.noise.sigma_dot(s));
+        let (m, m_dot) = (self.noise_weights(s, false), self.noise_weights(s, true));
+        let xx = covariance(&m, &m, sigma * sigma);
+        let ux = covariance(&m_dot, &m, sigma_dot * sigma);
+        let uu = covariance(&m_dot, &m_dot, sigma_dot * sigma_dot);
+        // tr(Σ_ux Σ_xx⁻¹ Σ_xu) = Σ_i r_iᵀ Σ_xx⁻¹ r_i over the rows r_i of Σ_ux.
+        let xx_inv = inverse3(&xx)?;
+        let explained: f64 = ux
+            .iter()
+            .map(|r| {
+                (0..3)
+                    .flat_map(|j| (0..3).map(move |k| (j, k)))
+                    .map(|(j, k)| r[j] * xx_inv[j][k] * r[k])
+                    .sum::<f64>()
+            })
+            .sum();
+        let total: f64 = (0..3).map(|i| uu[i][i]).sum();
+        Some(((total - explained) / 3.0).max(0.0))
+    }
+
+    /// `M`: the weights of x0's channels `[q, q̇, q̈]` in each channel of `μ_s` at one sample and
+    /// coordinate (row = channel of `μ_s`), or in `μ̇_s` (`Ṁ`) when `derivative`.
+    fn noise_weights(&self, s: f64, derivative: bool) -> [[f64; 3]; 3] {
         let mut m = [[0.0f64; 3]; 3];
         for (row, channel) in Channel::ALL.into_iter().enumerate() {
-            let c = self.path.coefficients(s, channel);
+            let c = if derivative {
+                self.path.coefficients_dot(s, channel)
+            } else {
+                self.path.coefficients(s, channel)
+            };
             m[row][row] += c.x0;
             m[row][Channel::Velocity as usize] += c.x0_vel;
             m[row][Channel::Acceleration as usize] += c.x0_acc;
         }
-        let mut cov = [[0.0f64; 3]; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                cov[i][j] = (0..3).map(|k| m[i][k] * m[j][k]).sum::<f64>();
-            }
-            cov[i][i] += sigma * sigma;
-        }
-        // tr(C⁻¹) = (sum of the diagonal cofactors) / det C, for a 3 × 3 C.
-        let minor =
-            |i: usize, j: usize, k: usize, l: usize| cov[i][k] * cov[j][l] - cov[i][l] * cov[j][k];
-        let det = cov[0][0] * minor(1, 2, 1, 2) - cov[0][1] * minor(1, 2, 0, 2)
-            + cov[0][2] * minor(1, 2, 0, 1);
-        let trace_inv = (minor(1, 2, 1, 2) + minor(0, 2, 0, 2) + minor(0, 1, 0, 1)) / det;
-        Some(1.0 - sigma * sigma * trace_inv / 3.0)
+        m
     }
 
     /// Diffusion `g` of the sampling SDE `dx = [v_θ + ½ g² s_θ] ds + g dW`.
@@ -348,4 +389,39 @@ impl Bridge {
         }
         Ok(out)
     }
+}
+
+/// `A Bᵀ + n I`: the covariance of `A z + a ε` and `B z + b ε` for `z ~ N(0, I₃)` and a shared
+/// `ε ~ N(0, I₃)`, with `n = a b`.
+fn covariance(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3], n: f64) -> [[f64; 3]; 3] {
+    let mut c = [[0.0f64; 3]; 3];
+    for (i, row) in c.iter_mut().enumerate() {
+        for (j, x) in row.iter_mut().enumerate() {
+            *x = (0..3).map(|k| a[i][k] * b[j][k]).sum::<f64>();
+        }
+        row[i] += n;
+    }
+    c
+}
+
+/// The inverse of a 3 × 3 matrix by its adjugate, `C⁻¹ = adj(C) / det C`; `None` when `C` is
+/// singular (a noise-free path at `s = 1`). Written out because the closed form for 3 × 3 is
+/// exact and allocation-free, where faer's dense factorisations are built for large matrices.
+fn inverse3(c: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
+    // Cofactor of entry (i, j): the signed minor, by cyclic indices.
+    let cofactor = |i: usize, j: usize| {
+        let (i1, i2, j1, j2) = ((i + 1) % 3, (i + 2) % 3, (j + 1) % 3, (j + 2) % 3);
+        c[i1][j1] * c[i2][j2] - c[i1][j2] * c[i2][j1]
+    };
+    let det: f64 = (0..3).map(|j| c[0][j] * cofactor(0, j)).sum();
+    if det.abs() <= f64::MIN_POSITIVE || !det.is_finite() {
+        return None;
+    }
+    let mut inv = [[0.0f64; 3]; 3];
+    for (i, row) in inv.iter_mut().enumerate() {
+        for (j, x) in row.iter_mut().enumerate() {
+            *x = cofactor(j, i) / det;
+        }
+    }
+    Some(inv)
 }
