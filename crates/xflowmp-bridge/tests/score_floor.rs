@@ -51,43 +51,50 @@ fn solve3(mut a: [[f64; 3]; 3], mut r: [f64; 3]) -> [f64; 3] {
     x
 }
 
-#[test]
-fn floor_matches_the_best_linear_score_on_bridge_samples() {
-    // x1 = 0, so x_s = M z + σ_s ε exactly as the bridge builds it. Estimate Cov(x_s) and
-    // Cov(ε, x_s) per channel triple from its samples, fit E[ε | x_s] linearly (optimal for
-    // Gaussians), and compare the loss it leaves with the closed form.
+/// The variance per coordinate that the best linear predictor from `x_s` leaves of the score's
+/// noise `ε` (or, with `field`, of the drift target `u`), estimated on `len` samples of one
+/// channel triple each that the bridge builds at `s` with `x1 = 0` (so `x_s = M z + σ_s ε`).
+/// Linear is optimal for Gaussians, so this is the loss floor by Monte Carlo.
+fn best_linear_residual(b: &Bridge, s: f64, field: bool, rng: &mut ChaCha8Rng) -> f64 {
     let len = 80_000;
     let lay = MotionLayout::new(len, 1).unwrap();
+    let mut draw = || -> Vec<f64> {
+        (0..lay.width())
+            .map(|_| StandardNormal.sample(&mut *rng))
+            .collect()
+    };
+    let (x0, eps) = (draw(), draw());
+    let x1 = vec![0.0; lay.width()];
+    let out = b.sample_at(&lay, s, &x0, &x1, &eps).unwrap();
+    let target = if field { &out.drift } else { &eps };
+    let at = |v: &[f64], l: usize| -> [f64; 3] { Channel::ALL.map(|c| v[lay.index(l, c, 0)]) };
+    let (mut cyy, mut cty, mut var_t) = ([[0.0; 3]; 3], [[0.0; 3]; 3], 0.0);
+    for l in 0..len {
+        let (y, t) = (at(&out.x_s, l), at(target, l));
+        for i in 0..3 {
+            var_t += t[i] * t[i] / len as f64;
+            for j in 0..3 {
+                cyy[i][j] += y[i] * y[j] / len as f64;
+                cty[i][j] += t[i] * y[j] / len as f64;
+            }
+        }
+    }
+    // Explained variance tr(Σ_ty Σ_yy⁻¹ Σ_yt), one channel of the target at a time.
+    let explained: f64 = (0..3)
+        .map(|c| {
+            let w = solve3(cyy, cty[c]);
+            (0..3).map(|j| w[j] * cty[c][j]).sum::<f64>()
+        })
+        .sum();
+    (var_t - explained) / 3.0
+}
+
+#[test]
+fn floor_matches_the_best_linear_score_on_bridge_samples() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     for (sigma, order, s) in [(0.1, 3, 0.5), (1.0, 3, 0.3), (1.0, 1, 0.8), (0.3, 2, 0.9)] {
         let b = Bridge::xflowmp(sigma, order).unwrap();
-        let draw = |rng: &mut ChaCha8Rng| -> Vec<f64> {
-            (0..lay.width())
-                .map(|_| StandardNormal.sample(rng))
-                .collect()
-        };
-        let (x0, eps) = (draw(&mut rng), draw(&mut rng));
-        let x1 = vec![0.0; lay.width()];
-        let out = b.sample_at(&lay, s, &x0, &x1, &eps).unwrap();
-        let at = |v: &[f64], l: usize| -> [f64; 3] { Channel::ALL.map(|c| v[lay.index(l, c, 0)]) };
-        let (mut cyy, mut cey) = ([[0.0; 3]; 3], [[0.0; 3]; 3]);
-        for l in 0..len {
-            let (y, e) = (at(&out.x_s, l), at(&eps, l));
-            for i in 0..3 {
-                for j in 0..3 {
-                    cyy[i][j] += y[i] * y[j] / len as f64;
-                    cey[i][j] += e[i] * y[j] / len as f64;
-                }
-            }
-        }
-        // Explained variance tr(Σ_εy Σ_yy⁻¹ Σ_yε), one channel of ε at a time.
-        let explained: f64 = (0..3)
-            .map(|c| {
-                let w = solve3(cyy, cey[c]);
-                (0..3).map(|j| w[j] * cey[c][j]).sum::<f64>()
-            })
-            .sum();
-        let monte_carlo = 1.0 - explained / 3.0;
+        let monte_carlo = best_linear_residual(&b, s, false, &mut rng);
         let floor = b.score_loss_floor(s).unwrap();
         assert!(
             (monte_carlo - floor).abs() < 0.01,
@@ -132,40 +139,10 @@ fn field_floor_by_hand_at_one_half() {
 
 #[test]
 fn field_floor_matches_the_best_linear_field_on_bridge_samples() {
-    // As for the score: x1 = 0, fit E[u | x_s] linearly per channel triple on the bridge's own
-    // samples and compare the variance it leaves with the closed form.
-    let len = 80_000;
-    let lay = MotionLayout::new(len, 1).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     for (sigma, order, s) in [(0.1, 1, 0.05), (0.1, 3, 0.5), (1.0, 3, 0.3), (0.3, 2, 0.9)] {
         let b = Bridge::xflowmp(sigma, order).unwrap();
-        let draw = |rng: &mut ChaCha8Rng| -> Vec<f64> {
-            (0..lay.width())
-                .map(|_| StandardNormal.sample(rng))
-                .collect()
-        };
-        let (x0, eps) = (draw(&mut rng), draw(&mut rng));
-        let x1 = vec![0.0; lay.width()];
-        let out = b.sample_at(&lay, s, &x0, &x1, &eps).unwrap();
-        let at = |v: &[f64], l: usize| -> [f64; 3] { Channel::ALL.map(|c| v[lay.index(l, c, 0)]) };
-        let (mut cyy, mut cuy, mut var_u) = ([[0.0; 3]; 3], [[0.0; 3]; 3], 0.0);
-        for l in 0..len {
-            let (y, u) = (at(&out.x_s, l), at(&out.drift, l));
-            for i in 0..3 {
-                var_u += u[i] * u[i] / len as f64;
-                for j in 0..3 {
-                    cyy[i][j] += y[i] * y[j] / len as f64;
-                    cuy[i][j] += u[i] * y[j] / len as f64;
-                }
-            }
-        }
-        let explained: f64 = (0..3)
-            .map(|c| {
-                let w = solve3(cyy, cuy[c]);
-                (0..3).map(|j| w[j] * cuy[c][j]).sum::<f64>()
-            })
-            .sum();
-        let monte_carlo = (var_u - explained) / 3.0;
+        let monte_carlo = best_linear_residual(&b, s, true, &mut rng);
         let floor = b.field_loss_floor(s).unwrap();
         assert!(
             (monte_carlo - floor).abs() < 0.02 * floor.max(0.05),
