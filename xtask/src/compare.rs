@@ -71,14 +71,14 @@ pub fn run(args: CompareArgs) -> anyhow::Result<()> {
     };
     let _ = writeln!(table);
     for (p, files) in args.runs.chunks(2).enumerate() {
+        let lead = if pairs.len() > 1 {
+            format!("Pair {}: before", p + 1)
+        } else {
+            "Before".to_string()
+        };
         let _ = writeln!(
             table,
-            "{}efore: `{}`; after: `{}`.",
-            if pairs.len() > 1 {
-                format!("Pair {}: b", p + 1)
-            } else {
-                "B".to_string()
-            },
+            "{lead}: `{}`; after: `{}`.",
             files[0].display(),
             files[1].display()
         );
