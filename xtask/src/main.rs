@@ -4,6 +4,7 @@
 mod ablate;
 mod bench;
 mod compare;
+mod losses;
 mod perf;
 mod plot;
 mod sample;
@@ -57,6 +58,9 @@ enum Command {
     /// Two test runs of the same methods (say two training lengths): each metric before →
     /// after and the paired t over the tasks of after − before.
     Compare(compare::CompareArgs),
+    /// Training loss logs over a step range: each loss's mean and standard error, the gradient
+    /// clip's share of steps and which loss came with them.
+    Losses(losses::LossesArgs),
     /// Opt-in benchmark against a PyTorch re-implementation of the U-Net on the same weights
     /// (creates target/bench-venv with torch from PyPI when missing: several GB).
     Bench(perf::BenchArgs),
@@ -84,6 +88,7 @@ fn main() -> anyhow::Result<()> {
         Command::Ablate(args) => ablate::run(args),
         Command::Seeds(args) => seeds::run(args),
         Command::Compare(args) => compare::run(args),
+        Command::Losses(args) => losses::run(args),
         Command::Bench(args) => perf::run(args),
     }
 }

@@ -358,12 +358,15 @@ fn draw_experts(
     Ok(())
 }
 
-/// The columns of a training loss log (`step,loss,field_loss,score_loss,…`) a curve needs.
+/// The columns of a training loss log (`step,loss,field_loss,score_loss,grad_norm,…`) that a
+/// curve or `cargo xtask losses` needs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LossLog {
     pub step: Vec<f64>,
     pub field_loss: Vec<f64>,
     pub score_loss: Vec<f64>,
+    /// The gradient's global norm before clipping, where the log records it.
+    pub grad_norm: Option<Vec<f64>>,
 }
 
 impl LossLog {
@@ -383,10 +386,12 @@ impl LossLog {
                 .with_context(|| format!("the loss log has no `{name}` column"))
         };
         let (i_step, i_field, i_score) = (col("step")?, col("field_loss")?, col("score_loss")?);
+        let i_grad = col("grad_norm").ok();
         let mut log = LossLog {
             step: Vec::new(),
             field_loss: Vec::new(),
             score_loss: Vec::new(),
+            grad_norm: i_grad.map(|_| Vec::new()),
         };
         for (k, line) in lines.enumerate() {
             let cells: Vec<&str> = line.split(',').map(str::trim).collect();
@@ -400,6 +405,9 @@ impl LossLog {
             log.step.push(cell(i_step)?);
             log.field_loss.push(cell(i_field)?);
             log.score_loss.push(cell(i_score)?);
+            if let (Some(i), Some(g)) = (i_grad, log.grad_norm.as_mut()) {
+                g.push(cell(i)?);
+            }
         }
         if log.step.is_empty() {
             bail!("the loss log has a header but no rows");
