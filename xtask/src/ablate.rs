@@ -65,6 +65,11 @@ pub struct AblateArgs {
     /// aside.
     #[arg(long, value_delimiter = ',')]
     pub tracking: Vec<f64>,
+    /// With `--single`: one row per prior scale τ (`SamplerSettings::prior_scale`: the sampler
+    /// starts from `N(0, τ² I)`), e.g. `1,0.8,0.6` (with `--tracking` or `--repair-weight`, one
+    /// row per combination).
+    #[arg(long, value_delimiter = ',', requires = "single")]
+    pub prior_scale: Vec<f64>,
     /// With `--single`: this solver (JSON, as `sample --solver`) instead of the recorded one,
     /// with the probability-flow drift for an ODE solver and the SDE drift for a stochastic one.
     #[arg(long)]
@@ -90,7 +95,7 @@ pub struct AblateArgs {
     /// each row is then the mean over the files, task by task ([`mean_over_seeds`]), so the
     /// rule chooses one sampler over seeds ([`seed_mean_rows`]); `--adopt` records it in
     /// `--weights`.
-    #[arg(long, value_delimiter = ',', conflicts_with_all = ["single", "solver", "time_grid", "tracking", "repair_weight"])]
+    #[arg(long, value_delimiter = ',', conflicts_with_all = ["single", "solver", "time_grid", "tracking", "repair_weight", "prior_scale"])]
     pub from_json: Vec<PathBuf>,
     /// Choose among trained models (training lengths, σ, k, …) instead of samplers, from rows
     /// measured earlier with `--single` on the same tasks and stored (copy each run's
@@ -100,7 +105,7 @@ pub struct AblateArgs {
     /// candidates as among samplers. Give every candidate the same seeds, so that the rows
     /// differ by the model alone. `--tasks`, `--n` and `--split` must be the stored runs';
     /// `--write` writes docs/comparison-<bench>-<method>.md.
-    #[arg(long, conflicts_with_all = ["single", "solver", "time_grid", "tracking", "repair_weight", "from_json", "adopt"])]
+    #[arg(long, conflicts_with_all = ["single", "solver", "time_grid", "tracking", "repair_weight", "prior_scale", "from_json", "adopt"])]
     pub compare: Vec<String>,
     /// Store the rows in this file as each is measured (the format of
     /// `target/verify/ablation-<bench>-<method>.json`, so `--from-json` reads it) and, when it
@@ -681,28 +686,7 @@ fn measure_rows(
             settings.time_grid = g;
             label = format!("{label}, grid {}", serde_json::to_string(&g)?);
         }
-        // One row per (repair weight, β) pair; an empty list keeps the settings' own value.
-        let weights = values_or(&args.repair_weight, settings.repair_weight);
-        let betas = values_or(&args.tracking, settings.derivative_tracking);
-        let mut rows = Vec::new();
-        for &w in &weights {
-            for &beta in &betas {
-                let mut row_label = label.clone();
-                if !args.repair_weight.is_empty() {
-                    row_label = format!("{row_label}, repair w {w:e}");
-                }
-                if !args.tracking.is_empty() {
-                    row_label = format!("{row_label}, projection β {beta}");
-                }
-                let row = SamplerSettings {
-                    repair_weight: w,
-                    derivative_tracking: beta,
-                    ..settings.clone()
-                };
-                rows.push((row_label, row));
-            }
-        }
-        rows
+        single_rows(args, &settings, &label)
     } else {
         anyhow::ensure!(
             args.tracking.len() <= 1 && args.repair_weight.is_empty(),
@@ -1047,6 +1031,45 @@ type Stage = (&'static str, Vec<usize>);
 
 /// One per-task metric of a row (the values of its tasks, in order).
 type PerTaskMetric = fn(&Row) -> &[f64];
+
+/// `--single`'s rows: one per combination of the `--repair-weight`, `--tracking` and
+/// `--prior-scale` values (an empty list keeps `settings`' own value), each labelled by the
+/// values its list gave.
+fn single_rows(
+    args: &AblateArgs,
+    settings: &SamplerSettings,
+    label: &str,
+) -> Vec<(String, SamplerSettings)> {
+    // One row per (repair weight, β, τ); an empty list keeps the settings' own value.
+    let weights = values_or(&args.repair_weight, settings.repair_weight);
+    let betas = values_or(&args.tracking, settings.derivative_tracking);
+    let taus = values_or(&args.prior_scale, settings.prior_scale);
+    let mut rows = Vec::new();
+    for &w in &weights {
+        for &beta in &betas {
+            for &tau in &taus {
+                let mut row_label = label.to_string();
+                if !args.repair_weight.is_empty() {
+                    row_label = format!("{row_label}, repair w {w:e}");
+                }
+                if !args.tracking.is_empty() {
+                    row_label = format!("{row_label}, projection β {beta}");
+                }
+                if !args.prior_scale.is_empty() {
+                    row_label = format!("{row_label}, prior τ {tau}");
+                }
+                let row = SamplerSettings {
+                    repair_weight: w,
+                    derivative_tracking: beta,
+                    prior_scale: tau,
+                    ..settings.clone()
+                };
+                rows.push((row_label, row));
+            }
+        }
+    }
+    rows
+}
 
 /// `values`, or `own` alone when there are none.
 fn values_or(values: &[f64], own: f64) -> Vec<f64> {
@@ -1775,6 +1798,80 @@ mod tests {
         let cli = Cli::try_parse_from(["ablate", "--from-json", "a.json,b.json"]).unwrap();
         assert_eq!(cli.args.from_json.len(), 2);
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn single_rows_cross_the_listed_values_and_keep_the_rest() {
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            args: AblateArgs,
+        }
+        use clap::Parser;
+        let parse = |argv: &[&str]| Cli::try_parse_from(argv.iter().copied());
+        let cli = parse(&[
+            "ablate",
+            "--single",
+            "--tracking",
+            "0,0.001",
+            "--prior-scale",
+            "1,0.7",
+        ])
+        .unwrap();
+        let own = SamplerSettings {
+            repair_weight: 1e-2,
+            ..SamplerSettings::default()
+        };
+        let rows = single_rows(&cli.args, &own, "recorded settings");
+        let got: Vec<(&str, f64, f64, f64)> = rows
+            .iter()
+            .map(|(l, s)| {
+                (
+                    l.as_str(),
+                    s.derivative_tracking,
+                    s.prior_scale,
+                    s.repair_weight,
+                )
+            })
+            .collect();
+        assert_eq!(
+            got,
+            [
+                (
+                    "recorded settings, projection β 0, prior τ 1",
+                    0.0,
+                    1.0,
+                    1e-2
+                ),
+                (
+                    "recorded settings, projection β 0, prior τ 0.7",
+                    0.0,
+                    0.7,
+                    1e-2
+                ),
+                (
+                    "recorded settings, projection β 0.001, prior τ 1",
+                    0.001,
+                    1.0,
+                    1e-2
+                ),
+                (
+                    "recorded settings, projection β 0.001, prior τ 0.7",
+                    0.001,
+                    0.7,
+                    1e-2
+                ),
+            ]
+        );
+        // Without lists: the settings' own row, labelled as they are.
+        let plain = parse(&["ablate", "--single"]).unwrap();
+        assert_eq!(
+            single_rows(&plain.args, &own, "recorded settings"),
+            [("recorded settings".to_string(), own.clone())]
+        );
+        // A prior scale is a --single row, not part of the full grid or a stored run.
+        assert!(parse(&["ablate", "--prior-scale", "0.5"]).is_err());
+        assert!(parse(&["ablate", "--from-json", "a.json", "--prior-scale", "0.5"]).is_err());
     }
 
     #[test]

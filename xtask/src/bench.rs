@@ -289,6 +289,10 @@ pub struct SamplerArgs {
     /// `SamplerSettings::time_grid`). Overrides the recorded or chosen settings' value.
     #[arg(long, value_parser = parse_time_grid)]
     pub time_grid: Option<xflowmp_integrate::TimeGrid>,
+    /// τ of the prior `N(0, τ² I)` the sampler starts from (`SamplerSettings::prior_scale`; 1 is
+    /// the trained prior). Overrides the recorded or chosen settings' value.
+    #[arg(long)]
+    pub prior_scale: Option<f64>,
 }
 
 /// Parses a `--solver` JSON value.
@@ -327,7 +331,7 @@ impl SamplerArgs {
     /// Applies the options given to `settings`, each replacing one field and leaving the rest
     /// (β, repair weight, time grid, inpainting) as recorded: `--solver` sets the solver and,
     /// unless `--form` is given, the form [`default_form`] pairs with it; `--form`, `--tracking`,
-    /// `--repair-weight` and `--time-grid` set their own field. `true` when any was given.
+    /// `--repair-weight`, `--time-grid` and `--prior-scale` set their own field. `true` when any was given.
     ///
     /// Why not start a named solver from the planner's defaults: a recorded β (LASA's 0.001)
     /// would then silently revert to 1 and change the result far more than the solver does
@@ -353,11 +357,15 @@ impl SamplerArgs {
         if let Some(g) = self.time_grid {
             settings.time_grid = g;
         }
+        if let Some(tau) = self.prior_scale {
+            settings.prior_scale = tau;
+        }
         Ok(self.solver.is_some()
             || self.form.is_some()
             || self.tracking.is_some()
             || self.repair_weight.is_some()
-            || self.time_grid.is_some())
+            || self.time_grid.is_some()
+            || self.prior_scale.is_some())
     }
 }
 

@@ -416,6 +416,9 @@ fn describe_settings(s: &xflowmp::SamplerSettings, source: &str) -> anyhow::Resu
     if s.inpaint {
         text += ", endpoints inpainted after every step";
     }
+    if s.prior_scale != 1.0 {
+        text += &format!(", prior N(0, τ² I) with τ = {}", s.prior_scale);
+    }
     Ok(format!("{text}): {source}"))
 }
 

@@ -313,6 +313,12 @@ impl Planner {
             return Err(PlanError::Settings("n_samples = 0".into()));
         }
         let settings = self.settings.clone();
+        let tau = settings.prior_scale;
+        if !(tau.is_finite() && tau > 0.0) {
+            return Err(PlanError::Settings(format!(
+                "prior_scale τ = {tau}: the prior N(0, τ² I) needs a finite τ > 0"
+            )));
+        }
         let stochastic = settings.solver.is_stochastic();
         let g = self.bridge.diffusion();
         match settings.form {
@@ -343,7 +349,9 @@ impl Planner {
         let (b, w) = (n, layout.width());
         let tasks = vec![task.clone(); b];
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let x0: Vec<f32> = (0..b * w).map(|_| rng.sample(StandardNormal)).collect();
+        let x0: Vec<f32> = (0..b * w)
+            .map(|_| tau as f32 * rng.sample::<f32, _>(StandardNormal))
+            .collect();
         let score_sign = match settings.form {
             DriftForm::ProbabilityFlow => 0.0,
             DriftForm::Sde => 0.5 * g * g,

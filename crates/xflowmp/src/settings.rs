@@ -51,6 +51,16 @@ pub struct SamplerSettings {
     /// recorded before this field existed read it as uniform.
     #[serde(default)]
     pub time_grid: TimeGrid,
+    /// `τ`, the prior's scale: the sampler starts from `x0 ~ N(0, τ² I)` in model space
+    /// where training drew `N(0, I)` (the temperature of Kingma & Dhariwal's Glow). `τ < 1`
+    /// draws motions nearer the field's typical one and less diverse; `1` is the trained prior.
+    /// Files recorded before this field existed read it as `1`.
+    #[serde(default = "unit_prior_scale")]
+    pub prior_scale: f64,
+}
+
+fn unit_prior_scale() -> f64 {
+    1.0
 }
 
 impl Default for SamplerSettings {
@@ -65,6 +75,7 @@ impl Default for SamplerSettings {
             repair_weight: 1e-3,
             derivative_tracking: 1.0,
             time_grid: TimeGrid::Uniform,
+            prior_scale: 1.0,
         }
     }
 }

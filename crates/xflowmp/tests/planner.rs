@@ -432,3 +432,41 @@ fn a_power_time_grid_moves_the_steps_and_old_records_read_as_uniform() {
     let read: SamplerSettings = serde_json::from_value(old).unwrap();
     assert_eq!(read.time_grid, TimeGrid::Uniform);
 }
+
+#[test]
+fn the_prior_scale_scales_the_starting_noise_and_old_records_read_as_one() {
+    let f = fixture();
+    let scaled = |tau: f64| SamplerSettings {
+        prior_scale: tau,
+        ..SamplerSettings::default()
+    };
+    let s0 = SamplerSettings::default().s_range.0;
+    let one = planner(scaled(1.0))
+        .plan_recording(&f.tasks[3], 4, 7, &[s0])
+        .unwrap();
+    let half = planner(scaled(0.5))
+        .plan_recording(&f.tasks[3], 4, 7, &[s0])
+        .unwrap();
+    // τ = 1 is the trained prior: the same plan as the default settings, bit for bit.
+    let default = planner(SamplerSettings::default())
+        .plan(&f.tasks[3], 4, 7)
+        .unwrap();
+    assert_eq!(one.raw.mat(), default.raw.mat());
+    // The state at the first flow time is the prior's draw: τ times the same standard normal.
+    let (a, b) = (&one.snapshots[0].state, &half.snapshots[0].state);
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(b) {
+        assert!((0.5 * x - y).abs() <= 1e-6 * x.abs().max(1.0), "{x} {y}");
+    }
+    assert_ne!(one.raw.mat(), half.raw.mat());
+    for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        assert!(matches!(
+            planner(scaled(bad)).plan(&f.tasks[3], 2, 0),
+            Err(PlanError::Settings(_))
+        ));
+    }
+    let mut old = serde_json::to_value(SamplerSettings::default()).unwrap();
+    old.as_object_mut().unwrap().remove("prior_scale");
+    let read: SamplerSettings = serde_json::from_value(old).unwrap();
+    assert_eq!(read.prior_scale, 1.0);
+}
