@@ -331,7 +331,8 @@ impl SamplerArgs {
     /// Applies the options given to `settings`, each replacing one field and leaving the rest
     /// (β, repair weight, time grid, inpainting) as recorded: `--solver` sets the solver and,
     /// unless `--form` is given, the form [`default_form`] pairs with it; `--form`, `--tracking`,
-    /// `--repair-weight`, `--time-grid` and `--prior-scale` set their own field. `true` when any was given.
+    /// `--repair-weight`, `--time-grid` and `--prior-scale` set their own field. `true` when any
+    /// was given.
     ///
     /// Why not start a named solver from the planner's defaults: a recorded β (LASA's 0.001)
     /// would then silently revert to 1 and change the result far more than the solver does

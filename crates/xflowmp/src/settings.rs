@@ -52,9 +52,12 @@ pub struct SamplerSettings {
     #[serde(default)]
     pub time_grid: TimeGrid,
     /// `τ`, the prior's scale: the sampler starts from `x0 ~ N(0, τ² I)` in model space
-    /// where training drew `N(0, I)` (the temperature of Kingma & Dhariwal's Glow). `τ < 1`
-    /// draws motions nearer the field's typical one and less diverse; `1` is the trained prior.
-    /// Files recorded before this field existed read it as `1`.
+    /// where training drew `N(0, I)` (the temperature of Kingma & Dhariwal's Glow); `1` is the
+    /// trained prior and the default. `τ < 1` makes the samples more alike, but in a state of
+    /// `D` numbers it also starts them off the shell of radius `√D` where the field was trained:
+    /// on LASA's validation split (`D` = 6000) τ = 0.9 raised the MMD from 0.932 to 0.974 and
+    /// the EC from 4.51 to 4.67 (`docs/runs/lasa-prior-scale/`). Files recorded before this
+    /// field existed read it as `1`.
     #[serde(default = "unit_prior_scale")]
     pub prior_scale: f64,
 }
