@@ -1040,7 +1040,6 @@ fn single_rows(
     settings: &SamplerSettings,
     label: &str,
 ) -> Vec<(String, SamplerSettings)> {
-    // One row per (repair weight, β, τ); an empty list keeps the settings' own value.
     let weights = values_or(&args.repair_weight, settings.repair_weight);
     let betas = values_or(&args.tracking, settings.derivative_tracking);
     let taus = values_or(&args.prior_scale, settings.prior_scale);
@@ -1789,27 +1788,25 @@ mod tests {
             .to_string();
         assert!(err.contains("other rows"), "{err}");
         // The flag takes a comma-separated list.
+        let args = parse_ablate(&["ablate", "--from-json", "a.json,b.json"]).unwrap();
+        assert_eq!(args.from_json.len(), 2);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// `ablate`'s options parsed from a command line, as clap gives them to `run`.
+    fn parse_ablate(argv: &[&str]) -> Result<AblateArgs, clap::Error> {
         #[derive(clap::Parser)]
         struct Cli {
             #[command(flatten)]
             args: AblateArgs,
         }
         use clap::Parser;
-        let cli = Cli::try_parse_from(["ablate", "--from-json", "a.json,b.json"]).unwrap();
-        assert_eq!(cli.args.from_json.len(), 2);
-        std::fs::remove_dir_all(&dir).unwrap();
+        Cli::try_parse_from(argv.iter().copied()).map(|cli| cli.args)
     }
 
     #[test]
     fn single_rows_cross_the_listed_values_and_keep_the_rest() {
-        #[derive(clap::Parser)]
-        struct Cli {
-            #[command(flatten)]
-            args: AblateArgs,
-        }
-        use clap::Parser;
-        let parse = |argv: &[&str]| Cli::try_parse_from(argv.iter().copied());
-        let cli = parse(&[
+        let args = parse_ablate(&[
             "ablate",
             "--single",
             "--tracking",
@@ -1822,7 +1819,7 @@ mod tests {
             repair_weight: 1e-2,
             ..SamplerSettings::default()
         };
-        let rows = single_rows(&cli.args, &own, "recorded settings");
+        let rows = single_rows(&args, &own, "recorded settings");
         let got: Vec<(&str, f64, f64, f64)> = rows
             .iter()
             .map(|(l, s)| {
@@ -1864,14 +1861,16 @@ mod tests {
             ]
         );
         // Without lists: the settings' own row, labelled as they are.
-        let plain = parse(&["ablate", "--single"]).unwrap();
+        let plain = parse_ablate(&["ablate", "--single"]).unwrap();
         assert_eq!(
-            single_rows(&plain.args, &own, "recorded settings"),
+            single_rows(&plain, &own, "recorded settings"),
             [("recorded settings".to_string(), own.clone())]
         );
         // A prior scale is a --single row, not part of the full grid or a stored run.
-        assert!(parse(&["ablate", "--prior-scale", "0.5"]).is_err());
-        assert!(parse(&["ablate", "--from-json", "a.json", "--prior-scale", "0.5"]).is_err());
+        assert!(parse_ablate(&["ablate", "--prior-scale", "0.5"]).is_err());
+        assert!(
+            parse_ablate(&["ablate", "--from-json", "a.json", "--prior-scale", "0.5"]).is_err()
+        );
     }
 
     #[test]

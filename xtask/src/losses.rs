@@ -34,9 +34,7 @@ pub fn run(args: LossesArgs) -> anyhow::Result<()> {
     }
     let mut rows = Vec::with_capacity(args.files.len());
     for f in &args.files {
-        let text =
-            std::fs::read_to_string(f).with_context(|| format!("reading {}", f.display()))?;
-        let log = LossLog::parse(&text).with_context(|| format!("loss log {}", f.display()))?;
+        let log = LossLog::read(f)?;
         let summary = LossSummary::of(&log, args.from, args.to, args.clip)
             .with_context(|| format!("loss log {}", f.display()))?;
         rows.push((run_name(f), summary));

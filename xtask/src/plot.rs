@@ -114,11 +114,7 @@ pub fn run(args: PlotArgs) -> anyhow::Result<()> {
         PlotWhat::Loss { files, window, out } => {
             let logs = files
                 .iter()
-                .map(|f| {
-                    let text = std::fs::read_to_string(f)
-                        .with_context(|| format!("reading {}", f.display()))?;
-                    LossLog::parse(&text).with_context(|| format!("loss log {}", f.display()))
-                })
+                .map(|f| LossLog::read(f))
                 .collect::<anyhow::Result<Vec<_>>>()?;
             let names: Vec<String> = files.iter().map(|f| run_name(f)).collect();
             write_atomic(&out, loss_svg(&logs, &names, window)?.as_bytes())?;
@@ -370,6 +366,13 @@ pub struct LossLog {
 }
 
 impl LossLog {
+    /// Reads and parses the loss log at `path`, errors naming the file.
+    pub fn read(path: &Path) -> anyhow::Result<Self> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        Self::parse(&text).with_context(|| format!("loss log {}", path.display()))
+    }
+
     /// Parses the CSV the trainer writes, finding columns by their header names.
     pub fn parse(text: &str) -> anyhow::Result<Self> {
         let mut lines = text.lines().filter(|l| !l.trim().is_empty());
