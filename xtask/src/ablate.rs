@@ -848,7 +848,7 @@ fn finish(
         &rows,
         groups.len(),
         args.n,
-        &thread_counts(&rows),
+        &producing_command(args),
     );
     let _ = writeln!(
         md,
@@ -1132,6 +1132,23 @@ fn sampler_label(settings: &SamplerSettings) -> anyhow::Result<String> {
     Ok(serde_json::to_string(settings)?)
 }
 
+/// The `ablate` invocation that produced a table, by its mode flags (values elided): the
+/// table says whether its rows were measured, read back (`--from-json`) or compared, and
+/// whether it was written to `docs/`.
+fn producing_command(args: &AblateArgs) -> String {
+    let mode = if !args.compare.is_empty() {
+        " --compare …"
+    } else if !args.from_json.is_empty() {
+        " --from-json …"
+    } else if args.single {
+        " --single"
+    } else {
+        ""
+    };
+    let write = if args.write { " --write" } else { "" };
+    format!("cargo xtask ablate{mode}{write}")
+}
+
 fn markdown(
     bench: Bench,
     split: Split,
@@ -1139,9 +1156,10 @@ fn markdown(
     rows: &[Row],
     tasks: usize,
     n: usize,
-    threads: &[usize],
+    command: &str,
 ) -> String {
     let mut s = String::new();
+    let threads = thread_counts(rows);
     let split = match split {
         Split::Validation if bench == Bench::Lasa => format!(
             "validation tasks (lasa: demo {} of each shape, held out of the validation model's \
@@ -1157,7 +1175,7 @@ fn markdown(
             bench.key()
         ),
     };
-    let threads = match threads {
+    let threads = match threads.as_slice() {
         [1] => "1 rayon thread".to_string(),
         [one] => format!("{one} rayon threads"),
         [first @ .., last] => format!(
@@ -1171,7 +1189,7 @@ fn markdown(
         ),
         [] => "no rows".to_string(),
     };
-    let (intro, command, first_column) = match subject {
+    let (intro, first_column) = match subject {
         Subject::Samplers {
             weights,
             seeds: 1,
@@ -1183,7 +1201,6 @@ fn markdown(
                 }
                 None => format!("Sampler ablation of `{weights}`"),
             },
-            "cargo xtask ablate --write",
             "sampler",
         ),
         Subject::Samplers {
@@ -1196,7 +1213,6 @@ fn markdown(
                  stored run per seed task by task (`--from-json`; the choice is for `{}`),",
                 adopted_into.as_ref().unwrap_or(weights)
             ),
-            "cargo xtask ablate --write",
             "sampler",
         ),
         Subject::Models { sampler } => (
@@ -1204,7 +1220,6 @@ fn markdown(
                 "Comparison of trained models, each row the mean over its training seeds task by \
                  task, with the sampler `{sampler}`,"
             ),
-            "cargo xtask ablate --compare",
             "model",
         ),
     };
@@ -1744,10 +1759,14 @@ mod tests {
             &both,
             4,
             25,
-            &threads,
+            "cargo xtask ablate --from-json …",
         );
         assert!(
             table.starts_with("Sampler ablation over 2 training seeds' models"),
+            "{table}"
+        );
+        assert!(
+            table.contains("(`cargo xtask ablate --from-json …`)"),
             "{table}"
         );
         assert!(
@@ -1771,7 +1790,7 @@ mod tests {
                 &both,
                 4,
                 25,
-                &threads,
+                "cargo xtask ablate",
             );
             let named = if seeds == 1 {
                 "Sampler ablation of `lasa-xflowmp-seed0.safetensors` (the choice adopted into \
@@ -1794,6 +1813,34 @@ mod tests {
     }
 
     /// `ablate`'s options parsed from a command line, as clap gives them to `run`.
+    #[test]
+    fn the_table_names_the_mode_it_was_made_in() {
+        let command = |argv: &[&str]| producing_command(&parse_ablate(argv).unwrap());
+        assert_eq!(command(&["ablate"]), "cargo xtask ablate");
+        assert_eq!(
+            command(&["ablate", "--write"]),
+            "cargo xtask ablate --write"
+        );
+        assert_eq!(
+            command(&["ablate", "--single", "--tracking", "0,1"]),
+            "cargo xtask ablate --single"
+        );
+        // A decision read back from stored rows that writes nothing says so (session 32 found
+        // such a table claiming `--write`).
+        assert_eq!(
+            command(&["ablate", "--from-json", "a.json,b.json"]),
+            "cargo xtask ablate --from-json …"
+        );
+        assert_eq!(
+            command(&["ablate", "--from-json", "a.json", "--write"]),
+            "cargo xtask ablate --from-json … --write"
+        );
+        assert_eq!(
+            command(&["ablate", "--compare", "a=s0.json", "--write"]),
+            "cargo xtask ablate --compare … --write"
+        );
+    }
+
     fn parse_ablate(argv: &[&str]) -> Result<AblateArgs, clap::Error> {
         #[derive(clap::Parser)]
         struct Cli {
