@@ -431,18 +431,9 @@ fn evaluate(
     threads: usize,
     figures: bool,
 ) -> anyhow::Result<MethodResult> {
-    if figures && matches!(bench, Bench::Rpm | Bench::Lasa) {
-        let normaliser = planner
-            .normaliser()
-            .cloned()
-            .context("weights without a normaliser")?;
-        let canvas = bench
-            .canvas(&normaliser)
-            .context("a 2-D benchmark with a non-2-D normaliser")?;
-        draw_figures(planner, bench, method, groups, &normaliser, &canvas)?;
-    }
-    if figures && bench == Bench::Kinova {
-        draw_arm_figure(planner, method, groups)?;
+    if figures {
+        let dir = workspace_root().join("docs/img");
+        draw_figures(planner, bench, method, groups, &dir)?;
     }
     Ok(evaluate_planner(planner, groups, n, threads)?.result)
 }
@@ -618,76 +609,149 @@ pub fn evaluate_planner(
     })
 }
 
-/// The arm on the first test task: the first feasible sample (else the first), over the shelf.
-fn draw_arm_figure(
-    planner: &mut Planner,
-    method: Method,
-    groups: &[xflowmp_data::TaskGroup],
-) -> anyhow::Result<()> {
-    let normaliser = planner
-        .normaliser()
-        .cloned()
-        .context("weights without a normaliser")?;
-    let plan = planner.plan(&groups[0].task, 25, 1000)?;
-    let feasible: Vec<bool> = plan.verdicts.iter().map(|v| v.success()).collect();
-    let dir = workspace_root().join("docs/img");
-    std::fs::create_dir_all(&dir)?;
-    let view = crate::plot::PlanView {
-        bench: Bench::Kinova,
-        title: String::new(),
-        normaliser: &normaliser,
-        task: &plan.task,
-        raw: &plan.raw,
-        projected: &plan.projected,
-        motions: &plan.motions,
-        feasible: &feasible,
-    };
-    crate::plot::draw_plan(
-        &view,
-        &dir.join(format!("kinova-{}-task0.svg", method.key())),
-    )?;
-    Ok(())
+/// Where a benchmark's figures are drawn: a 2-D benchmark's environment, or the arm's shelf
+/// scene (end-effector paths in two views).
+enum FigureCanvas {
+    Plane(xflowmp_data::Env2D),
+    Arm(Box<xflowmp_kinova::Scene>),
 }
 
-/// The paper's Figures 3 and 2 for a 2-D benchmark (RobotPointMass, LASA): samples of the first
-/// three test tasks over `canvas` (the environment) with their experts, and (XFlowMP) the
-/// evolution from noise over flow time.
+/// A group of motions (normalised units) in one colour, with its legend entry (the arm's
+/// pictures have a legend; the 2-D ones name the colours in the title).
+struct FigureLayer<'a> {
+    motions: &'a xflowmp_motion::MotionBatch,
+    rgb: [u8; 3],
+    opacity: f64,
+    label: &'a str,
+}
+
+impl FigureCanvas {
+    fn draw(
+        &self,
+        normaliser: &xflowmp_motion::Normaliser,
+        layers: &[FigureLayer<'_>],
+        task: &xflowmp_motion::Task,
+        title: &str,
+        path: &std::path::Path,
+    ) -> anyhow::Result<()> {
+        match self {
+            Self::Plane(env) => {
+                let layers: Vec<_> = layers
+                    .iter()
+                    .map(|l| xflowmp_data::Layer {
+                        motions: l.motions,
+                        rgb: l.rgb,
+                        opacity: l.opacity,
+                    })
+                    .collect();
+                xflowmp_data::save_motions_svg(
+                    path,
+                    env,
+                    normaliser,
+                    &layers,
+                    std::slice::from_ref(task),
+                    title,
+                )?;
+            }
+            Self::Arm(scene) => {
+                let motions: Vec<Vec<xflowmp_kinova::JointMotion>> = layers
+                    .iter()
+                    .map(|l| {
+                        (0..l.motions.batch())
+                            .map(|i| {
+                                xflowmp_kinova::JointMotion::from_normalised(
+                                    normaliser,
+                                    &l.motions.layout(),
+                                    &l.motions.row_vec(i),
+                                )
+                            })
+                            .collect()
+                    })
+                    .collect::<Result<_, _>>()?;
+                let layers: Vec<_> = layers
+                    .iter()
+                    .zip(&motions)
+                    .map(|(l, m)| xflowmp_kinova::plot::PathLayer {
+                        motions: m,
+                        rgb: l.rgb,
+                        opacity: l.opacity,
+                        label: l.label,
+                    })
+                    .collect();
+                xflowmp_kinova::plot::write_paths_svg(scene, &layers, title, path)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The paper's Figures 3 and 2 for one method on one benchmark: the samples of the first three
+/// test tasks over the environment with their experts, and (XFlowMP) the evolution from noise
+/// over flow time. On the arm also, for the first task, the first feasible sample (else the
+/// first) with its joint profiles against the limits (`kinova-<method>-task0-arm.svg`). The
+/// SVG files go to `dir` (`verify`: `docs/img/`).
 fn draw_figures(
     planner: &mut Planner,
     bench: Bench,
     method: Method,
     groups: &[xflowmp_data::TaskGroup],
-    normaliser: &xflowmp_motion::Normaliser,
-    canvas: &xflowmp_data::Env2D,
+    dir: &std::path::Path,
 ) -> anyhow::Result<()> {
-    use xflowmp_data::{save_motions_svg, Layer};
-    let dir = workspace_root().join("docs/img");
-    std::fs::create_dir_all(&dir)?;
+    let normaliser = planner
+        .normaliser()
+        .cloned()
+        .context("weights without a normaliser")?;
+    let canvas = match bench.canvas(&normaliser) {
+        Some(env) => FigureCanvas::Plane(env),
+        None if bench == Bench::Kinova => {
+            FigureCanvas::Arm(Box::new(xflowmp_kinova::Scene::gen3_shelf()?))
+        }
+        None => anyhow::bail!("a 2-D benchmark with a non-2-D normaliser"),
+    };
+    std::fs::create_dir_all(dir)?;
     for (k, g) in groups.iter().take(3).enumerate() {
         let plan = planner.plan(&g.task, 25, 1000 + k as u64)?;
-        save_motions_svg(
-            &dir.join(format!("{}-{}-task{k}.svg", bench.key(), method.key())),
-            canvas,
-            normaliser,
+        canvas.draw(
+            &normaliser,
             &[
-                Layer {
+                FigureLayer {
                     motions: &g.experts,
                     rgb: [120, 120, 120],
                     opacity: 0.5,
+                    label: "experts",
                 },
-                Layer {
+                FigureLayer {
                     motions: &plan.motions,
                     rgb: [31, 119, 180],
                     opacity: 0.8,
+                    label: "samples",
                 },
             ],
-            std::slice::from_ref(&g.task),
+            &g.task,
             &format!(
                 "{} — test task {k}: experts (grey), samples (blue), {} of 25 feasible",
                 method.key(),
                 plan.successes()
             ),
+            &dir.join(format!("{}-{}-task{k}.svg", bench.key(), method.key())),
         )?;
+        if k == 0 && bench == Bench::Kinova {
+            let feasible: Vec<bool> = plan.verdicts.iter().map(|v| v.success()).collect();
+            let view = crate::plot::PlanView {
+                bench,
+                title: String::new(),
+                normaliser: &normaliser,
+                task: &plan.task,
+                raw: &plan.raw,
+                projected: &plan.projected,
+                motions: &plan.motions,
+                feasible: &feasible,
+            };
+            crate::plot::draw_plan(
+                &view,
+                &dir.join(format!("kinova-{}-task0-arm.svg", method.key())),
+            )?;
+        }
     }
     if method == Method::XFlowMp {
         let at = [0.25, 0.5, 0.75, 0.9];
@@ -700,21 +764,35 @@ fn draw_figures(
                 .map(<[f32]>::to_vec)
                 .collect();
             let batch = xflowmp_motion::MotionBatch::from_rows(layout, &rows)?;
-            save_motions_svg(
+            // Over the task's experts, so that the picture shows where the states are going;
+            // purple, apart from the arm's red end pose and goal.
+            canvas.draw(
+                &normaliser,
+                &[
+                    FigureLayer {
+                        motions: &groups[0].experts,
+                        rgb: [120, 120, 120],
+                        opacity: 0.5,
+                        label: "experts",
+                    },
+                    FigureLayer {
+                        motions: &batch,
+                        rgb: [148, 103, 189],
+                        opacity: 0.8,
+                        label: "states",
+                    },
+                ],
+                &groups[0].task,
+                &format!(
+                    "XFlowMP evolution at s = {:.2}: {} states (purple), experts (grey)",
+                    snap.s,
+                    batch.batch()
+                ),
                 &dir.join(format!(
                     "{}-xflowmp-evolution-s{:.2}.svg",
                     bench.key(),
                     snap.s
                 )),
-                canvas,
-                normaliser,
-                &[Layer {
-                    motions: &batch,
-                    rgb: [214, 39, 40],
-                    opacity: 0.8,
-                }],
-                std::slice::from_ref(&groups[0].task),
-                &format!("XFlowMP evolution at s = {:.2}", snap.s),
             )?;
         }
     }
@@ -1232,6 +1310,37 @@ mod tests {
         assert!(!json.contains("mmd_generated"));
         let back: StageMetrics = serde_json::from_str(&json).unwrap();
         assert!(back.per_task.mmd_reference.is_empty());
+    }
+
+    #[test]
+    fn the_arm_gets_the_papers_figures_from_the_shipped_weights() {
+        let weights = shipped_weights(Bench::Kinova, Method::XFlowMp);
+        let mut planner = load_planner(Bench::Kinova, &weights, None).unwrap();
+        let data = Bench::Kinova.dataset(false).unwrap();
+        let groups = &data.test.by_task()[..1];
+        let dir = std::env::temp_dir().join(format!("xflowmp-figures-{}", std::process::id()));
+        draw_figures(&mut planner, Bench::Kinova, Method::XFlowMp, groups, &dir).unwrap();
+        let read = |name: &str| {
+            std::fs::read_to_string(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
+        };
+        // Figure 3: every sample's end-effector path over the experts', in two views.
+        let samples = read("kinova-xflowmp-task0.svg");
+        assert!(samples.contains("xflowmp — test task 0: experts (grey), samples (blue)"));
+        assert!(samples.contains("of 25 feasible"));
+        let paths = |colour: &str| samples.matches(colour).count();
+        // 25 samples and one legend entry, in each of the two views.
+        assert_eq!(paths("stroke=\"#1F77B4\""), 2 * (25 + 1));
+        // The one sample with its joint profiles.
+        assert!(read("kinova-xflowmp-task0-arm.svg").contains("joint_7"));
+        // Figure 2: the states at four flow times.
+        for s in ["0.25", "0.50", "0.75", "0.90"] {
+            let svg = read(&format!("kinova-xflowmp-evolution-s{s}.svg"));
+            assert!(
+                svg.contains(&format!("XFlowMP evolution at s = {s}: 10 states")),
+                "{s}"
+            );
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

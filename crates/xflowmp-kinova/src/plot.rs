@@ -1,7 +1,11 @@
-//! An SVG picture of a planned motion: the end-effector path through the scene in two
-//! orthographic projections (top x–y, side x–z), with the arm skeleton (link frame origins) at
-//! the first (green) and last (red) sample, and every joint profile `q_j(t)` against its limits
-//! (dashed).
+//! SVG pictures of planned motions in two orthographic projections of the scene (top x–y,
+//! side x–z), with the arm skeleton (link frame origins) at the first (green) and last (red)
+//! sample:
+//! * [`motion_svg`]: one motion's end-effector path and every joint profile `q_j(t)` against its
+//!   limits (dashed);
+//! * [`paths_svg`]: the end-effector paths of groups of motions in their own colours (samples
+//!   over their experts, or the states of an integration at one flow time), the arm's
+//!   counterpart of the paper's Figures 3 and 2.
 
 use std::path::Path;
 
@@ -32,22 +36,15 @@ pub fn motion_svg(scene: &Scene, motion: &JointMotion) -> Result<String> {
         });
     }
     let chain = scene.chain();
-    let path: Vec<[f64; 3]> = motion
-        .positions
-        .iter()
-        .map(|q| chain.end_pose(q).map(|p| p.translation.vector.into()))
-        .collect::<Result<_>>()?;
-    let skeleton = |q: &[f64]| -> Result<Vec<[f64; 3]>> {
-        Ok(chain
-            .forward_kinematics(q)?
-            .iter()
-            .map(|p| p.translation.vector.into())
-            .collect())
-    };
-    let arms = [
-        skeleton(&motion.positions[0])?,
-        skeleton(&motion.positions[motion.len() - 1])?,
-    ];
+    let path = end_effector_path(scene, motion)?;
+    let arms = arms_at_ends(scene, motion)?;
+    let series = [PathSeries {
+        paths: std::slice::from_ref(&path),
+        rgb: [0, 0, 255],
+        opacity: 1.0,
+        width: 2,
+        label: "end effector",
+    }];
     let rows = motion.dof().div_ceil(JOINT_COLUMNS);
     let height = VIEW_HEIGHT + rows as u32 * JOINT_ROW_HEIGHT;
     let mut svg = String::new();
@@ -57,7 +54,7 @@ pub fn motion_svg(scene: &Scene, motion: &JointMotion) -> Result<String> {
         let (upper, lower) = root.split_vertically(VIEW_HEIGHT);
         let views = upper.split_evenly((1, 2));
         let view = |k: usize, axes, caption, y_desc| {
-            draw_projection(&views[k], scene, &path, &arms, axes, caption, y_desc)
+            draw_projection(&views[k], scene, &series, &arms, axes, caption, y_desc)
         };
         view(0, (0, 1), "top view (x–y)", "y (m)")?;
         view(1, (0, 2), "side view (x–z)", "z (m)")?;
@@ -77,6 +74,127 @@ pub fn write_motion_svg(scene: &Scene, motion: &JointMotion, path: impl AsRef<Pa
     write_atomic(path.as_ref(), motion_svg(scene, motion)?.as_bytes())
 }
 
+/// One group of motions [`paths_svg`] draws in one colour, named once in the legend.
+#[derive(Debug, Clone, Copy)]
+pub struct PathLayer<'a> {
+    /// The motions (each of the scene's degrees of freedom).
+    pub motions: &'a [JointMotion],
+    /// Line colour.
+    pub rgb: [u8; 3],
+    /// Line opacity in `[0, 1]`.
+    pub opacity: f64,
+    /// Legend entry.
+    pub label: &'a str,
+}
+
+/// The SVG text of the end-effector paths of every motion of `layers` through `scene`, in the
+/// top (x–y) and side (x–z) views, layers drawn in order (the last on top), with the arm at the
+/// first and last sample of the first layer's first motion, under `title`.
+///
+/// An empty set of motions, or a motion whose degrees of freedom are not the scene's, is a
+/// [`KinError::Dimension`].
+pub fn paths_svg(scene: &Scene, layers: &[PathLayer<'_>], title: &str) -> Result<String> {
+    let first = layers
+        .iter()
+        .find_map(|l| l.motions.first())
+        .ok_or(KinError::Dimension {
+            what: "motions to draw",
+            expected: 1,
+            got: 0,
+        })?;
+    let paths: Vec<Vec<Vec<[f64; 3]>>> = layers
+        .iter()
+        .map(|l| {
+            l.motions
+                .iter()
+                .map(|m| end_effector_path(scene, m))
+                .collect()
+        })
+        .collect::<Result<_>>()?;
+    let series: Vec<PathSeries<'_>> = layers
+        .iter()
+        .zip(&paths)
+        .map(|(l, p)| PathSeries {
+            paths: p,
+            rgb: l.rgb,
+            opacity: l.opacity,
+            width: 1,
+            label: l.label,
+        })
+        .collect();
+    let arms = arms_at_ends(scene, first)?;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (WIDTH, VIEW_HEIGHT + 40)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let root = root.titled(title, ("sans-serif", 20)).map_err(plot_err)?;
+        let views = root.split_evenly((1, 2));
+        for (k, (axes, caption, y_desc)) in [
+            ((0, 1), "top view (x–y)", "y (m)"),
+            ((0, 2), "side view (x–z)", "z (m)"),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            draw_projection(&views[k], scene, &series, &arms, axes, caption, y_desc)?;
+        }
+        root.present().map_err(plot_err)?;
+    }
+    Ok(svg)
+}
+
+/// Writes [`paths_svg`] to `path` atomically.
+pub fn write_paths_svg(
+    scene: &Scene,
+    layers: &[PathLayer<'_>],
+    title: &str,
+    path: impl AsRef<Path>,
+) -> Result<()> {
+    write_atomic(path.as_ref(), paths_svg(scene, layers, title)?.as_bytes())
+}
+
+/// Paths drawn in one style by [`draw_projection`], labelled once.
+struct PathSeries<'a> {
+    paths: &'a [Vec<[f64; 3]>],
+    rgb: [u8; 3],
+    opacity: f64,
+    width: u32,
+    label: &'a str,
+}
+
+/// The end effector's position at every sample of `motion`.
+fn end_effector_path(scene: &Scene, motion: &JointMotion) -> Result<Vec<[f64; 3]>> {
+    if motion.dof() != scene.dof() {
+        return Err(KinError::Dimension {
+            what: "motion degrees of freedom",
+            expected: scene.dof(),
+            got: motion.dof(),
+        });
+    }
+    let chain = scene.chain();
+    motion
+        .positions
+        .iter()
+        .map(|q| chain.end_pose(q).map(|p| p.translation.vector.into()))
+        .collect()
+}
+
+/// The arm skeletons (link frame origins) at the first and last sample of `motion`.
+fn arms_at_ends(scene: &Scene, motion: &JointMotion) -> Result<[Vec<[f64; 3]>; 2]> {
+    let skeleton = |q: &[f64]| -> Result<Vec<[f64; 3]>> {
+        Ok(scene
+            .chain()
+            .forward_kinematics(q)?
+            .iter()
+            .map(|p| p.translation.vector.into())
+            .collect())
+    };
+    Ok([
+        skeleton(&motion.positions[0])?,
+        skeleton(&motion.positions[motion.len() - 1])?,
+    ])
+}
+
 /// Range `[min − pad, max + pad]` of some values.
 fn span(values: impl Iterator<Item = f64>, pad: f64) -> (f64, f64) {
     let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
@@ -88,18 +206,22 @@ fn span(values: impl Iterator<Item = f64>, pad: f64) -> (f64, f64) {
 fn draw_projection(
     area: &DrawingArea<SVGBackend<'_>, Shift>,
     scene: &Scene,
-    path: &[[f64; 3]],
+    series: &[PathSeries<'_>],
     arms: &[Vec<[f64; 3]>; 2],
     (a, b): (usize, usize),
     caption: &str,
     y_desc: &str,
 ) -> Result<()> {
-    // The view spans the shelf (not the floor slab) and the path.
+    // The view spans the shelf (not the floor slab) and the paths.
     let shelf: Vec<[f64; 3]> = scene
         .cells()
         .iter()
         .flat_map(|c| [c.min, c.max])
-        .chain(path.iter().copied())
+        .chain(
+            series
+                .iter()
+                .flat_map(|s| s.paths.iter().flatten().copied()),
+        )
         .chain(arms.iter().flatten().copied())
         .collect();
     let (x0, x1) = span(shelf.iter().map(|p| p[a]), 0.12);
@@ -153,15 +275,23 @@ fn draw_projection(
                 PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(1))
             });
     }
-    chart
-        .draw_series(LineSeries::new(
-            path.iter().map(|p| (p[a], p[b])),
-            BLUE.stroke_width(2),
-        ))
-        .map_err(plot_err)?
-        .label("end effector")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLUE.stroke_width(2)));
-    if let (Some(s), Some(e)) = (path.first(), path.last()) {
+    for s in series {
+        let [r, g, bl] = s.rgb;
+        let style = RGBColor(r, g, bl).mix(s.opacity).stroke_width(s.width);
+        for (k, path) in s.paths.iter().enumerate() {
+            let drawn = chart
+                .draw_series(LineSeries::new(path.iter().map(|p| (p[a], p[b])), style))
+                .map_err(plot_err)?;
+            if k == 0 {
+                drawn
+                    .label(s.label)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], style));
+            }
+        }
+    }
+    // The first path's ends: of a plan's samples or experts, the task's start and goal.
+    let first_path = series.iter().find_map(|s| s.paths.first());
+    if let Some((s, e)) = first_path.and_then(|p| Some((p.first()?, p.last()?))) {
         chart
             .draw_series([
                 Circle::new((s[a], s[b]), 4, green.filled()),

@@ -1,6 +1,6 @@
 //! A planned motion of the scene exported as a ROS JointTrajectory and drawn as SVG.
 
-use xflowmp_kinova::plot::{motion_svg, write_motion_svg};
+use xflowmp_kinova::plot::{motion_svg, paths_svg, write_motion_svg, write_paths_svg, PathLayer};
 use xflowmp_kinova::prelude::*;
 use xflowmp_motion::{Channel, MotionLayout, Normaliser};
 
@@ -82,6 +82,81 @@ fn svg_shows_path_views_and_joint_limits() {
     let short = JointMotion::from_positions(vec![vec![0.0; 3], vec![0.1; 3]], 1.0).unwrap();
     assert!(matches!(
         motion_svg(&s, &short),
+        Err(KinError::Dimension { .. })
+    ));
+}
+
+#[test]
+fn paths_svg_draws_every_motion_of_every_layer_with_one_legend_entry_each() {
+    let s = Scene::gen3_shelf().unwrap();
+    let (jm, ..) = motion(&s);
+    // A second motion, the first with joint 1 offset: a different end-effector path.
+    let mut shifted = jm.positions.clone();
+    for q in &mut shifted {
+        q[0] += 0.2;
+    }
+    let other = JointMotion::from_positions(shifted, 4.0).unwrap();
+    let experts = [jm.clone()];
+    let samples = [jm.clone(), other.clone(), other];
+    let layers = [
+        PathLayer {
+            motions: &experts,
+            rgb: [120, 120, 120],
+            opacity: 0.5,
+            label: "experts",
+        },
+        PathLayer {
+            motions: &samples,
+            rgb: [31, 119, 180],
+            opacity: 0.8,
+            label: "samples",
+        },
+    ];
+    let svg = paths_svg(&s, &layers, "test task 0").unwrap();
+    assert!(svg.starts_with("<svg"));
+    for text in ["test task 0", "top view", "side view", "experts", "samples"] {
+        assert!(svg.contains(text), "{text} missing");
+    }
+    // Each label once per view, however many motions its layer has.
+    assert_eq!(svg.matches("\nsamples\n").count(), 2);
+    // In each of the two views: a polyline per motion in its layer's colour and opacity, and
+    // one for its legend entry.
+    let lines = |colour: &str| {
+        svg.matches(&format!("<polyline fill=\"none\" {colour}"))
+            .count()
+    };
+    assert_eq!(lines("opacity=\"0.8\" stroke=\"#1F77B4\""), 2 * (3 + 1));
+    assert_eq!(lines("opacity=\"0.5\" stroke=\"#787878\""), 2 * (1 + 1));
+    assert!(!svg.contains("joint_1"), "no joint panels");
+    let dir = std::env::temp_dir().join(format!("xflowmp-kinova-paths-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("paths.svg");
+    write_paths_svg(&s, &layers, "test task 0", &path).unwrap();
+    assert_eq!(std::fs::read_to_string(&path).unwrap(), svg);
+    std::fs::remove_dir_all(&dir).unwrap();
+    // Nothing to draw, or a motion of another arm, is an error, not a panic.
+    let none = [PathLayer {
+        motions: &[],
+        rgb: [0, 0, 0],
+        opacity: 1.0,
+        label: "none",
+    }];
+    assert!(matches!(
+        paths_svg(&s, &none, "empty"),
+        Err(KinError::Dimension {
+            what: "motions to draw",
+            ..
+        })
+    ));
+    let short = [JointMotion::from_positions(vec![vec![0.0; 3], vec![0.1; 3]], 1.0).unwrap()];
+    let wrong = [PathLayer {
+        motions: &short,
+        rgb: [0, 0, 0],
+        opacity: 1.0,
+        label: "three joints",
+    }];
+    assert!(matches!(
+        paths_svg(&s, &wrong, "wrong arm"),
         Err(KinError::Dimension { .. })
     ));
 }
