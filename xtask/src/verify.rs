@@ -764,27 +764,27 @@ fn draw_figures(
                 .map(<[f32]>::to_vec)
                 .collect();
             let batch = xflowmp_motion::MotionBatch::from_rows(layout, &rows)?;
-            // Over the task's experts, so that the picture shows where the states are going;
+            // Under the task's experts, so that the picture shows where the states are going;
             // purple, apart from the arm's red end pose and goal.
             canvas.draw(
                 &normaliser,
                 &[
                     FigureLayer {
-                        motions: &groups[0].experts,
-                        rgb: [120, 120, 120],
-                        opacity: 0.5,
-                        label: "experts",
-                    },
-                    FigureLayer {
                         motions: &batch,
                         rgb: [148, 103, 189],
-                        opacity: 0.8,
+                        opacity: 0.6,
                         label: "states",
+                    },
+                    FigureLayer {
+                        motions: &groups[0].experts,
+                        rgb: [60, 60, 60],
+                        opacity: 0.9,
+                        label: "experts",
                     },
                 ],
                 &groups[0].task,
                 &format!(
-                    "XFlowMP evolution at s = {:.2}: {} states (purple), experts (grey)",
+                    "XFlowMP evolution at s = {:.2}: {} states (purple), experts (dark grey)",
                     snap.s,
                     batch.batch()
                 ),

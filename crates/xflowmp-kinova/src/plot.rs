@@ -89,13 +89,14 @@ pub struct PathLayer<'a> {
 
 /// The SVG text of the end-effector paths of every motion of `layers` through `scene`, in the
 /// top (x–y) and side (x–z) views, layers drawn in order (the last on top), with the arm at the
-/// first and last sample of the first layer's first motion, under `title`.
+/// first and last sample of the top layer's first motion, under `title`.
 ///
 /// An empty set of motions, or a motion whose degrees of freedom are not the scene's, is a
 /// [`KinError::Dimension`].
 pub fn paths_svg(scene: &Scene, layers: &[PathLayer<'_>], title: &str) -> Result<String> {
-    let first = layers
+    let top = layers
         .iter()
+        .rev()
         .find_map(|l| l.motions.first())
         .ok_or(KinError::Dimension {
             what: "motions to draw",
@@ -122,7 +123,7 @@ pub fn paths_svg(scene: &Scene, layers: &[PathLayer<'_>], title: &str) -> Result
             label: l.label,
         })
         .collect();
-    let arms = arms_at_ends(scene, first)?;
+    let arms = arms_at_ends(scene, top)?;
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (WIDTH, VIEW_HEIGHT + 40)).into_drawing_area();
@@ -289,9 +290,9 @@ fn draw_projection(
             }
         }
     }
-    // The first path's ends: of a plan's samples or experts, the task's start and goal.
-    let first_path = series.iter().find_map(|s| s.paths.first());
-    if let Some((s, e)) = first_path.and_then(|p| Some((p.first()?, p.last()?))) {
+    // The top path's ends: of a plan's samples or experts, the task's start and goal.
+    let top_path = series.iter().rev().find_map(|s| s.paths.first());
+    if let Some((s, e)) = top_path.and_then(|p| Some((p.first()?, p.last()?))) {
         chart
             .draw_series([
                 Circle::new((s[a], s[b]), 4, green.filled()),
