@@ -28,15 +28,9 @@ fn plot_err<E: std::fmt::Display>(e: E) -> KinError {
 
 /// The SVG text of `motion` in `scene`.
 pub fn motion_svg(scene: &Scene, motion: &JointMotion) -> Result<String> {
-    if motion.dof() != scene.dof() {
-        return Err(KinError::Dimension {
-            what: "motion degrees of freedom",
-            expected: scene.dof(),
-            got: motion.dof(),
-        });
-    }
-    let chain = scene.chain();
+    // Checks the motion's degrees of freedom against the scene's first.
     let path = end_effector_path(scene, motion)?;
+    let chain = scene.chain();
     let arms = arms_at_ends(scene, motion)?;
     let series = [PathSeries {
         paths: std::slice::from_ref(&path),
