@@ -407,7 +407,7 @@ fn covariance(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3], n: f64) -> [[f64; 3]; 3] {
 /// The inverse of a 3 × 3 matrix by its adjugate, `C⁻¹ = adj(C) / det C`; `None` when `C` is
 /// singular (a noise-free path at `s = 1`). Written out because the closed form for 3 × 3 is
 /// exact and allocation-free, where faer's dense factorisations are built for large matrices.
-fn inverse3(c: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
+pub(crate) fn inverse3(c: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
     // Cofactor of entry (i, j): the signed minor, by cyclic indices.
     let cofactor = |i: usize, j: usize| {
         let (i1, i2, j1, j2) = ((i + 1) % 3, (i + 2) % 3, (j + 1) % 3, (j + 2) % 3);

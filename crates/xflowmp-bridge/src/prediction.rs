@@ -165,6 +165,80 @@ impl PredictionMap {
         }
     }
 
+    /// The end point the drift points at, `x̂1 = B⁻¹ (v − A x_s)`, for one flat motion: the
+    /// inverse of [`PredictionMap::apply`], so that a network that outputs the drift `v` (the
+    /// velocity parameterisation) still gives a denoised motion to look at. For the linear path
+    /// it is `x̂1 = x_s + (1 − s) v`. `InvalidParameter` when `B` is singular (no path is at
+    /// `s < 1 − gap`).
+    pub fn endpoint<T: Real>(
+        &self,
+        layout: &MotionLayout,
+        x_s: &[T],
+        v: &[T],
+        out: &mut [T],
+    ) -> Result<(), crate::BridgeError> {
+        let w = layout.width();
+        let whole = v.len().div_ceil(w).max(1) * w;
+        for (what, len) in [("v", v.len()), ("x_s", x_s.len()), ("out", out.len())] {
+            if len != whole {
+                return Err(crate::BridgeError::ShapeMismatch {
+                    what,
+                    expected: whole,
+                    got: len,
+                });
+            }
+        }
+        let b_inv =
+            crate::bridge::inverse3(&self.b).ok_or(crate::BridgeError::InvalidParameter {
+                name: "B",
+                value: 0.0,
+                why: "the prediction map's B is singular: no end point can be read off the drift",
+            })?;
+        let d = layout.dof;
+        let c3 = layout.channels();
+        for ((xr, vr), or) in x_s
+            .chunks_exact(c3)
+            .zip(v.chunks_exact(c3))
+            .zip(out.chunks_exact_mut(c3))
+        {
+            for j in 0..d {
+                let xv = [xr[j].to_f64(), xr[d + j].to_f64(), xr[2 * d + j].to_f64()];
+                let vv = [vr[j].to_f64(), vr[d + j].to_f64(), vr[2 * d + j].to_f64()];
+                let r: [f64; 3] = std::array::from_fn(|c| {
+                    vv[c] - (0..3).map(|k| self.a[c][k] * xv[k]).sum::<f64>()
+                });
+                for c in 0..3 {
+                    let y: f64 = (0..3).map(|k| b_inv[c][k] * r[k]).sum();
+                    or[c * d + j] = T::from_f64(y);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// `v ← v + λ B δ` for one flat motion: the drift change that moves the end point the
+    /// drift points at by `λ δ` (`x̂1 → x̂1 + λ δ`, by linearity of `v = A x_s + B x̂1`).
+    pub fn shift_endpoint<T: Real>(
+        &self,
+        layout: &MotionLayout,
+        delta: &[T],
+        lambda: f64,
+        v: &mut [T],
+    ) {
+        let d = layout.dof;
+        let c3 = layout.channels();
+        for (dr, vr) in delta.chunks_exact(c3).zip(v.chunks_exact_mut(c3)) {
+            for j in 0..d {
+                let dv = [dr[j].to_f64(), dr[d + j].to_f64(), dr[2 * d + j].to_f64()];
+                for c in 0..3 {
+                    let add: f64 = (0..3).map(|k| self.b[c][k] * dv[k]).sum();
+                    let i = c * d + j;
+                    vr[i] = T::from_f64(vr[i].to_f64() + lambda * add);
+                }
+            }
+        }
+    }
+
     /// `g_x̂1 = Bᵀ g_v` for one flat motion: the gradient through the map.
     pub fn apply_b_transpose<T: Real>(&self, layout: &MotionLayout, g: &mut [T]) {
         let d = layout.dof;
@@ -245,6 +319,56 @@ mod tests {
             let rhs: f64 = y.iter().zip(&btg).map(|(a, b)| a * b).sum();
             prop_assert!((lhs - rhs).abs() < 1e-9 * (1.0 + lhs.abs()));
         }
+    }
+
+    proptest! {
+        /// `endpoint` inverts `apply`: the end point read off the drift is the one that made it,
+        /// and shifting it by `λ δ` moves the drift by `λ B δ`.
+        #[test]
+        fn endpoint_inverts_the_map_and_shifts_move_it(
+            s in 0.0f64..0.95,
+            seed in 0u64..1000,
+            which in 0usize..6,
+            lambda in -2.0f64..2.0,
+        ) {
+            use rand::{Rng, SeedableRng};
+            let layout = MotionLayout::new(3, 2).unwrap();
+            let m = PATHS[which].prediction_map(s, DATA_PARAM_GAP);
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let w = layout.width();
+            let xs: Vec<f64> = (0..w).map(|_| rng.gen_range(-2.0..2.0)).collect();
+            let x1: Vec<f64> = (0..w).map(|_| rng.gen_range(-2.0..2.0)).collect();
+            let delta: Vec<f64> = (0..w).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            let mut v = vec![0.0; w];
+            m.apply(&layout, &xs, &x1, &mut v);
+            let mut back = vec![0.0; w];
+            m.endpoint(&layout, &xs, &v, &mut back).unwrap();
+            for (a, b) in back.iter().zip(&x1) {
+                prop_assert!((a - b).abs() < 1e-7 * (1.0 + b.abs()), "{a} vs {b}");
+            }
+            m.shift_endpoint(&layout, &delta, lambda, &mut v);
+            m.endpoint(&layout, &xs, &v, &mut back).unwrap();
+            for ((a, b), dl) in back.iter().zip(&x1).zip(&delta) {
+                let want = b + lambda * dl;
+                prop_assert!((a - want).abs() < 1e-7 * (1.0 + want.abs()), "{a} vs {want}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_linear_paths_endpoint_is_x_plus_one_minus_s_times_v() {
+        let layout = MotionLayout::new(2, 1).unwrap();
+        let m = MeanPath::Linear.prediction_map(0.75, DATA_PARAM_GAP);
+        let (xs, v) = (
+            [1.0f64, 2.0, 3.0, 4.0, 5.0, 6.0],
+            [4.0f64, 0.0, -4.0, 8.0, 1.0, 2.0],
+        );
+        let mut out = [0.0f64; 6];
+        m.endpoint(&layout, &xs, &v, &mut out).unwrap();
+        assert_eq!(out, [2.0, 2.0, 2.0, 6.0, 5.25, 6.5]);
+        assert!(m
+            .endpoint(&layout, &xs[..5], &v[..5], &mut out[..5])
+            .is_err());
     }
 
     #[test]

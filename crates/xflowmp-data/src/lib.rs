@@ -15,6 +15,8 @@
 //! * Datasets are self-describing safetensors files ([`dataset`]) in [`cache_dir`]; the
 //!   loader gives a [`MotionBatch`](xflowmp_motion::MotionBatch), the tasks and the
 //!   [`Normaliser`](xflowmp_motion::Normaliser), and experts grouped per test task.
+//! * A differentiable clearance cost over a trajectory and the push that clears it ([`cost`]),
+//!   for any [`CollisionChecker`]: what the planner's cost-guided sampling asks of a world.
 //! * SVG plots of an environment with motions over it ([`plot`]).
 //! * SHA-256 digests of files and configurations ([`hash`]): the LASA wheel's check, the
 //!   weights an ablation row was measured on, the cache's file names.
@@ -27,6 +29,7 @@
 
 mod assemble;
 pub mod checker;
+pub mod cost;
 pub mod dataset;
 mod env2d;
 mod error;
