@@ -18,6 +18,7 @@ use crate::sample::write_atomic;
 use crate::train::TRAINING_INFO_KEY;
 use crate::verify::{
     class_references, evaluate_planner, expert_stats, paired_t, MethodResult, StageMetrics,
+    Unguided, UnguidedStage,
 };
 
 /// Options of `ablate`.
@@ -70,6 +71,13 @@ pub struct AblateArgs {
     /// row per combination).
     #[arg(long, value_delimiter = ',', requires = "single")]
     pub prior_scale: Vec<f64>,
+    /// With `--single`: one row per guidance setting (`SamplerSettings::guidance`),
+    /// `;`-separated, each `off` or JSON as `sample --guidance`, e.g.
+    /// `'off;{"start":0.5,"strength":1,"clearance":0.03,"smoothing":12,"iterations":6}'` (with
+    /// the other lists, one row per combination). Guided rows must also keep their mean TJ
+    /// before repair within [`GUIDED_SMOOTHNESS_GUARD`] × the experts'.
+    #[arg(long, value_delimiter = ';', value_parser = crate::bench::parse_guidance, requires = "single")]
+    pub guidance: Vec<crate::bench::GuidanceArg>,
     /// With `--single`: this solver (JSON, as `sample --solver`) instead of the recorded one,
     /// with the probability-flow drift for an ODE solver and the SDE drift for a stochastic one.
     #[arg(long)]
@@ -570,6 +578,7 @@ fn mean_over_seeds(label: &str, rows: Vec<Row>) -> anyhow::Result<Row> {
         plan_time_median_s: mean(|r| r.result.plan_time_median_s),
         plan_time_std_s: mean(|r| r.result.plan_time_std_s),
         threads: first.result.threads,
+        unguided: unguided_seed_mean(&rows),
     };
     Ok(Row {
         label: format!(
@@ -586,6 +595,21 @@ fn mean_over_seeds(label: &str, rows: Vec<Row>) -> anyhow::Result<Row> {
         measured_on: None,
         seed_threads: thread_counts(&rows),
         result,
+    })
+}
+
+/// The mean over seeds of the rows' unguided stages ([`StageMetrics::seed_mean`] and the mean
+/// of the median plan times), when every row has one.
+fn unguided_seed_mean(rows: &[Row]) -> Option<UnguidedStage> {
+    let stages: Vec<&UnguidedStage> = rows
+        .iter()
+        .map(|r| r.result.unguided.as_ref())
+        .collect::<Option<_>>()?;
+    let before: Vec<&StageMetrics> = stages.iter().map(|u| &u.before_repair).collect();
+    Some(UnguidedStage {
+        before_repair: StageMetrics::seed_mean(&before)?,
+        plan_time_median_s: stages.iter().map(|u| u.plan_time_median_s).sum::<f64>()
+            / stages.len() as f64,
     })
 }
 
@@ -719,7 +743,7 @@ fn measure_rows(
     let done = rows.len();
     for (label, settings) in rows_to_run.into_iter().skip(done) {
         planner.settings = settings.clone();
-        let e = evaluate_planner(planner, groups, args.n, threads)
+        let e = evaluate_planner(planner, groups, args.n, threads, Unguided::Skip)
             .with_context(|| format!("ablation row '{label}'"))?;
         eprintln!(
             "{label:34} network evals {:6.1}  MMD {:7.3} (raw {:7.3})  TJ raw median {:10.3e}  feasible {}/{}  ok {:.2} (raw {:.2})  {:.3} s",
@@ -916,6 +940,12 @@ fn ensure_same_kind(
 /// and tied the lowest MMD).
 pub const SMOOTHNESS_GUARD: f64 = 10.0;
 
+/// A guided row is not a candidate when its motions' mean TJ *before* the repair exceeds this
+/// multiple of the experts' mean TJ: guidance that clears the obstacles by bending the samples
+/// sharply would hand the user a jerkier plan than the repair does (the guidance issue's bound
+/// on guided motions, 3× the experts').
+pub const GUIDED_SMOOTHNESS_GUARD: f64 = 3.0;
+
 /// Two rows tie on MMD when the higher mean is within this fraction of the lower, whatever
 /// the paired test says: retraining the same configuration with another seed moves MMD by more
 /// (LASA XFlowMP over three seeds 0.948 ± 0.015, RobotPointMass FM two seeds 3 % apart), so a
@@ -948,6 +978,10 @@ fn rule_stages(rows: &[Row], samples: usize, experts_tj: f64) -> Vec<Stage> {
         .iter()
         .copied()
         .filter(|&i| rows[i].result.metrics.tj_mean <= SMOOTHNESS_GUARD * experts_tj)
+        .filter(|&i| {
+            rows[i].settings.guidance.is_none()
+                || rows[i].result.without_repair.tj_mean <= GUIDED_SMOOTHNESS_GUARD * experts_tj
+        })
         .collect();
     let candidates = if smooth.is_empty() { all } else { smooth };
     let best = candidates
@@ -1043,10 +1077,18 @@ fn single_rows(
     let weights = values_or(&args.repair_weight, settings.repair_weight);
     let betas = values_or(&args.tracking, settings.derivative_tracking);
     let taus = values_or(&args.prior_scale, settings.prior_scale);
+    let guidances: Vec<Option<xflowmp::Guidance>> = if args.guidance.is_empty() {
+        vec![settings.guidance]
+    } else {
+        args.guidance.iter().map(|g| g.0).collect()
+    };
     let mut rows = Vec::new();
     for &w in &weights {
         for &beta in &betas {
-            for &tau in &taus {
+            for (&tau, &guidance) in taus
+                .iter()
+                .flat_map(|t| guidances.iter().map(move |g| (t, g)))
+            {
                 let mut row_label = label.to_string();
                 if !args.repair_weight.is_empty() {
                     row_label = format!("{row_label}, repair w {w:e}");
@@ -1057,10 +1099,14 @@ fn single_rows(
                 if !args.prior_scale.is_empty() {
                     row_label = format!("{row_label}, prior τ {tau}");
                 }
+                if !args.guidance.is_empty() {
+                    row_label = format!("{row_label}, {}", guidance_label(guidance.as_ref()));
+                }
                 let row = SamplerSettings {
                     repair_weight: w,
                     derivative_tracking: beta,
                     prior_scale: tau,
+                    guidance,
                     ..settings.clone()
                 };
                 rows.push((row_label, row));
@@ -1068,6 +1114,23 @@ fn single_rows(
         }
     }
     rows
+}
+
+/// A row label's words for a guidance setting.
+fn guidance_label(guidance: Option<&xflowmp::Guidance>) -> String {
+    match guidance {
+        None => "guidance off".into(),
+        Some(g) => {
+            let mut label = format!(
+                "guidance s₀ {} λ {} c {} σ {} n {}",
+                g.start, g.strength, g.clearance, g.smoothing, g.iterations
+            );
+            if g.stride != 1 {
+                label += &format!(" k {}", g.stride);
+            }
+            label
+        }
+    }
 }
 
 /// `values`, or `own` alone when there are none.
@@ -1234,12 +1297,12 @@ fn markdown(
     );
     let _ = writeln!(
         s,
-        "| {first_column} | β | network evals | MMD | MMD raw | MMD before repair | TJ | TJ before repair | EC | TJ raw median | feasible tasks | samples ok (raw) | time median (s) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "| {first_column} | β | network evals | MMD | MMD raw | MMD before repair | TJ | TJ before repair | EC | TJ raw median | feasible tasks | samples ok (raw) | before repair: feasible tasks, samples ok | time median (s) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for r in rows {
         let _ = writeln!(
             s,
-            "| {} | {} | {:.0} | {:.3} | {:.3} | {:.3} | {:.3e} | {:.3e} | {:.2} | {:.3e} | {}/{} | {:.2} ({:.2}) | {:.3} |",
+            "| {} | {} | {:.0} | {:.3} | {:.3} | {:.3} | {:.3e} | {:.3e} | {:.2} | {:.3e} | {}/{} | {:.2} ({:.2}) | {}/{}, {:.3} | {:.3} |",
             r.label,
             r.settings.derivative_tracking,
             r.network_evals,
@@ -1254,6 +1317,9 @@ fn markdown(
             r.result.tasks_total,
             r.result.metrics.sample_success_rate,
             r.result.sample_success_rate_raw,
+            r.result.without_repair.tasks_feasible,
+            r.result.tasks_total,
+            r.result.without_repair.sample_success_rate,
             r.result.plan_time_median_s
         );
     }

@@ -293,6 +293,32 @@ pub struct SamplerArgs {
     /// the trained prior). Overrides the recorded or chosen settings' value.
     #[arg(long)]
     pub prior_scale: Option<f64>,
+    /// Cost-guided sampling (`SamplerSettings::guidance`): `off` (the paper's unguided sampler)
+    /// or its settings as JSON, e.g.
+    /// '{"start":0.5,"strength":1,"clearance":0.03,"smoothing":12,"iterations":6}' (optional
+    /// "stride": ask the world at every k-th waypoint, default 1).
+    /// Overrides the recorded or chosen settings' value; checked before anything runs.
+    #[arg(long, value_parser = parse_guidance)]
+    pub guidance: Option<GuidanceArg>,
+}
+
+/// A `--guidance` value: off, or guidance settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GuidanceArg(pub Option<xflowmp::Guidance>);
+
+/// Parses and checks a `--guidance` value (`off` or JSON of [`xflowmp::Guidance`]).
+pub fn parse_guidance(s: &str) -> anyhow::Result<GuidanceArg> {
+    if s.trim() == "off" {
+        return Ok(GuidanceArg(None));
+    }
+    let g: xflowmp::Guidance = serde_json::from_str(s).with_context(|| {
+        format!(
+            "--guidance '{s}': expected off or JSON with start, strength, clearance, \
+             smoothing, iterations (and optionally stride)"
+        )
+    })?;
+    g.validate().with_context(|| format!("--guidance '{s}'"))?;
+    Ok(GuidanceArg(Some(g)))
 }
 
 /// Parses a `--solver` JSON value.
@@ -361,12 +387,19 @@ impl SamplerArgs {
         if let Some(tau) = self.prior_scale {
             settings.prior_scale = tau;
         }
+        if let Some(GuidanceArg(g)) = self.guidance {
+            settings.guidance = g;
+        }
+        settings
+            .validate()
+            .context("the sampler settings with the command line's options")?;
         Ok(self.solver.is_some()
             || self.form.is_some()
             || self.tracking.is_some()
             || self.repair_weight.is_some()
             || self.time_grid.is_some()
-            || self.prior_scale.is_some())
+            || self.prior_scale.is_some()
+            || self.guidance.is_some())
     }
 }
 

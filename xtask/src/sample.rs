@@ -23,11 +23,12 @@ pub struct SampleArgs {
     /// Weights file (default: fixtures/weights/<bench>-<method>.safetensors).
     #[arg(long)]
     pub weights: Option<PathBuf>,
-    /// Start position in physical units, "x,y" (default: a fixed free task of the benchmark).
-    #[arg(long)]
+    /// Start position in physical units, "x,y" (default: a fixed free task of the benchmark);
+    /// a leading minus needs no `=` (`--start -0.5,0.2`).
+    #[arg(long, allow_hyphen_values = true)]
     pub start: Option<String>,
     /// Goal position in physical units.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub goal: Option<String>,
     /// LASA shape id (0..30).
     #[arg(long)]
@@ -111,6 +112,8 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
         "samples": plan.motions.batch(),
         "successes": plan.successes(),
         "raw_successes": plan.raw_verdicts.iter().filter(|v| v.success()).count(),
+        "projected_successes": plan.projected_verdicts.iter().filter(|v| v.success()).count(),
+        "guidance": planner.settings.guidance,
         "repaired": plan.repaired.iter().filter(|r| **r).count(),
         "timing": plan.timing,
         "field_evaluations": plan.solver.field_evals,
@@ -143,10 +146,11 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
         write_ros_trajectory(&args, &plan, &normaliser)?;
     }
     eprintln!(
-        "{} of {} samples feasible ({} as integrated, {} repaired) in {:.3} s; plan → {}",
+        "{} of {} samples feasible ({} as integrated, {} projected, {} repaired) in {:.3} s; plan → {}",
         plan.successes(),
         args.n,
         plan.raw_verdicts.iter().filter(|v| v.success()).count(),
+        plan.projected_verdicts.iter().filter(|v| v.success()).count(),
         plan.repaired.iter().filter(|r| **r).count(),
         plan.timing.total_s,
         args.out.display()

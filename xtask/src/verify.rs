@@ -83,6 +83,21 @@ pub struct MethodResult {
     /// repair step, and the part of the result that is the networks' own (the repair is the
     /// same for every method).
     pub without_repair: StageMetrics,
+    /// With guidance on: the same planner with guidance off on the same tasks and noise, its
+    /// motions before repair (the paper's unguided protocol) and its plan time, so the
+    /// guidance's gain and cost come from one run. `None` when the sampler is unguided
+    /// (`without_repair` is then that stage).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unguided: Option<UnguidedStage>,
+}
+
+/// The unguided planner's stage beside a guided one ([`MethodResult::unguided`]).
+#[derive(Debug, Clone, Default, Serialize, serde::Deserialize)]
+pub struct UnguidedStage {
+    /// Metrics of the unguided motions after integration, endpoints and projection.
+    pub before_repair: StageMetrics,
+    /// Median wall time of the unguided plan (everything included), seconds.
+    pub plan_time_median_s: f64,
 }
 
 /// SPEC §9's quality and feasibility metrics of the motions at one stage of the planner.
@@ -311,6 +326,14 @@ pub fn run(args: VerifyArgs) -> anyhow::Result<()> {
                 bench.key(), method.key(), w.mmd, w.tj_mean, w.ec_mean, w.tasks_feasible,
                 r.tasks_total, w.sample_success_rate
             );
+            if let Some(u) = &r.unguided {
+                let w = &u.before_repair;
+                eprintln!(
+                    "{:5} {:8} unguided, before repair: MMD {:8.3}  TJ {:9.3}  EC {:9.3}  feasible {}/{}  success {:.2}  time {:.3} s",
+                    bench.key(), method.key(), w.mmd, w.tj_mean, w.ec_mean, w.tasks_feasible,
+                    r.tasks_total, w.sample_success_rate, u.plan_time_median_s
+                );
+            }
             results
                 .entry(bench.key())
                 .or_default()
@@ -419,6 +442,19 @@ fn describe_settings(s: &xflowmp::SamplerSettings, source: &str) -> anyhow::Resu
     if s.prior_scale != 1.0 {
         text += &format!(", prior N(0, τ² I) with τ = {}", s.prior_scale);
     }
+    if let Some(g) = &s.guidance {
+        text += &format!(
+            ", guided from s = {} (strength {}, clearance {}, smoothing σ {} samples, {} rounds, \
+             the world asked at every {} waypoint{})",
+            g.start,
+            g.strength,
+            g.clearance,
+            g.smoothing,
+            g.iterations,
+            g.stride,
+            if g.stride == 1 { "" } else { "s" }
+        );
+    }
     Ok(format!("{text}): {source}"))
 }
 
@@ -435,7 +471,7 @@ fn evaluate(
         let dir = workspace_root().join("docs/img");
         draw_figures(planner, bench, method, groups, &dir)?;
     }
-    Ok(evaluate_planner(planner, groups, n, threads)?.result)
+    Ok(evaluate_planner(planner, groups, n, threads, Unguided::Compare)?.result)
 }
 
 /// Replaces each group's experts by every motion of the task's class in `splits`.
@@ -543,6 +579,16 @@ impl Tally {
     }
 }
 
+/// Whether [`evaluate_planner`] also plans every task with guidance off, for
+/// [`MethodResult::unguided`] (when the planner's settings are guided).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Unguided {
+    /// Plan each task unguided too (the same noise), as `verify` reports it.
+    Compare,
+    /// Only the planner's own settings (an ablation row is one sampler).
+    Skip,
+}
+
 /// Plans `n` samples for every task (seed = task index) and computes SPEC §9's metrics, for
 /// the final motions and for the motions before repair.
 pub fn evaluate_planner(
@@ -550,14 +596,40 @@ pub fn evaluate_planner(
     groups: &[xflowmp_data::TaskGroup],
     n: usize,
     threads: usize,
+    unguided: Unguided,
 ) -> anyhow::Result<Evaluation> {
     let layout = planner.layout();
+    let guided = planner.settings.clone();
+    let compare = unguided == Unguided::Compare && guided.guidance.is_some();
+    let unguided = compare.then(|| xflowmp::SamplerSettings {
+        guidance: None,
+        ..guided.clone()
+    });
     // Warm-up: buffers and thread pools.
     planner.plan(&groups[0].task, n, u64::MAX)?;
     let (mut fin, mut projected, mut raw) = (Tally::default(), Tally::default(), Tally::default());
+    let (mut unguided_projected, mut unguided_times) = (Tally::default(), vec![]);
     let (mut times, mut goal_max, mut repaired) = (vec![], 0.0f64, 0usize);
     let (mut evals, mut network_evals) = (0usize, 0usize);
     for (k, g) in groups.iter().enumerate() {
+        let id = task_id(g.index, &g.task);
+        let experts: Vec<Vec<f32>> = (0..g.experts.batch())
+            .map(|i| g.experts.row_vec(i))
+            .collect();
+        if let Some(settings) = &unguided {
+            planner.settings = settings.clone();
+            let plan = planner.plan(&g.task, n, k as u64);
+            planner.settings = guided.clone();
+            let plan = plan?;
+            unguided_times.push(plan.timing.total_s);
+            unguided_projected.add(
+                &layout,
+                &plan.projected,
+                &plan.projected_verdicts,
+                &experts,
+                &id,
+            )?;
+        }
         let plan = planner.plan(&g.task, n, k as u64)?;
         times.push(plan.timing.total_s);
         evals += plan.solver.field_evals;
@@ -569,10 +641,6 @@ pub fn evaluate_planner(
                 );
             }
         }
-        let experts: Vec<Vec<f32>> = (0..g.experts.batch())
-            .map(|i| g.experts.row_vec(i))
-            .collect();
-        let id = task_id(g.index, &g.task);
         fin.add(&layout, &plan.motions, &plan.verdicts, &experts, &id)?;
         projected.add(
             &layout,
@@ -601,6 +669,13 @@ pub fn evaluate_planner(
             plan_time_std_s: t.std,
             threads,
             without_repair: projected.metrics()?,
+            unguided: match unguided {
+                Some(_) => Some(UnguidedStage {
+                    before_repair: unguided_projected.metrics()?,
+                    plan_time_median_s: Stats::of(&unguided_times).context("no tasks")?.median,
+                }),
+                None => None,
+            },
         },
         mmd_raw: raw.mmd()?.mean,
         tj_raw_median: raw.tj()?.median,
@@ -1013,6 +1088,49 @@ fn without_repair_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>) -> 
     s
 }
 
+/// The three stages of a guided planner per method: unguided before repair (the paper's
+/// protocol), guided before repair, and the final motions, with both plan times.
+fn stages_markdown(rows: &BTreeMap<&str, MethodResult>) -> String {
+    let mut s = String::from(
+        "\nThree stages (the same tasks and noise; guidance off is the paper's protocol, which \
+         has no repair; the final motions are the guided planner's after repair):\n\n\
+         | method | stage | MMD | TJ | EC | feasible tasks | samples ok | time median (s) |\n\
+         |---|---|---|---|---|---|---|---|\n",
+    );
+    for (m, r) in rows {
+        let Some(u) = &r.unguided else { continue };
+        let stages = [
+            (
+                "unguided, before repair",
+                &u.before_repair,
+                u.plan_time_median_s,
+            ),
+            (
+                "guided, before repair",
+                &r.without_repair,
+                r.plan_time_median_s,
+            ),
+            ("guided, final", &r.metrics, r.plan_time_median_s),
+        ];
+        for (name, w, time) in stages {
+            let _ = writeln!(
+                s,
+                "| {m} | {name} | {:.3} | {:.3} ± {:.3} | {:.3} ± {:.3} | {}/{} | {:.3} | {:.3} |",
+                w.mmd,
+                w.tj_mean,
+                w.tj_std,
+                w.ec_mean,
+                w.ec_std,
+                w.tasks_feasible,
+                r.tasks_total,
+                w.sample_success_rate,
+                time
+            );
+        }
+    }
+    s
+}
+
 /// TJ and EC statistics over every expert motion of `groups`: the values a perfect planner
 /// would reach on those tasks.
 pub fn expert_stats(groups: &[xflowmp_data::TaskGroup]) -> anyhow::Result<(Stats, Stats)> {
@@ -1103,6 +1221,9 @@ fn results_markdown(
             if rows.values().any(|r| r.sample_repaired_rate > 0.0) {
                 s.push_str(&without_repair_markdown(bench, rows));
             }
+        }
+        if rows.values().any(|r| r.unguided.is_some()) {
+            s.push_str(&stages_markdown(rows));
         }
         let _ = writeln!(s);
     }

@@ -1,4 +1,5 @@
 use xflowmp_data::checker::{check_endpoint, first_collision, CollisionChecker};
+use xflowmp_data::cost::{clearance_cost, clearance_push};
 use xflowmp_data::expert::{
     repair_sqp, repair_sqp_within_velocity, smooth_sqp_within_velocity, ExpertConfig,
 };
@@ -24,6 +25,40 @@ pub trait Environment: Send + Sync {
     /// Tries to move a colliding motion out of collision, keeping its endpoints; `weight` is the
     /// pull toward the motion itself. `None` when no repair was found.
     fn repair(&self, layout: &MotionLayout, motion: &[f32], weight: f64) -> Option<Vec<f32>>;
+
+    /// The clearance cost `C = Σ_l ½ (δ + c − φ(q_l))₊²` of a motion's positions
+    /// (`xflowmp_data::cost::clearance_cost`) and, with `grad` (`L × d`), its gradient with
+    /// respect to the normalised positions. `0` for a world without obstacles (the default).
+    fn clearance_cost(
+        &self,
+        layout: &MotionLayout,
+        motion: &[f32],
+        clearance: f64,
+        grad: Option<&mut [f64]>,
+    ) -> Result<f64, PlanError> {
+        let _ = (layout, motion, clearance);
+        if let Some(g) = grad {
+            g.fill(0.0);
+        }
+        Ok(0.0)
+    }
+
+    /// Guided sampling's per-waypoint push: for normalised positions `positions` (`L × d`,
+    /// flat), the least-norm step of each waypoint (in normalised units) that brings its
+    /// linearised clearance to `δ + c` (`xflowmp_data::cost::clearance_push`), written into
+    /// `push`; returns how many waypoints were pushed. A world without obstacles pushes nothing
+    /// (the default), so guidance there is a no-op.
+    fn guidance_push(
+        &self,
+        layout: &MotionLayout,
+        positions: &[f64],
+        clearance: f64,
+        push: &mut [f64],
+    ) -> Result<usize, PlanError> {
+        let _ = (layout, positions, clearance);
+        push.fill(0.0);
+        Ok(0)
+    }
 }
 
 /// Clearance `b` beyond the margin that the repair asks for (the experts' SQP uses 0.015).
@@ -118,6 +153,31 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
         )
     }
 
+    /// `Ok` when the layout's dimension is the normaliser's and `got == expected`.
+    fn check_shape(
+        &self,
+        layout: &MotionLayout,
+        what: &'static str,
+        got: usize,
+        expected: usize,
+    ) -> Result<(), PlanError> {
+        let dims = [
+            ("layout dimension", layout.dof, self.normaliser.dof()),
+            (what, got, expected),
+        ];
+        for (what, got, expected) in dims {
+            if got != expected {
+                return Err(xflowmp_data::DataError::DimensionMismatch {
+                    what,
+                    expected,
+                    got,
+                }
+                .into());
+            }
+        }
+        Ok(())
+    }
+
     /// Physical positions (`L × d`, flat) of a normalised motion.
     pub fn physical_positions(&self, layout: &MotionLayout, motion: &[f32]) -> Vec<f64> {
         let mut q = Vec::with_capacity(layout.len * layout.dof);
@@ -200,6 +260,56 @@ impl<C: CollisionChecker + Send + Sync> Environment for CheckerEnvironment<C> {
     fn repair(&self, layout: &MotionLayout, motion: &[f32], weight: f64) -> Option<Vec<f32>> {
         self.repair_with_route(layout, motion, weight)
             .map(|(m, _)| m)
+    }
+
+    /// The checker's cost at the physical positions `p = c + r ⊙ q̃`; the gradient with respect
+    /// to `q̃` is `r ⊙ ∂C/∂p`.
+    fn clearance_cost(
+        &self,
+        layout: &MotionLayout,
+        motion: &[f32],
+        clearance: f64,
+        grad: Option<&mut [f64]>,
+    ) -> Result<f64, PlanError> {
+        self.check_shape(layout, "motion", motion.len(), layout.width())?;
+        let p = self.physical_positions(layout, motion);
+        let cost = match grad {
+            None => clearance_cost(&self.checker, &p, clearance, None)?,
+            Some(g) => {
+                let cost = clearance_cost(&self.checker, &p, clearance, Some(&mut *g))?;
+                for (gi, r) in g.iter_mut().zip(self.normaliser.radius.iter().cycle()) {
+                    *gi *= r;
+                }
+                cost
+            }
+        };
+        Ok(cost)
+    }
+
+    /// The Gauss–Newton push of `xflowmp_data::cost::clearance_push` in normalised coordinates
+    /// (`scale` = the normaliser's radii).
+    fn guidance_push(
+        &self,
+        layout: &MotionLayout,
+        positions: &[f64],
+        clearance: f64,
+        push: &mut [f64],
+    ) -> Result<usize, PlanError> {
+        let n = &self.normaliser;
+        let d = layout.dof;
+        self.check_shape(layout, "positions", positions.len(), layout.len * d)?;
+        let physical: Vec<f64> = positions
+            .iter()
+            .enumerate()
+            .map(|(i, q)| n.center[i % d] + n.radius[i % d] * q)
+            .collect();
+        Ok(clearance_push(
+            &self.checker,
+            &physical,
+            &n.radius,
+            clearance,
+            push,
+        )?)
     }
 }
 

@@ -17,6 +17,22 @@ pub enum PlanError {
     /// A setting that cannot work (zero samples, a stochastic solver without a score net, …).
     #[error("invalid settings: {0}")]
     Settings(String),
+    /// A sampler setting outside its range, named as in [`crate::SamplerSettings`].
+    #[error("invalid setting {name} = {value}: {why}")]
+    InvalidSetting {
+        /// The setting, e.g. `guidance.strength`.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// What it must satisfy.
+        why: &'static str,
+    },
+    /// The world could not evaluate a cost or a push (bad shapes, non-finite positions).
+    #[error(transparent)]
+    World(#[from] xflowmp_data::DataError),
+    /// The bridge's maps failed (a singular prediction map).
+    #[error(transparent)]
+    Bridge(#[from] xflowmp_bridge::BridgeError),
     /// Loading the model failed.
     #[error(transparent)]
     Net(#[from] xflowmp_nets::NetError),

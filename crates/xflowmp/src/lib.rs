@@ -9,9 +9,14 @@
 //! `motions`).
 //!
 //! ```text
-//! noise x0 ~ N(0, I) ──integrate v_θ (ODE) or v_θ + ½g²s_θ (SDE)──► x1
+//! noise x0 ~ N(0, I) ──integrate v_θ (ODE) or v_θ + ½g²s_θ (SDE), guided or not──► x1
 //!   ──endpoints──► raw ──projection (clarabel QP)──► projected ──checks──► repair (SQP) ──► Plan
 //! ```
+//!
+//! Guided sampling ([`Guidance`], off by default) bends the drift, late in the flow, towards
+//! motions whose predicted end point keeps clear of the environment's obstacles: the
+//! environment's clearance push ([`Environment::guidance_push`]) moves the predicted end point,
+//! and the mean path's affine map turns that move into a drift.
 //!
 //! Everything the planner needs comes from the self-describing weights file
 //! ([`Planner::load`]); the environment ([`Environment`]) and the physical limits are the
@@ -20,6 +25,7 @@
 #![warn(missing_docs)]
 mod environment;
 mod error;
+mod guidance;
 mod planner;
 mod settings;
 
@@ -27,6 +33,7 @@ pub use environment::{
     CheckerEnvironment, Environment, Judge, RepairRoute, REPAIR_CLEARANCE_BUFFER,
 };
 pub use error::PlanError;
+pub use guidance::{Guidance, MAX_GUIDANCE_ITERATIONS};
 pub use planner::{
     recorded_limits, recorded_settings, Plan, PlanTiming, Planner, LIMITS_INFO_KEY,
     SAMPLER_INFO_KEY,
@@ -36,7 +43,8 @@ pub use settings::{DriftForm, SamplerSettings};
 /// The types most users need.
 pub mod prelude {
     pub use crate::{
-        CheckerEnvironment, DriftForm, Environment, Plan, PlanError, Planner, SamplerSettings,
+        CheckerEnvironment, DriftForm, Environment, Guidance, Plan, PlanError, Planner,
+        SamplerSettings,
     };
     pub use xflowmp_motion::Task;
 }

@@ -6,7 +6,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use rayon::prelude::*;
-use xflowmp_bridge::Bridge;
+use xflowmp_bridge::{Bridge, DATA_PARAM_GAP};
 use xflowmp_eval::{judge_sample, SampleVerdict};
 use xflowmp_integrate::{integrate, FieldError, RunOptions, ScalarDiffusion, Snapshot, SolveStats};
 use xflowmp_limits::{Limits, ProjectionReport, Projector, StateTracking};
@@ -14,6 +14,7 @@ use xflowmp_motion::{Channel, ChannelScale, MotionBatch, MotionLayout, Normalise
 use xflowmp_nets::{FastNet, Model};
 
 use crate::environment::Judge;
+use crate::guidance::{self, Smoother};
 use crate::{DriftForm, Environment, PlanError, SamplerSettings};
 
 /// Wall times of the stages of one [`Planner::plan`] call, in seconds.
@@ -196,6 +197,7 @@ impl Planner {
     /// (else the defaults) and recorded dynamic limits (else `[-1, 1]` without rate limits).
     pub fn from_model_recorded(model: Model) -> Result<Self, PlanError> {
         let settings = recorded_settings(&model)?.unwrap_or_default();
+        settings.validate()?;
         let limits = recorded_limits(&model)?;
         let planner = Self::from_model(model, settings)?;
         match limits {
@@ -313,12 +315,8 @@ impl Planner {
             return Err(PlanError::Settings("n_samples = 0".into()));
         }
         let settings = self.settings.clone();
+        settings.validate()?;
         let tau = settings.prior_scale;
-        if !(tau.is_finite() && tau > 0.0) {
-            return Err(PlanError::Settings(format!(
-                "prior_scale τ = {tau}: the prior N(0, τ² I) needs a finite τ > 0"
-            )));
-        }
         let stochastic = settings.solver.is_stochastic();
         let g = self.bridge.diffusion();
         match settings.form {
@@ -363,6 +361,11 @@ impl Planner {
         let mut score_net = self.score.as_mut();
         let mut s_rows = vec![0f32; b];
         let mut score_buf = vec![0f32; b * w];
+        // Guidance needs a world with obstacles; without an environment it has nothing to push.
+        let guide = settings.guidance.zip(self.environment.as_deref());
+        let smoother = Smoother::new(guide.map_or(0.0, |(g, _)| g.smoothing));
+        let channel_scale = self.channel_scale;
+        let mut x1_hat = vec![0f32; if guide.is_some() { b * w } else { 0 }];
         let mut field = |s: f64, x: &[f32], dx: &mut [f32]| -> Result<(), FieldError> {
             s_rows.fill(s as f32);
             let xm = MatRef::from_row_major_slice(x, b, w);
@@ -372,11 +375,43 @@ impl Planner {
                 &tasks,
                 MatMut::from_row_major_slice_mut(dx, b, w),
             )?;
+            let guided = guide.filter(|(g, _)| g.active_at(s));
+            let data_map = field_param.map(&path, s);
+            if guided.is_some() && data_map.is_some() {
+                x1_hat.copy_from_slice(dx);
+            }
             // Data parameterisation: the net gave x̂1; the drift is A x_s + B x̂1.
-            if let Some(map) = field_param.map(&path, s) {
+            if let Some(map) = data_map {
                 for (xr, dr) in x.chunks_exact(w).zip(dx.chunks_exact_mut(w)) {
                     map.apply_in_place(&layout, xr, dr);
                 }
+            }
+            if let Some((g, env)) = guided {
+                // Guidance moves the end point the drift points at, through the mean path's
+                // map: with the velocity parameterisation it is read off the drift first.
+                let map = data_map.unwrap_or_else(|| path.prediction_map(s, DATA_PARAM_GAP));
+                if data_map.is_none() {
+                    for ((xr, dr), yr) in x
+                        .chunks_exact(w)
+                        .zip(dx.chunks_exact(w))
+                        .zip(x1_hat.chunks_exact_mut(w))
+                    {
+                        map.endpoint(&layout, xr, dr, yr)?;
+                    }
+                }
+                // Samples are pushed independently; the push is a function of the sample.
+                x1_hat
+                    .par_chunks_mut(w)
+                    .zip(dx.par_chunks_mut(w))
+                    .try_for_each(|(y, dr)| -> Result<(), PlanError> {
+                        channel_scale.from_model(&layout, y);
+                        set_endpoints(&layout, task, y);
+                        if let Some(p) = guidance::push(env, &layout, y, &g, &smoother)? {
+                            guidance::lift(&layout, &p, channel_scale.scale, y)?;
+                            map.shift_endpoint(&layout, y, g.strength, dr);
+                        }
+                        Ok(())
+                    })?;
             }
             if score_sign != 0.0 {
                 if let Some(net) = score_net.as_deref_mut() {

@@ -1,5 +1,8 @@
 use xflowmp_integrate::{SolverConfig, TimeGrid};
 
+pub use crate::guidance::Guidance;
+use crate::PlanError;
+
 /// Which drift the sampler integrates (SPEC §3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -60,6 +63,12 @@ pub struct SamplerSettings {
     /// field existed read it as `1`.
     #[serde(default = "unit_prior_scale")]
     pub prior_scale: f64,
+    /// Cost-guided sampling ([`Guidance`], `crate::guidance`): from flow time `s₀` on, the
+    /// drift is bent towards motions whose predicted end point keeps clear of the obstacles.
+    /// `None` (the default, and what files recorded before this field existed read) is the
+    /// paper's unguided sampler.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub guidance: Option<Guidance>,
 }
 
 fn unit_prior_scale() -> f64 {
@@ -79,6 +88,53 @@ impl Default for SamplerSettings {
             derivative_tracking: 1.0,
             time_grid: TimeGrid::Uniform,
             prior_scale: 1.0,
+            guidance: None,
         }
+    }
+}
+
+impl SamplerSettings {
+    /// Checks every numeric setting before anything is integrated, naming the one out of
+    /// range: the flow-time range `0 ≤ s_a < s_b ≤ 1`, the repair weight `w > 0`, the tracking
+    /// `β ≥ 0`, the prior scale `τ > 0` (all finite) and the guidance
+    /// ([`Guidance::validate`]). Called when settings are loaded from a weights file and by
+    /// every plan; the solver checks its own settings when it starts.
+    pub fn validate(&self) -> Result<(), PlanError> {
+        let bad = |name: &'static str, value: f64, why: &'static str| {
+            Err(PlanError::InvalidSetting { name, value, why })
+        };
+        let (a, b) = self.s_range;
+        if !(a.is_finite() && b.is_finite() && 0.0 <= a && a < b && b <= 1.0) {
+            return bad(
+                "s_range",
+                if (0.0..=1.0).contains(&a) { b } else { a },
+                "the flow-time range must satisfy 0 ≤ start < end ≤ 1",
+            );
+        }
+        if !(self.repair_weight.is_finite() && self.repair_weight > 0.0) {
+            return bad(
+                "repair_weight",
+                self.repair_weight,
+                "the repair's tracking weight must be finite and > 0",
+            );
+        }
+        if !(self.derivative_tracking.is_finite() && self.derivative_tracking >= 0.0) {
+            return bad(
+                "derivative_tracking",
+                self.derivative_tracking,
+                "the projection's tracking β must be finite and ≥ 0",
+            );
+        }
+        if !(self.prior_scale.is_finite() && self.prior_scale > 0.0) {
+            return bad(
+                "prior_scale",
+                self.prior_scale,
+                "the prior N(0, τ² I) needs a finite τ > 0",
+            );
+        }
+        if let Some(g) = &self.guidance {
+            g.validate()?;
+        }
+        Ok(())
     }
 }

@@ -462,7 +462,10 @@ fn the_prior_scale_scales_the_starting_noise_and_old_records_read_as_one() {
     for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
         assert!(matches!(
             planner(scaled(bad)).plan(&f.tasks[3], 2, 0),
-            Err(PlanError::Settings(_))
+            Err(PlanError::InvalidSetting {
+                name: "prior_scale",
+                ..
+            })
         ));
     }
     let mut old = serde_json::to_value(SamplerSettings::default()).unwrap();

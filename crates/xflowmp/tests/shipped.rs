@@ -84,3 +84,154 @@ fn every_shipped_rpm_model_loads_with_its_records() {
         assert_eq!(model.score.is_some(), method == Method::XFlowMp);
     }
 }
+
+/// The guidance the RobotPointMass tests use: from `s = 0.5`, all of the push, 0.03 m clear,
+/// smoothed over σ = 12 samples, six rounds.
+fn guidance() -> Guidance {
+    Guidance {
+        start: 0.5,
+        strength: 1.0,
+        clearance: 0.03,
+        smoothing: 12.0,
+        iterations: 6,
+        stride: 1,
+    }
+}
+
+fn default_task(planner: &Planner) -> Task {
+    let n = planner.normaliser().cloned().unwrap();
+    Task::new(
+        n.normalise_position(&TASK.0).unwrap(),
+        n.normalise_position(&TASK.1).unwrap(),
+    )
+    .unwrap()
+}
+
+/// Mean clearance cost (c = 0.03) of a batch's motions in EnvDense2D.
+fn mean_cost(planner: &Planner, batch: &xflowmp_motion::MotionBatch) -> f64 {
+    let env = planner.environment().unwrap();
+    let layout = planner.layout();
+    (0..batch.batch())
+        .map(|i| {
+            env.clearance_cost(&layout, &batch.row_vec(i), 0.03, None)
+                .unwrap()
+        })
+        .sum::<f64>()
+        / batch.batch() as f64
+}
+
+#[test]
+fn guidance_moves_the_samples_out_of_the_obstacles() {
+    let mut planner = planner(Method::XFlowMp);
+    planner.settings.guidance = None;
+    let task = default_task(&planner);
+    let unguided = planner.plan(&task, 12, 3).unwrap();
+    planner.settings.guidance = Some(guidance());
+    let guided = planner.plan(&task, 12, 3).unwrap();
+    // Measured: the projected motions' mean cost falls about five-fold.
+    let (before, after) = (
+        mean_cost(&planner, &unguided.projected),
+        mean_cost(&planner, &guided.projected),
+    );
+    assert!(after < 0.5 * before, "cost {before} → {after}");
+    // The guided samples still hit the task, and the final motions are all feasible.
+    assert_eq!(guided.successes(), 12);
+    // Strength 0 is no guidance, bit for bit.
+    planner.settings.guidance = Some(Guidance {
+        strength: 0.0,
+        ..guidance()
+    });
+    let off = planner.plan(&task, 12, 3).unwrap();
+    assert_eq!(off.raw.mat(), unguided.raw.mat());
+}
+
+#[test]
+fn guidance_in_a_world_without_obstacles_is_a_no_op() {
+    let path = weights(Method::Fm);
+    let planner = Planner::load_recorded(&path).unwrap();
+    let normaliser = planner.normaliser().cloned().unwrap();
+    let empty = Env2D {
+        obstacles: Vec::new(),
+        ..Env2D::default()
+    };
+    let mut planner = planner
+        .with_environment(Box::new(CheckerEnvironment::new(
+            empty, normaliser, "empty",
+        )))
+        .unwrap();
+    let task = default_task(&planner);
+    planner.settings.guidance = None;
+    let unguided = planner.plan(&task, 4, 1).unwrap();
+    planner.settings.guidance = Some(guidance());
+    let guided = planner.plan(&task, 4, 1).unwrap();
+    assert_eq!(guided.raw.mat(), unguided.raw.mat());
+    assert_eq!(guided.motions.mat(), unguided.motions.mat());
+}
+
+#[test]
+fn bad_guidance_is_refused_before_integrating_naming_the_setting() {
+    let mut planner = planner(Method::Fm);
+    let task = default_task(&planner);
+    let cases = [
+        (
+            "guidance.strength",
+            Guidance {
+                strength: -1.0,
+                ..guidance()
+            },
+        ),
+        (
+            "guidance.strength",
+            Guidance {
+                strength: f64::NAN,
+                ..guidance()
+            },
+        ),
+        (
+            "guidance.start",
+            Guidance {
+                start: 1.0,
+                ..guidance()
+            },
+        ),
+        (
+            "guidance.clearance",
+            Guidance {
+                clearance: -0.1,
+                ..guidance()
+            },
+        ),
+    ];
+    for (name, g) in cases {
+        planner.settings.guidance = Some(g);
+        match planner.plan(&task, 2, 0) {
+            Err(PlanError::InvalidSetting { name: n, .. }) => assert_eq!(n, name),
+            other => panic!("{g:?}: {:?}", other.map(|p| p.successes())),
+        }
+    }
+    // The same check when a weights file records the settings.
+    let mut model = xflowmp_nets::Model::load(&weights(Method::Fm)).unwrap();
+    let bad = SamplerSettings {
+        guidance: Some(Guidance {
+            strength: -1.0,
+            ..guidance()
+        }),
+        ..SamplerSettings::default()
+    };
+    model.info.insert(
+        xflowmp::SAMPLER_INFO_KEY.into(),
+        serde_json::to_string(&bad).unwrap(),
+    );
+    assert!(matches!(
+        Planner::from_model_recorded(model),
+        Err(PlanError::InvalidSetting {
+            name: "guidance.strength",
+            ..
+        })
+    ));
+    // Settings recorded before guidance existed read as unguided.
+    let old = serde_json::to_value(SamplerSettings::default()).unwrap();
+    assert!(old.get("guidance").is_none());
+    let read: SamplerSettings = serde_json::from_value(old).unwrap();
+    assert_eq!(read.guidance, None);
+}
