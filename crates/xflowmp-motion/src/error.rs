@@ -29,4 +29,16 @@ pub enum MotionError {
         /// The admissible range, as text.
         range: &'static str,
     },
+    /// A spline space whose control-point count does not fit its degree or horizon
+    /// (`p + 1 ≤ K ≤ L`), or whose least-squares fit is numerically singular.
+    #[error("invalid spline space: {0}")]
+    InvalidSpline(String),
+    /// A spline degree that is not implemented.
+    #[error("spline degree {degree} is not supported (supported: {supported})")]
+    UnsupportedDegree {
+        /// The requested degree.
+        degree: usize,
+        /// The supported degrees, as text.
+        supported: &'static str,
+    },
 }

@@ -11,6 +11,15 @@
 //!   `u = t/T`, so that `dq̃/du = q̃'` holds exactly;
 //! * [`diff`] holds the finite-difference operators that metrics and consistency checks share.
 //!
+//! **Motion space.** A [`MotionSpace`] says which numbers a model produces per motion: the
+//! grid motion itself (`Grid`, `L·3d` numbers), or the `K·d` control points of a clamped
+//! uniform B-spline of degree `p ∈ {3, 4, 5}` on normalised time (`Spline`, [`SplineSpace`]).
+//! A [`SplineBasis`] built for a horizon `L` holds the exact linear maps from coefficients to
+//! the grid, `q = B0 c`, `q̇ = B1 c`, `q̈ = B2 c` (derivatives with respect to `u`, as in the
+//! motion's channels), their transpose for pulling gradients back to coefficients, and the
+//! least-squares fit of a grid motion with exact endpoints (`c_0 = q_start`,
+//! `c_{K−1} = q_goal`, which clamped knots make `q(0)` and `q(1)`). See [`spline`].
+//!
 //! This crate depends on nothing else of the workspace; every other layer depends on it.
 
 #![warn(missing_docs)]
@@ -19,17 +28,20 @@ mod error;
 mod layout;
 mod normaliser;
 mod scale;
+pub mod spline;
 mod task;
 
 pub use error::MotionError;
 pub use layout::{Channel, MotionBatch, MotionLayout};
 pub use normaliser::Normaliser;
 pub use scale::ChannelScale;
+pub use spline::{MotionSpace, SplineBasis, SplineSpace};
 pub use task::Task;
 
 /// Everything a typical user of the motion vocabulary needs.
 pub mod prelude {
     pub use crate::{
-        Channel, ChannelScale, MotionBatch, MotionError, MotionLayout, Normaliser, Task,
+        Channel, ChannelScale, MotionBatch, MotionError, MotionLayout, MotionSpace, Normaliser,
+        SplineBasis, SplineSpace, Task,
     };
 }
