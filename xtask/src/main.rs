@@ -4,6 +4,7 @@
 mod ablate;
 mod bench;
 mod compare;
+mod fuzz;
 mod losses;
 mod perf;
 mod plot;
@@ -64,6 +65,9 @@ enum Command {
     /// Opt-in benchmark against a PyTorch re-implementation of the U-Net on the same weights
     /// (creates target/bench-venv with torch from PyPI when missing: several GB).
     Bench(perf::BenchArgs),
+    /// Seeded mutations of real inputs fed to the loaders (weights, checkpoint, urdf, dataset,
+    /// plan, mat) under catch_unwind, a time limit and an allocation cap; prints the counts.
+    Fuzz(fuzz::FuzzArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -90,6 +94,7 @@ fn main() -> anyhow::Result<()> {
         Command::Compare(args) => compare::run(args),
         Command::Losses(args) => losses::run(args),
         Command::Bench(args) => perf::run(args),
+        Command::Fuzz(args) => fuzz::run(args),
     }
 }
 

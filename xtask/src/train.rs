@@ -216,7 +216,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(ckpt.parent().context("checkpoint path has no folder")?)?;
     let mut trainer = if args.resume {
         let from = args.resume_from.as_deref().unwrap_or(&ckpt);
-        Trainer::resume(from).with_context(|| format!("resuming from {}", from.display()))?
+        let t =
+            Trainer::resume(from).with_context(|| format!("resuming from {}", from.display()))?;
+        check_resumed(&t, &args, &arch, layout, from)?;
+        t
     } else {
         Trainer::new(&arch, bridge, layout, Some(normaliser.clone()), cfg)?
             .with_channel_scale(scale)
@@ -279,15 +282,15 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         "bench": args.bench.key(),
         "method": args.method.key(),
         "steps": trainer.step_count(),
-        "batch": args.batch,
-        "preset": format!("{preset:?}").to_lowercase(),
+        "batch": trainer.config().batch_size,
+        "preset": preset_name(trainer.arch(), layout, args.bench.num_classes()),
         "sigma": args.sigma,
         "order": args.order,
         "param": args.param,
         "lr": trainer.config().adam.lr,
         "lr_schedule": trainer.config().lr_schedule,
         "motions_per_task": motions_per_task,
-        "seed": args.seed,
+        "seed": trainer.config().seed,
         "resumed": args.resume,
         "dataset": data.meta.generator_config,
         "dataset_seed": data.meta.seed,
@@ -313,6 +316,61 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         out.display()
     );
     Ok(())
+}
+
+/// A resumed run trains with the checkpoint's batch size, architecture and seed, so a
+/// command line asking for others is refused rather than silently ignored (and wrongly
+/// recorded): `--batch` must equal the checkpoint's, `--preset` (when given) must build its
+/// architecture, and `--seed` must be its seed.
+fn check_resumed(
+    t: &Trainer,
+    args: &TrainArgs,
+    arch: &UNetConfig,
+    layout: xflowmp_motion::MotionLayout,
+    from: &Path,
+) -> anyhow::Result<()> {
+    let cfg = t.config();
+    anyhow::ensure!(
+        cfg.batch_size == args.batch,
+        "--batch {} differs from the checkpoint's batch size {} ({}): resume with --batch {}, \
+         or start a new run (without --resume, or under another --tag)",
+        args.batch,
+        cfg.batch_size,
+        from.display(),
+        cfg.batch_size
+    );
+    if let Some(p) = args.preset {
+        anyhow::ensure!(
+            t.arch() == arch,
+            "--preset {} does not match the checkpoint's architecture ({}, {}): resume without \
+             --preset, or start a new run",
+            format!("{p:?}").to_lowercase(),
+            preset_name(t.arch(), layout, args.bench.num_classes()),
+            from.display()
+        );
+    }
+    anyhow::ensure!(
+        cfg.seed == args.seed,
+        "--seed {} differs from the checkpoint's seed {} ({}): resume with --seed {}",
+        args.seed,
+        cfg.seed,
+        from.display(),
+        cfg.seed
+    );
+    Ok(())
+}
+
+/// The preset whose architecture `arch` is, or `custom`.
+fn preset_name(arch: &UNetConfig, layout: xflowmp_motion::MotionLayout, classes: usize) -> String {
+    [
+        ArchPreset::Tiny,
+        ArchPreset::Default,
+        ArchPreset::Large,
+        ArchPreset::Deep,
+    ]
+    .into_iter()
+    .find(|&p| UNetConfig::preset(p, layout, classes) == *arch)
+    .map_or("custom".into(), |p| format!("{p:?}").to_lowercase())
 }
 
 /// Where `--snapshot-at` keeps the checkpoint of run `run_name` at `step`.
@@ -343,6 +401,59 @@ mod tests {
             let err = run(args).unwrap_err().to_string();
             assert!(err.contains("--validation-model is for LASA"), "{err}");
         }
+    }
+
+    /// Issue 46, cases 5 and 7: `--resume` without a checkpoint says so, and `--resume` with
+    /// another `--batch`, `--preset` or `--seed` than the checkpoint's is refused; the record
+    /// holds the values the run trained with.
+    #[test]
+    fn resume_refuses_flags_it_would_ignore() {
+        let dir = std::env::temp_dir().join(format!("xflowmp-train-flags-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let tag = format!("flags-{}", std::process::id());
+        let args = || {
+            let mut a = TrainArgs::defaults(Bench::Rpm, Method::Fm, 2);
+            a.quick = true;
+            a.preset = Some(ArchPreset::Tiny);
+            a.batch = 8;
+            a.tag = Some(tag.clone());
+            a.out = Some(dir.join("flags.safetensors"));
+            a
+        };
+        let mut first = args();
+        first.resume = true;
+        let err = format!("{:#}", run(first).unwrap_err());
+        assert!(err.contains("no checkpoint at"), "{err}");
+        run(args()).unwrap();
+        let refused = |edit: &dyn Fn(&mut TrainArgs), needle: &str| {
+            let mut a = args();
+            a.resume = true;
+            a.steps = 3;
+            edit(&mut a);
+            let err = format!("{:#}", run(a).unwrap_err());
+            assert!(err.contains(needle), "{err}");
+        };
+        refused(&|a| a.batch = 16, "--batch 16 differs");
+        refused(
+            &|a| a.preset = Some(ArchPreset::Default),
+            "--preset default does not match",
+        );
+        refused(&|a| a.seed = 9, "--seed 9 differs");
+        let mut ok = args();
+        ok.resume = true;
+        ok.steps = 3;
+        ok.preset = None;
+        run(ok).unwrap();
+        let m = xflowmp_nets::Model::load(&dir.join("flags.safetensors")).unwrap();
+        let rec: serde_json::Value = serde_json::from_str(&m.info[TRAINING_INFO_KEY]).unwrap();
+        assert_eq!(rec["batch"], 8);
+        assert_eq!(rec["preset"], "tiny");
+        let ckpt = workspace_root()
+            .join("target/xflowmp-train")
+            .join(format!("rpm-fm-{tag}.ckpt.safetensors"));
+        std::fs::remove_file(Trainer::log_path(&ckpt)).ok();
+        std::fs::remove_file(ckpt).ok();
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]

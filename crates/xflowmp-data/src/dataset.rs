@@ -26,6 +26,37 @@ pub const FORMAT_VERSION: u32 = 1;
 /// Metadata key under which [`DatasetMeta`] is stored.
 pub const META_KEY: &str = "xflowmp";
 
+/// Metadata key of the payload's SHA-256 (every tensor's name, dtype, shape and bytes, in name
+/// order), recorded by [`Dataset::to_bytes`] and verified by [`Dataset::from_bytes`] when
+/// present (files written before it existed have none).
+pub const CHECKSUM_KEY: &str = "xflowmp.payload_sha256";
+
+/// Largest |value| a stored motion or task may hold, in normalised units (positions lie in
+/// `[-1, 1]`; derivatives of real demonstrations stay below 10³): larger is a corrupt file.
+pub const MAX_ABS_VALUE: f32 = 1e6;
+
+/// SHA-256 of the tensors `(name, dtype, shape, bytes)`, in name order.
+fn payload_digest<'a>(
+    tensors: impl IntoIterator<Item = (&'a str, Dtype, &'a [usize], &'a [u8])>,
+) -> String {
+    use sha2::Digest;
+    let mut t: Vec<_> = tensors.into_iter().collect();
+    t.sort_by(|a, b| a.0.cmp(b.0));
+    let mut h = sha2::Sha256::new();
+    for (name, dtype, shape, bytes) in t {
+        h.update((name.len() as u64).to_le_bytes());
+        h.update(name.as_bytes());
+        h.update(format!("{dtype:?}").as_bytes());
+        h.update((shape.len() as u64).to_le_bytes());
+        for &d in shape {
+            h.update((d as u64).to_le_bytes());
+        }
+        h.update((bytes.len() as u64).to_le_bytes());
+        h.update(bytes);
+    }
+    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+}
+
 /// What a dataset file says about itself.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DatasetMeta {
@@ -248,10 +279,15 @@ impl Dataset {
             .collect::<Result<Vec<_>, _>>()?;
         let meta_json = serde_json::to_string(&self.meta)
             .map_err(|e| DataError::malformed("dataset metadata", e.to_string()))?;
-        let info = Some(std::collections::HashMap::from([(
-            META_KEY.to_string(),
-            meta_json,
-        )]));
+        let sum = payload_digest(
+            owned
+                .iter()
+                .map(|(n, dt, shape, b)| (n.as_str(), *dt, shape.as_slice(), b.as_slice())),
+        );
+        let info = Some(std::collections::HashMap::from([
+            (META_KEY.to_string(), meta_json),
+            (CHECKSUM_KEY.to_string(), sum),
+        ]));
         safetensors::serialize(views, &info)
             .map_err(|e| DataError::malformed("dataset", e.to_string()))
     }
@@ -277,6 +313,20 @@ impl Dataset {
         }
         let st = safetensors::SafeTensors::deserialize(bytes)
             .map_err(|e| bad(format!("tensors do not parse: {e}")))?;
+        if let Some(recorded) = header.metadata().as_ref().and_then(|m| m.get(CHECKSUM_KEY)) {
+            let tensors = st.tensors();
+            let computed = payload_digest(
+                tensors
+                    .iter()
+                    .map(|(n, v)| (n.as_str(), v.dtype(), v.shape(), v.data())),
+            );
+            if *recorded != computed {
+                return Err(bad(format!(
+                    "payload checksum mismatch: recorded {recorded}, computed {computed} (the \
+                     file is corrupt)"
+                )));
+            }
+        }
         let lay = MotionLayout::new(meta.layout.len, meta.layout.dof)?;
         let split = |name: &str| -> Result<Split, DataError> {
             let get = |t: &str, dtype: Dtype| -> Result<(Vec<usize>, Vec<u8>), DataError> {
@@ -312,6 +362,16 @@ impl Dataset {
             }
             let n = ms[0];
             let vals = f32s(&mb);
+            if let Some(i) = vals
+                .iter()
+                .position(|v| !(v.is_finite() && v.abs() <= MAX_ABS_VALUE))
+            {
+                return Err(bad(format!(
+                    "{name}.motions holds {} at flat index {i}: not finite or beyond \
+                     ±{MAX_ABS_VALUE:e} in normalised units",
+                    vals[i]
+                )));
+            }
             let w = lay.width();
             let mat = faer::Mat::from_fn(n, w, |i, c| vals[i * w + c]);
             let motions = MotionBatch::from_mat(lay, mat)?;
@@ -343,6 +403,15 @@ impl Dataset {
                 return Err(bad(format!("{name}.class_id has shape {cs:?}, need [{k}]")));
             }
             let (sv, gv, cv) = (f32s(&sb), f32s(&gb), i64s(&cb));
+            if let Some(v) = sv
+                .iter()
+                .chain(&gv)
+                .find(|v| !(v.is_finite() && v.abs() <= MAX_ABS_VALUE))
+            {
+                return Err(bad(format!(
+                    "{name} task start or goal {v}: not finite or beyond ±{MAX_ABS_VALUE:e}"
+                )));
+            }
             let d = lay.dof;
             let tasks = (0..k)
                 .map(|i| {
@@ -372,7 +441,8 @@ impl Dataset {
     }
 
     /// The cached dataset at `path`, or, when it is missing or does not parse, the one
-    /// `generate` makes, saved there first.
+    /// `generate` makes, saved there first. A cache that exists but is corrupt is reported on
+    /// stderr (what is wrong, and that it is being regenerated) before the regeneration.
     pub fn load_or_generate(
         path: &Path,
         generate: impl FnOnce() -> Result<Self, DataError>,
@@ -380,7 +450,13 @@ impl Dataset {
         if path.exists() {
             match Self::load(path) {
                 Ok(d) => return Ok(d),
-                Err(DataError::Malformed { .. }) => {}
+                Err(e @ DataError::Malformed { .. }) => {
+                    eprintln!(
+                        "dataset cache {} is unusable ({e}): regenerating it (this can take \
+                         minutes)",
+                        path.display()
+                    );
+                }
                 Err(e) => return Err(e),
             }
         }
@@ -419,5 +495,86 @@ pub fn cache_dir() -> PathBuf {
             .join("../../target/xflowmp-cache")
             .components()
             .collect(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lasa::{lasa_dataset, LasaConfig, LasaDemo, LasaShape};
+
+    fn small() -> Dataset {
+        let shapes: Vec<LasaShape> = (0..2)
+            .map(|s| LasaShape {
+                name: format!("S{s}"),
+                demos: (0..7)
+                    .map(|i| LasaDemo {
+                        pos: (0..12)
+                            .map(|k| [k as f64 - 11.0, (s + i) as f64 * (k as f64).sin()])
+                            .collect(),
+                        dt: 0.01,
+                    })
+                    .collect(),
+            })
+            .collect();
+        lasa_dataset(&shapes, &LasaConfig::default()).unwrap()
+    }
+
+    /// Rewrites `bytes` without the payload checksum, `edit` applied to the train motions.
+    fn without_checksum(bytes: &[u8], edit: impl Fn(&mut [u8])) -> Vec<u8> {
+        let st = safetensors::SafeTensors::deserialize(bytes).unwrap();
+        let (_, header) = safetensors::SafeTensors::read_metadata(bytes).unwrap();
+        let mut meta = header.metadata().clone().unwrap();
+        meta.remove(CHECKSUM_KEY);
+        let owned: Vec<(String, Dtype, Vec<usize>, Vec<u8>)> = st
+            .tensors()
+            .into_iter()
+            .map(|(n, v)| {
+                let mut d = v.data().to_vec();
+                if n == "train.motions" {
+                    edit(&mut d);
+                }
+                (n, v.dtype(), v.shape().to_vec(), d)
+            })
+            .collect();
+        let views = owned
+            .iter()
+            .map(|(n, dt, s, d)| (n.clone(), TensorView::new(*dt, s.clone(), d).unwrap()));
+        safetensors::serialize(views, &Some(meta)).unwrap()
+    }
+
+    /// Issue 46, case 9: a changed value inside a valid file fails the payload checksum; a
+    /// file without one (as older caches are) still loads, but a non-finite or absurd value
+    /// (1e30) is a typed error rather than a channel scale of 6e27.
+    #[test]
+    fn corrupt_payloads_and_absurd_values_are_typed_errors() {
+        let ds = small();
+        let bytes = ds.to_bytes().unwrap();
+        assert_eq!(Dataset::from_bytes(&bytes).unwrap().meta, ds.meta);
+        let mut flipped = bytes.clone();
+        let n = flipped.len();
+        flipped[n - 20] ^= 0x04;
+        let e = Dataset::from_bytes(&flipped).unwrap_err().to_string();
+        assert!(e.contains("payload checksum mismatch"), "{e}");
+
+        let legacy = without_checksum(&bytes, |_| {});
+        assert!(Dataset::from_bytes(&legacy).is_ok());
+        for bad in [1e30f32, f32::NAN, f32::INFINITY] {
+            let b = without_checksum(&bytes, |d| d[4..8].copy_from_slice(&bad.to_le_bytes()));
+            let e = Dataset::from_bytes(&b).unwrap_err().to_string();
+            assert!(e.contains("train.motions holds"), "{e}");
+        }
+    }
+
+    #[test]
+    fn a_corrupt_cache_is_regenerated() {
+        let dir = std::env::temp_dir().join(format!("xflowmp-data-cache-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("ds.safetensors");
+        std::fs::write(&p, b"half a file").unwrap();
+        let d = Dataset::load_or_generate(&p, || Ok(small())).unwrap();
+        assert_eq!(d.meta, small().meta);
+        assert_eq!(Dataset::load(&p).unwrap().meta, d.meta);
+        std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -70,6 +70,27 @@ pub(crate) fn check_cap(name: &'static str, value: usize) -> Result<(), Integrat
             why: "must be at least 1",
         });
     }
+    if value > crate::MAX_STEPS {
+        return Err(IntegrateError::InvalidSetting {
+            name,
+            value: value as f64,
+            why: "must be at most 1 000 000 (xflowmp_integrate::MAX_STEPS)",
+        });
+    }
+    Ok(())
+}
+
+/// Refuses a fixed-step count of 0 or over [`crate::MAX_STEPS`].
+pub(crate) fn check_steps(steps: usize) -> Result<(), IntegrateError> {
+    if steps == 0 {
+        return Err(IntegrateError::ZeroSteps(steps));
+    }
+    if steps > crate::MAX_STEPS {
+        return Err(IntegrateError::TooManySteps {
+            steps,
+            max: crate::MAX_STEPS,
+        });
+    }
     Ok(())
 }
 

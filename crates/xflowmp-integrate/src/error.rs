@@ -7,6 +7,15 @@ pub enum IntegrateError {
     /// A fixed-step solver was asked for zero steps.
     #[error("number of steps must be at least 1, got {0}")]
     ZeroSteps(usize),
+    /// A fixed-step solver was asked for more steps than [`crate::MAX_STEPS`]: refused before
+    /// integrating, as the run would not end in any useful time.
+    #[error("{steps} steps is more than the cap of {max} steps of a fixed-step solver")]
+    TooManySteps {
+        /// The steps asked for.
+        steps: usize,
+        /// The cap, [`crate::MAX_STEPS`].
+        max: usize,
+    },
     /// The flow-time range is reversed, empty or not finite.
     #[error("flow-time range must satisfy s0 < s1 with both finite, got [{s0}, {s1}]")]
     InvalidRange {

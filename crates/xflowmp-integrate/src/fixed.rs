@@ -60,9 +60,7 @@ pub fn solve_fixed<T: Real, F: VectorField<T> + ?Sized>(
     s_range: (f64, f64),
     mut opts: RunOptions<'_, T>,
 ) -> Result<Solution<T>, IntegrateError> {
-    if steps == 0 {
-        return Err(IntegrateError::ZeroSteps(steps));
-    }
+    crate::common::check_steps(steps)?;
     let (span, mut rec) = prepare(x0, s_range, &opts)?;
     let n = x0.len();
     let mut stats = SolveStats::default();

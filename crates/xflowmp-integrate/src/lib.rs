@@ -39,6 +39,10 @@ mod solution;
 mod tsit45;
 
 pub use brownian::BrownianPath;
+
+/// Most steps a fixed-step solver takes, and the largest step cap an adaptive solver accepts
+/// (a planner takes tens; 10⁶ field calls of the default network are hours).
+pub const MAX_STEPS: usize = 1_000_000;
 pub use config::{integrate, SolverConfig};
 pub use error::IntegrateError;
 pub use field::{Diffusion, FieldError, ScalarDiffusion, StepHook, VectorField};

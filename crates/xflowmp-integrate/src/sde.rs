@@ -47,9 +47,7 @@ where
     F: VectorField<T> + ?Sized,
     G: Diffusion<T> + ?Sized,
 {
-    if steps == 0 {
-        return Err(IntegrateError::ZeroSteps(steps));
-    }
+    crate::common::check_steps(steps)?;
     let (span, mut rec) = prepare(x0, s_range, &opts)?;
     let n = x0.len();
     check_path(path, n, span.s0)?;

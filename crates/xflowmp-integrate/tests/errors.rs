@@ -1,7 +1,7 @@
 //! Bad arguments and failing fields give typed errors, never a panic or an endless loop.
 
 use xflowmp_integrate::prelude::*;
-use xflowmp_integrate::{solve_euler_maruyama, solve_stochastic_heun, solve_tsit45};
+use xflowmp_integrate::{solve_euler_maruyama, solve_stochastic_heun, solve_tsit45, MAX_STEPS};
 
 fn decay(_s: f64, x: &[f64], dx: &mut [f64]) -> Result<(), FieldError> {
     for (d, v) in dx.iter_mut().zip(x) {
@@ -51,6 +51,67 @@ fn zero_steps_are_rejected() {
     }
     // a negative step count cannot even be read from a config
     assert!(serde_json::from_str::<SolverConfig>(r#"{"solver":"rk4","steps":-3}"#).is_err());
+}
+
+/// Issue 46, case 13: `rk4` with 10⁹ steps ran indefinitely; now every fixed-step solver
+/// refuses more than `MAX_STEPS` before calling the field, and the adaptive solvers refuse a
+/// step cap above it.
+#[test]
+fn step_counts_over_the_cap_are_refused_before_integrating() {
+    for cfg in [
+        SolverConfig::Euler {
+            steps: 1_000_000_000,
+        },
+        SolverConfig::Heun {
+            steps: 1_000_000_000,
+        },
+        SolverConfig::Rk4 {
+            steps: 1_000_000_000,
+        },
+        SolverConfig::EulerMaruyama {
+            steps: MAX_STEPS + 1,
+        },
+    ] {
+        let mut calls = 0usize;
+        let mut f = |_s: f64, x: &[f64], dx: &mut [f64]| -> Result<(), FieldError> {
+            calls += 1;
+            dx.copy_from_slice(x);
+            Ok(())
+        };
+        let e = run(&cfg, &mut f, &[1.0], (0.0, 1.0), RunOptions::default()).unwrap_err();
+        assert!(
+            matches!(e, IntegrateError::TooManySteps { max: MAX_STEPS, .. }),
+            "{cfg:?}: {e}"
+        );
+        assert_eq!(calls, 0, "{cfg:?}");
+    }
+    let tsit = Tsit45Settings {
+        max_steps: MAX_STEPS + 1,
+        ..Tsit45Settings::default()
+    };
+    let heun = AdaptiveSdeSettings {
+        max_steps: MAX_STEPS + 1,
+        ..AdaptiveSdeSettings::default()
+    };
+    for cfg in [
+        SolverConfig::Tsit45(tsit),
+        SolverConfig::StochasticHeun(heun),
+    ] {
+        let e = run(&cfg, &mut decay, &[1.0], (0.0, 1.0), RunOptions::default()).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                IntegrateError::InvalidSetting {
+                    name: "max_steps",
+                    ..
+                }
+            ),
+            "{cfg:?}: {e}"
+        );
+    }
+    // The cap itself is allowed.
+    let ok = SolverConfig::Euler { steps: 1000 };
+    assert!(run(&ok, &mut decay, &[1.0], (0.0, 1.0), RunOptions::default()).is_ok());
 }
 
 #[test]

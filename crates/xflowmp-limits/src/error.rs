@@ -86,6 +86,17 @@ pub enum LimitsError {
         /// The admissible range, as text.
         range: &'static str,
     },
+    /// A problem too large to set up: its matrices would need more memory than any motion of
+    /// this project (a corrupt layout, e.g. a horizon of 10¹²). Checked before allocating.
+    #[error("{what} = {value} is larger than the limit {max}: refusing to build the problem (a corrupt layout?)")]
+    TooLarge {
+        /// Which size.
+        what: &'static str,
+        /// The size asked for.
+        value: usize,
+        /// The largest accepted.
+        max: usize,
+    },
     /// The start or goal position lies outside the position bounds.
     #[error("{endpoint} of coordinate {coordinate} is {value}, outside the position bounds [{lower}, {upper}]")]
     EndpointOutOfBounds {

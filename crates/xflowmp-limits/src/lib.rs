@@ -114,6 +114,30 @@ mod smoothing;
 mod violation;
 
 pub use error::{LimitKind, LimitsError};
+
+/// Largest horizon `L` a projection or smoothing problem accepts (LASA, the longest motions of
+/// the project, has 1000 samples).
+pub const MAX_LEN: usize = 1 << 20;
+/// Largest number of coordinates `d` a projection or smoothing problem accepts.
+pub const MAX_DOF: usize = 1 << 12;
+/// Largest number of variables `L·d` a projection or smoothing problem accepts.
+pub const MAX_VARIABLES: usize = 1 << 24;
+
+/// Refuses a layout beyond [`MAX_LEN`], [`MAX_DOF`] or [`MAX_VARIABLES`] with
+/// [`LimitsError::TooLarge`], before anything is allocated.
+pub fn check_size(len: usize, dof: usize) -> Result<(), LimitsError> {
+    let too = |what, value, max| Err(LimitsError::TooLarge { what, value, max });
+    if len > MAX_LEN {
+        return too("horizon L", len, MAX_LEN);
+    }
+    if dof > MAX_DOF {
+        return too("coordinates d", dof, MAX_DOF);
+    }
+    match len.checked_mul(dof) {
+        Some(n) if n <= MAX_VARIABLES => Ok(()),
+        n => too("variables L·d", n.unwrap_or(usize::MAX), MAX_VARIABLES),
+    }
+}
 pub use limits::Limits;
 pub use operators::DiffOperator;
 pub use project::{BatchProjection, ProjectionReport, Projector, StateTracking};

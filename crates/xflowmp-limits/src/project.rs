@@ -135,6 +135,7 @@ impl Projector {
     /// A projector for `layout` with `limits` already in normalised units.
     pub fn new(layout: MotionLayout, limits: Limits) -> Result<Self, LimitsError> {
         let layout = MotionLayout::new(layout.len, layout.dof)?;
+        crate::check_size(layout.len, layout.dof)?;
         limits.validate()?;
         if limits.dof() != layout.dof {
             return Err(LimitsError::ShapeMismatch {
@@ -614,6 +615,37 @@ fn polish(ineq: &Inequalities, x: Vec<f64>, b: &[f64], start: f64, goal: f64) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Issue 46, case 1: a layout of 10¹² samples (a corrupt weights record) is a typed error
+    /// before any matrix is allocated, not memory growing without bound.
+    #[test]
+    fn an_absurd_horizon_is_refused_before_allocating() {
+        let limits = Limits::uniform(2, -1.0, 1.0, 2.0, 40.0).unwrap();
+        for (len, dof) in [(1_000_000_000_000usize, 2usize), (crate::MAX_LEN + 1, 2)] {
+            let layout = MotionLayout { len, dof };
+            let r = Projector::new(layout, limits.clone());
+            assert!(
+                matches!(
+                    r,
+                    Err(LimitsError::TooLarge {
+                        what: "horizon L",
+                        ..
+                    })
+                ),
+                "{:?}",
+                r.err()
+            );
+        }
+        let r = crate::check_size(crate::MAX_LEN, crate::MAX_DOF);
+        assert!(matches!(
+            r,
+            Err(LimitsError::TooLarge {
+                what: "variables L·d",
+                ..
+            })
+        ));
+        assert!(Projector::new(MotionLayout::new(1000, 2).unwrap(), limits).is_ok());
+    }
 
     /// The fallback branch runs only when clarabel fails on the tracking QP, which only real
     /// LASA samples have triggered, so the substitute itself is tested here: it must be the

@@ -107,6 +107,7 @@ impl SmoothingProblem {
     /// Checks every shape and number; called by [`SmoothingProblem::solve`].
     pub fn validate(&self) -> Result<(), LimitsError> {
         MotionLayout::new(self.len, self.dof)?;
+        crate::check_size(self.len, self.dof)?;
         if !(self.dt.is_finite() && self.dt > 0.0) {
             return Err(LimitsError::OutOfRange {
                 what: "dt",

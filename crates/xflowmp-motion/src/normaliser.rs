@@ -8,7 +8,13 @@ use crate::{Channel, MotionError, MotionLayout};
 ///
 /// With these scalings `dq̃/du = q̃'` and `d²q̃/du² = q̃''` hold exactly, so finite differences
 /// of the position channel are comparable with the velocity channel.
+///
+/// Every normaliser is checked ([`Normaliser::validate`]): on construction, on deserialisation
+/// (a weights file's or a dataset's record) and again by every conversion, so a record with
+/// centre and radius of different lengths, a radius that is not positive and finite, or a
+/// duration that is not positive and finite is a typed error, never a panic or flipped signs.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(try_from = "RawNormaliser")]
 pub struct Normaliser {
     /// Centre `c` per coordinate (physical units).
     pub center: Vec<f64>,
@@ -18,7 +24,69 @@ pub struct Normaliser {
     pub duration: f64,
 }
 
+/// The serialised form, checked by [`Normaliser::new`] on the way in.
+#[derive(serde::Deserialize)]
+struct RawNormaliser {
+    center: Vec<f64>,
+    radius: Vec<f64>,
+    duration: f64,
+}
+
+impl TryFrom<RawNormaliser> for Normaliser {
+    type Error = MotionError;
+    fn try_from(r: RawNormaliser) -> Result<Self, MotionError> {
+        Normaliser::new(r.center, r.radius, r.duration)
+    }
+}
+
 impl Normaliser {
+    /// From a centre and a radius per coordinate and a duration, checked by
+    /// [`Normaliser::validate`].
+    pub fn new(center: Vec<f64>, radius: Vec<f64>, duration: f64) -> Result<Self, MotionError> {
+        let n = Self {
+            center,
+            radius,
+            duration,
+        };
+        n.validate()?;
+        Ok(n)
+    }
+
+    /// Checks the invariants: at least one coordinate, centre and radius of one length, every
+    /// centre finite, every radius finite and `> 0`, the duration finite and `> 0`.
+    pub fn validate(&self) -> Result<(), MotionError> {
+        if self.center.len() != self.radius.len() {
+            return Err(MotionError::ShapeMismatch {
+                what: "normaliser radius (one per centre coordinate)",
+                expected: self.center.len(),
+                got: self.radius.len(),
+            });
+        }
+        if self.center.is_empty() {
+            return Err(MotionError::InvalidLayout(
+                "normaliser with no coordinate".into(),
+            ));
+        }
+        if !(self.duration.is_finite() && self.duration > 0.0) {
+            return Err(MotionError::OutOfRange {
+                what: "normaliser duration T (seconds)",
+                value: self.duration,
+                range: "(0, ∞)",
+            });
+        }
+        if self.center.iter().any(|c| !c.is_finite()) {
+            return Err(MotionError::NonFinite("normaliser centre"));
+        }
+        if let Some(&r) = self.radius.iter().find(|r| !(r.is_finite() && **r > 0.0)) {
+            return Err(MotionError::OutOfRange {
+                what: "normaliser radius r",
+                value: r,
+                range: "(0, ∞)",
+            });
+        }
+        Ok(())
+    }
+
     /// From position bounds `lower < upper` per coordinate: `c = (lower + upper)/2`,
     /// `r = (upper − lower)/2`.
     pub fn from_bounds(lower: &[f64], upper: &[f64], duration: f64) -> Result<Self, MotionError> {
@@ -57,11 +125,9 @@ impl Normaliser {
             center.push(0.5 * (lo + hi));
             radius.push(0.5 * (hi - lo));
         }
-        Ok(Self {
-            center,
-            radius,
-            duration,
-        })
+        // Bounds that are finite and ordered can still give an infinite radius (overflow of
+        // `hi − lo`) or a zero one (subnormal width): the same checks as every other normaliser.
+        Self::new(center, radius, duration)
     }
 
     /// Number of coordinates `d`.
@@ -80,6 +146,7 @@ impl Normaliser {
     }
 
     fn check(&self, layout: &MotionLayout, len: usize) -> Result<(), MotionError> {
+        self.validate()?;
         if layout.dof != self.dof() {
             return Err(MotionError::ShapeMismatch {
                 what: "normaliser dof",
@@ -92,6 +159,7 @@ impl Normaliser {
 
     /// Physical position → normalised, `q̃ = (q − c)/r`.
     pub fn normalise_position(&self, q: &[f64]) -> Result<Vec<f32>, MotionError> {
+        self.validate()?;
         if q.len() != self.dof() {
             return Err(MotionError::ShapeMismatch {
                 what: "position",
@@ -107,6 +175,7 @@ impl Normaliser {
 
     /// Normalised position → physical, `q = c + r q̃`.
     pub fn denormalise_position(&self, q: &[f32]) -> Result<Vec<f64>, MotionError> {
+        self.validate()?;
         if q.len() != self.dof() {
             return Err(MotionError::ShapeMismatch {
                 what: "position",
@@ -227,6 +296,48 @@ mod tests {
         let n = Normaliser::from_bounds(&[0.0], &[1.0], 1.0).unwrap();
         let lay = MotionLayout::new(4, 2).unwrap();
         assert!(n.normalise_motion(&lay, &mut [0.0; 24]).is_err());
+    }
+
+    #[test]
+    fn mismatched_or_degenerate_records_are_typed_errors() {
+        // Issue 46, cases 2 and 8: a record whose centre and radius differ in length, a
+        // negative or zero duration, a zero, negative or non-finite radius.
+        // Deserialisation goes through `RawNormaliser` (serde's `try_from`); the weights and
+        // dataset loaders' own tests feed the same records as JSON.
+        let de = |center: Vec<f64>, radius: Vec<f64>, duration: f64| {
+            Normaliser::try_from(RawNormaliser {
+                center,
+                radius,
+                duration,
+            })
+        };
+        let e = de(vec![0.0, 1.0], vec![1.0], 1.0).unwrap_err();
+        assert!(e.to_string().contains("normaliser radius"), "{e}");
+        let e = de(vec![0.0], vec![1.0], -5.0).unwrap_err();
+        assert!(e.to_string().contains("duration"), "{e}");
+        let e = de(vec![0.0], vec![0.0], 1.0).unwrap_err();
+        assert!(e.to_string().contains("radius r = 0"), "{e}");
+        assert!(de(vec![0.0], vec![-1.0], 1.0).is_err());
+        assert!(de(vec![], vec![], 1.0).is_err());
+        assert!(de(vec![0.0], vec![1.0], 1.0).is_ok());
+        assert!(Normaliser::new(vec![0.0], vec![f64::INFINITY], 1.0).is_err());
+        assert!(Normaliser::new(vec![f64::NAN], vec![1.0], 1.0).is_err());
+        assert!(Normaliser::new(vec![0.0], vec![1.0], f64::NAN).is_err());
+        assert!(Normaliser::from_bounds(&[-f64::MAX], &[f64::MAX], 1.0).is_err());
+        // A record made inconsistent after construction (the fields are public) is refused by
+        // every conversion instead of indexing out of bounds.
+        let mut n = Normaliser::new(vec![0.0, 0.0], vec![1.0, 1.0], 1.0).unwrap();
+        n.radius.pop();
+        let lay = MotionLayout::new(2, 2).unwrap();
+        assert!(matches!(
+            n.normalise_position(&[0.0, 0.0]),
+            Err(MotionError::ShapeMismatch { .. })
+        ));
+        assert!(n.denormalise_position(&[0.0, 0.0]).is_err());
+        assert!(n.denormalise_motion(&lay, &mut [0.0; 12]).is_err());
+        n.radius.push(1.0);
+        n.duration = -5.0;
+        assert!(n.normalise_motion(&lay, &mut [0.0; 12]).is_err());
     }
 
     proptest! {

@@ -142,7 +142,11 @@ impl UNetConfig {
         1 + 2 * r
     }
 
-    /// Checks internal consistency.
+    /// Largest channel count, width or embedding size [`UNetConfig::validate`] accepts.
+    pub const MAX_SIZE: usize = 1 << 14;
+
+    /// Checks internal consistency, and that every size is below a bound far above the
+    /// presets' (see [`UNetConfig::MAX_SIZE`]).
     pub fn validate(&self) -> Result<(), NetError> {
         let bad = |m: String| Err(NetError::Config(m));
         if self.in_channels == 0 || self.out_channels == 0 {
@@ -159,6 +163,33 @@ impl UNetConfig {
         }
         if self.mults.len() > 12 {
             return bad("more than 12 levels".into());
+        }
+        // Bounds far above every preset, so that a corrupt record (a weights file's
+        // `xflowmp.arch` with 2³² blocks a level) is refused before any size is multiplied
+        // or any layer allocated.
+        for (name, v, max) in [
+            ("in_channels", self.in_channels, Self::MAX_SIZE),
+            ("out_channels", self.out_channels, Self::MAX_SIZE),
+            ("task_dim", self.task_dim, Self::MAX_SIZE),
+            ("num_classes", self.num_classes, 1 << 20),
+            ("base_width", self.base_width, Self::MAX_SIZE),
+            ("blocks_per_level", self.blocks_per_level, 64),
+            ("emb_dim", self.emb_dim, Self::MAX_SIZE),
+            ("groups", self.groups, Self::MAX_SIZE),
+            ("kernel", self.kernel, 65),
+        ] {
+            if v > max {
+                return bad(format!("{name} = {v} is larger than {max}"));
+            }
+        }
+        if let Some(m) = self.mults.iter().find(|&&m| m > 1024) {
+            return bad(format!("level multiplier {m} is larger than 1024"));
+        }
+        if self.widths().iter().any(|&w| w > Self::MAX_SIZE) {
+            return bad(format!(
+                "a level width base_width · mult exceeds {}",
+                Self::MAX_SIZE
+            ));
         }
         if self.base_width == 0 || self.blocks_per_level == 0 || self.emb_dim < 2 {
             return bad("base_width, blocks_per_level must be ≥ 1 and emb_dim ≥ 2".into());
@@ -203,6 +234,27 @@ impl UNetConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Issue 46 (fuzzing): a weights record of 2³² blocks a level asked for 2 GiB in one
+    /// allocation; absurd sizes are now refused by `validate`.
+    #[test]
+    fn absurd_sizes_are_refused() {
+        let layout = MotionLayout::new(256, 2).expect("layout");
+        let ok = UNetConfig::preset(ArchPreset::Deep, layout, 30);
+        assert!(ok.validate().is_ok());
+        let mut a = ok.clone();
+        a.blocks_per_level = 1 << 32;
+        assert!(a.validate().is_err());
+        let mut a = ok.clone();
+        a.base_width = usize::MAX / 2;
+        assert!(a.validate().is_err());
+        let mut a = ok.clone();
+        a.mults = vec![1, usize::MAX];
+        assert!(a.validate().is_err());
+        let mut a = ok;
+        a.kernel = 1_000_001;
+        assert!(a.validate().is_err());
+    }
 
     #[test]
     fn receptive_fields_by_hand() {

@@ -61,6 +61,17 @@ pub enum NetError {
         /// What is wrong with it.
         problem: String,
     },
+    /// A weights file's recorded SHA-256 does not match its contents (a flipped bit, swapped
+    /// tensors, edited metadata).
+    #[error("checksum mismatch in {what}: recorded {recorded}, computed {computed} (the file is corrupt)")]
+    Checksum {
+        /// Which part of the file.
+        what: String,
+        /// The digest recorded at write.
+        recorded: String,
+        /// The digest of what was read.
+        computed: String,
+    },
     /// The file is not a readable safetensors file at all.
     #[error("not a safetensors file ({path}): {problem}")]
     Format {
@@ -68,6 +79,12 @@ pub enum NetError {
         path: String,
         /// Parser message.
         problem: String,
+    },
+    /// `resume` found no checkpoint file.
+    #[error("no checkpoint at {path}: the run has not written one yet (killed before its first checkpoint?) — start it again without --resume")]
+    NoCheckpoint {
+        /// Where the checkpoint was looked for.
+        path: String,
     },
     /// I/O failed.
     #[error("i/o on {path}: {source}")]

@@ -7,11 +7,19 @@
 //! `xflowmp.normaliser` (the `Normaliser` or `null`), so a loader needs nothing else. PyTorch's
 //! `safetensors.torch.load_file` reads it as is. Files are written to a temporary file beside
 //! the target and renamed over it, so a crash never leaves a half-written file.
+//!
+//! Integrity: the metadata key [`CHECKSUM_KEY`] records the SHA-256 of every tensor (its
+//! shape and bytes) and of the other metadata, written by every save and verified by every
+//! load, so a flipped bit or two swapped tensors are a typed error ([`NetError::Checksum`]).
+//! Files written before the key existed (the first shipped weights) have none and still load.
+//! The recorded layout is checked too: `L ≥ 2`, `L ≤` [`MAX_LEN`], `d ≥ 1` matching the
+//! tensors' channels, and a normaliser of the layout's `d`.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use sha2::{Digest, Sha256};
 use xflowmp_bridge::Bridge;
 use xflowmp_motion::{ChannelScale, MotionLayout, Normaliser};
 
@@ -20,6 +28,54 @@ use crate::{NetError, Network, UNetConfig};
 
 /// Value of the `xflowmp.format` metadata key.
 pub const FORMAT: &str = "xflowmp-nets/1";
+
+/// Metadata key of the SHA-256 digests (JSON: `{"algorithm": "sha256", "metadata": hex,
+/// "tensors": {name: hex}}`); see the module docs.
+pub const CHECKSUM_KEY: &str = "xflowmp.checksums";
+
+/// Longest horizon `L` a weights file may record. The networks are convolutional, so `L` is
+/// not in the tensors' shapes; the longest motions of the project (LASA) have 1000 samples,
+/// and a corrupt record (`L` = 10¹²) must not size the sampler's buffers.
+pub const MAX_LEN: usize = 1 << 16;
+
+/// The recorded digests of a file.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct Checksums {
+    algorithm: String,
+    metadata: String,
+    tensors: BTreeMap<String, String>,
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// SHA-256 of a tensor: its dtype, rank, shape (little-endian u64s) and data bytes.
+fn tensor_digest(dtype: Dtype, shape: &[usize], data: &[u8]) -> String {
+    let mut h = Sha256::new();
+    h.update(format!("{dtype:?}").as_bytes());
+    h.update((shape.len() as u64).to_le_bytes());
+    for &s in shape {
+        h.update((s as u64).to_le_bytes());
+    }
+    h.update(data);
+    hex(&h.finalize())
+}
+
+/// SHA-256 of every metadata entry but the checksums', in key order, each key and value
+/// length-prefixed.
+fn metadata_digest(meta: &HashMap<String, String>) -> String {
+    let sorted: BTreeMap<&String, &String> =
+        meta.iter().filter(|(k, _)| *k != CHECKSUM_KEY).collect();
+    let mut h = Sha256::new();
+    for (k, v) in sorted {
+        h.update((k.len() as u64).to_le_bytes());
+        h.update(k.as_bytes());
+        h.update((v.len() as u64).to_le_bytes());
+        h.update(v.as_bytes());
+    }
+    hex(&h.finalize())
+}
 
 /// Everything a planner needs to sample: the motion field, the optional score network, the
 /// bridge they were trained for, the motion layout and the normaliser of the data.
@@ -45,8 +101,9 @@ pub struct Model {
 }
 
 /// Metadata keys the model format itself owns; every other `xflowmp.*` key is [`Model::info`].
-const OWN_KEYS: [&str; 6] = [
+const OWN_KEYS: [&str; 7] = [
     "xflowmp.format",
+    CHECKSUM_KEY,
     "xflowmp.arch",
     "xflowmp.bridge",
     "xflowmp.layout",
@@ -79,6 +136,11 @@ impl Model {
         let bytes = std::fs::read(path).map_err(|e| NetError::io(path, e))?;
         let file = Parsed::new(path, &bytes)?;
         file.model()
+    }
+
+    /// Reads a model from the bytes of a weights file (as [`Model::load`] does a file's).
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, NetError> {
+        Parsed::new(Path::new("<bytes>"), bytes)?.model()
     }
 
     pub(crate) fn metadata(&self) -> Result<HashMap<String, String>, NetError> {
@@ -148,12 +210,29 @@ pub(crate) fn push_net<'a>(
 pub(crate) fn write_file(
     path: &Path,
     tensors: &[NamedTensor<'_>],
-    meta: HashMap<String, String>,
+    mut meta: HashMap<String, String>,
 ) -> Result<(), NetError> {
     let bytes: Vec<Vec<u8>> = tensors
         .iter()
         .map(|(_, _, v)| v.iter().flat_map(|x| x.to_le_bytes()).collect())
         .collect();
+    meta.remove(CHECKSUM_KEY);
+    let sums = Checksums {
+        algorithm: "sha256".into(),
+        metadata: metadata_digest(&meta),
+        tensors: tensors
+            .iter()
+            .zip(&bytes)
+            .map(|((name, shape, _), b)| (name.clone(), tensor_digest(Dtype::F32, shape, b)))
+            .collect(),
+    };
+    meta.insert(
+        CHECKSUM_KEY.into(),
+        serde_json::to_string(&sums).map_err(|e| NetError::Metadata {
+            field: CHECKSUM_KEY.into(),
+            problem: e.to_string(),
+        })?,
+    );
     let views = tensors
         .iter()
         .zip(&bytes)
@@ -215,6 +294,36 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), NetError> {
     Ok(())
 }
 
+/// Removes `<name>.<pid>.tmp` files beside `path` that a killed process left (any pid but this
+/// process's: its own temporary file is in use). Best effort: failures are ignored.
+pub(crate) fn remove_orphaned_tmp(path: &Path) {
+    let (Some(dir), Some(name)) = (path.parent(), path.file_name().and_then(|n| n.to_str())) else {
+        return;
+    };
+    let dir = if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    };
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    let own = std::process::id().to_string();
+    for e in entries.flatten() {
+        let file = e.file_name();
+        let Some(f) = file.to_str() else { continue };
+        let pid = f
+            .strip_prefix(name)
+            .and_then(|r| r.strip_prefix('.'))
+            .and_then(|r| r.strip_suffix(".tmp"));
+        if let Some(pid) = pid {
+            if !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()) && pid != own {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+}
+
 fn tmp_path(path: &Path) -> PathBuf {
     let mut name = path
         .file_name()
@@ -228,6 +337,8 @@ fn tmp_path(path: &Path) -> PathBuf {
 pub(crate) struct Parsed<'a> {
     st: SafeTensors<'a>,
     meta: HashMap<String, String>,
+    /// Recorded tensor digests (files written before checksums existed have none).
+    sums: Option<BTreeMap<String, String>>,
 }
 
 impl<'a> Parsed<'a> {
@@ -239,13 +350,35 @@ impl<'a> Parsed<'a> {
         let (_, header) = SafeTensors::read_metadata(bytes).map_err(fmt)?;
         let st = SafeTensors::deserialize(bytes).map_err(fmt)?;
         let meta = header.metadata().clone().unwrap_or_default();
-        let p = Self { st, meta };
+        let mut p = Self {
+            st,
+            meta,
+            sums: None,
+        };
         let f = p.meta_str("xflowmp.format")?;
         if f != FORMAT {
             return Err(NetError::Metadata {
                 field: "xflowmp.format".into(),
                 problem: format!("is `{f}`, this reader understands `{FORMAT}`"),
             });
+        }
+        if p.meta.contains_key(CHECKSUM_KEY) {
+            let sums: Checksums = p.meta_json(CHECKSUM_KEY)?;
+            if sums.algorithm != "sha256" {
+                return Err(NetError::Metadata {
+                    field: CHECKSUM_KEY.into(),
+                    problem: format!("algorithm `{}`, this reader knows `sha256`", sums.algorithm),
+                });
+            }
+            let got = metadata_digest(&p.meta);
+            if got != sums.metadata {
+                return Err(NetError::Checksum {
+                    what: "the metadata".into(),
+                    recorded: sums.metadata,
+                    computed: got,
+                });
+            }
+            p.sums = Some(sums.tensors);
         }
         Ok(p)
     }
@@ -283,6 +416,19 @@ impl<'a> Parsed<'a> {
         if v.shape() != shape {
             return Err(bad(format!("shape {:?}, expected {:?}", v.shape(), shape)));
         }
+        if let Some(sums) = &self.sums {
+            let recorded = sums
+                .get(name)
+                .ok_or_else(|| bad(format!("no checksum recorded under `{CHECKSUM_KEY}`")))?;
+            let computed = tensor_digest(v.dtype(), v.shape(), v.data());
+            if *recorded != computed {
+                return Err(NetError::Checksum {
+                    what: format!("tensor `{name}`"),
+                    recorded: recorded.clone(),
+                    computed,
+                });
+            }
+        }
         let out: Vec<f32> = v
             .data()
             .chunks_exact(4)
@@ -310,12 +456,33 @@ impl<'a> Parsed<'a> {
         })?;
         let bridge: Bridge = self.meta_json("xflowmp.bridge")?;
         let layout: MotionLayout = self.meta_json("xflowmp.layout")?;
+        let bad_layout = |problem: String| NetError::Metadata {
+            field: "xflowmp.layout".into(),
+            problem,
+        };
+        MotionLayout::new(layout.len, layout.dof).map_err(|e| bad_layout(e.to_string()))?;
+        if layout.len > MAX_LEN {
+            return Err(bad_layout(format!(
+                "horizon L = {} is longer than {MAX_LEN}, the longest this reader accepts",
+                layout.len
+            )));
+        }
         let normaliser: Option<Normaliser> = self.meta_json("xflowmp.normaliser")?;
         let channel_scale: ChannelScale = if self.meta_str("xflowmp.channel_scale").is_ok() {
             self.meta_json("xflowmp.channel_scale")?
         } else {
             ChannelScale::IDENTITY
         };
+        if let Some(&s) = channel_scale
+            .scale
+            .iter()
+            .find(|s| !(s.is_finite() && **s > 0.0))
+        {
+            return Err(NetError::Metadata {
+                field: "xflowmp.channel_scale".into(),
+                problem: format!("scale {s} is not positive and finite"),
+            });
+        }
         if arch.in_channels != layout.channels() || arch.out_channels != layout.channels() {
             return Err(NetError::Metadata {
                 field: "xflowmp.arch".into(),
@@ -332,6 +499,14 @@ impl<'a> Parsed<'a> {
                 field: "xflowmp.arch".into(),
                 problem: format!("task_dim {} ≠ 2d = {}", arch.task_dim, 2 * layout.dof),
             });
+        }
+        if let Some(n) = &normaliser {
+            if n.dof() != layout.dof {
+                return Err(NetError::Metadata {
+                    field: "xflowmp.normaliser".into(),
+                    problem: format!("{} coordinates, the layout has d = {}", n.dof(), layout.dof),
+                });
+            }
         }
         arch.check_len(layout.len).map_err(|e| NetError::Metadata {
             field: "xflowmp.layout".into(),

@@ -30,7 +30,7 @@ pub use config::{Activation, ArchPreset, UNetConfig};
 pub use error::NetError;
 
 pub use fast::FastNet;
-pub use io::Model;
+pub use io::{Model, CHECKSUM_KEY, MAX_LEN};
 pub use network::Network;
 pub use optim::{AdamConfig, LrSchedule};
 pub use real::Real;

@@ -14,7 +14,9 @@ use serde::{Deserialize, Serialize};
 use xflowmp_bridge::{Bridge, FieldParam};
 use xflowmp_motion::{ChannelScale, MotionLayout, Normaliser, Task};
 
-use crate::io::{push_net, write_atomic, write_file, Model, NamedTensor, Parsed};
+use crate::io::{
+    push_net, remove_orphaned_tmp, write_atomic, write_file, Model, NamedTensor, Parsed,
+};
 use crate::optim::{clip, ema_update, global_norm, Adam, AdamConfig, LrSchedule};
 use crate::source::BatchSource;
 use crate::tape::{Scratch, TapeBackend};
@@ -200,6 +202,11 @@ impl Trainer {
     /// The training settings (from the checkpoint when resumed).
     pub fn config(&self) -> &TrainConfig {
         &self.cfg
+    }
+
+    /// The architecture being trained (from the checkpoint when resumed).
+    pub fn arch(&self) -> &UNetConfig {
+        self.field.config()
     }
 
     /// The bridge being trained (from the checkpoint when resumed).
@@ -479,7 +486,24 @@ impl Trainer {
     /// loads as a [`Model`]), the raw weights under `raw.`, the Adam moments under
     /// `adam.m.`/`adam.v.`, and the step, Adam step, training config and RNG state in the
     /// metadata key `xflowmp.train`; plus the CSV loss log beside it.
+    ///
+    /// The pair is committed log first: the log (every row up to this step) is renamed into
+    /// place, then the checkpoint. A kill between the two leaves the previous checkpoint with a
+    /// log that holds all of its rows (and more, which [`Trainer::resume`] drops), so a kill
+    /// at any point leaves a consistent pair. Temporary files that a killed process left
+    /// beside either file are removed.
     pub fn save_checkpoint(&self, path: &Path) -> Result<(), NetError> {
+        let log_path = Self::log_path(path);
+        remove_orphaned_tmp(path);
+        remove_orphaned_tmp(&log_path);
+        let mut csv = String::from("step,loss,field_loss,score_loss,grad_norm,samples_per_s\n");
+        for s in &self.log {
+            csv.push_str(&format!(
+                "{},{:.8e},{:.8e},{:.8e},{:.6e},{:.2}\n",
+                s.step, s.loss, s.field_loss, s.score_loss, s.grad_norm, s.samples_per_s
+            ));
+        }
+        write_atomic(&log_path, csv.as_bytes())?;
         let ema = self.ema_model()?;
         let mut meta = ema.metadata()?;
         let state = TrainState {
@@ -509,20 +533,22 @@ impl Trainer {
             push_net(&mut t, "adam.m.score.", unet, &a.m);
             push_net(&mut t, "adam.v.score.", unet, &a.v);
         }
-        write_file(path, &t, meta)?;
-        let mut csv = String::from("step,loss,field_loss,score_loss,grad_norm,samples_per_s\n");
-        for s in &self.log {
-            csv.push_str(&format!(
-                "{},{:.8e},{:.8e},{:.8e},{:.6e},{:.2}\n",
-                s.step, s.loss, s.field_loss, s.score_loss, s.grad_norm, s.samples_per_s
-            ));
-        }
-        write_atomic(&Self::log_path(path), csv.as_bytes())
+        write_file(path, &t, meta)
     }
 
     /// Resumes from a checkpoint written by [`Trainer::save_checkpoint`]: weights, EMA, Adam
     /// moments, step and RNG state; continuing gives the same result as never stopping.
+    ///
+    /// A missing checkpoint is [`NetError::NoCheckpoint`] (a run killed before its first
+    /// checkpoint has none).
     pub fn resume(path: &Path) -> Result<Self, NetError> {
+        if !path.exists() {
+            return Err(NetError::NoCheckpoint {
+                path: path.display().to_string(),
+            });
+        }
+        remove_orphaned_tmp(path);
+        remove_orphaned_tmp(&Self::log_path(path));
         let bytes = std::fs::read(path).map_err(|e| NetError::io(path, e))?;
         let file = Parsed::new(path, &bytes)?;
         let ema = file.model()?;

@@ -303,7 +303,9 @@ fn bad_files_are_typed_errors() {
     // rewrite with edited metadata / tensors
     let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
     let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
-    let meta = header.metadata().clone().unwrap();
+    // Without its checksums, as the first shipped weights are: edits reach the other checks.
+    let mut meta = header.metadata().clone().unwrap();
+    assert!(meta.remove(xflowmp_nets::CHECKSUM_KEY).is_some());
     let write = |meta: &std::collections::HashMap<String, String>,
                  skip: &str,
                  reshape: Option<&str>| {
