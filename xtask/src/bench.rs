@@ -178,6 +178,8 @@ pub fn load_planner(
 ) -> anyhow::Result<xflowmp::Planner> {
     let model = xflowmp_nets::Model::load(weights)
         .with_context(|| format!("loading {}", weights.display()))?;
+    check_recorded_bench(&model, bench)
+        .with_context(|| format!("loading {}", weights.display()))?;
     let recorded = xflowmp::recorded_limits(&model)?;
     let mut planner = xflowmp::Planner::from_model_recorded(model)?;
     if let Some(s) = settings {
@@ -192,6 +194,24 @@ pub fn load_planner(
         planner = planner.with_limits(limits)?;
     }
     Ok(planner)
+}
+
+/// Refuses a model whose training record names another benchmark than `bench` (a LASA model
+/// and a RobotPointMass one have the same `d`, so nothing else would tell them apart). Files
+/// without a training record, or one without a benchmark, pass.
+pub fn check_recorded_bench(model: &xflowmp_nets::Model, bench: Bench) -> anyhow::Result<()> {
+    let Some(text) = model.info.get(crate::train::TRAINING_INFO_KEY) else {
+        return Ok(());
+    };
+    let record: serde_json::Value =
+        serde_json::from_str(text).context("the training record is not JSON")?;
+    match record.get("bench").and_then(|b| b.as_str()) {
+        Some(trained) if trained != bench.key() => bail!(
+            "the weights were trained on --bench {trained}, not --bench {}",
+            bench.key()
+        ),
+        _ => Ok(()),
+    }
 }
 
 /// A checker without obstacles: free means inside the normaliser's box `[c − r, c + r]`.
@@ -411,4 +431,63 @@ pub fn parse_point(s: &str) -> anyhow::Result<Vec<f64>> {
         bail!("empty point");
     }
     Ok(v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn weights_of_another_benchmark_are_refused_by_name() {
+        let rpm = shipped_weights(Bench::Rpm, Method::Fm);
+        let err = load_planner(Bench::Lasa, &rpm, None)
+            .err()
+            .expect("an RPM model must not load as LASA's")
+            .to_string();
+        assert!(err.contains("loading"), "{err}");
+        let model = xflowmp_nets::Model::load(&rpm).unwrap();
+        let err = check_recorded_bench(&model, Bench::Lasa).unwrap_err();
+        assert!(err.to_string().contains("--bench rpm"), "{err}");
+        assert!(check_recorded_bench(&model, Bench::Rpm).is_ok());
+    }
+
+    #[test]
+    fn guidance_values_are_checked_when_parsed() {
+        assert_eq!(parse_guidance("off").unwrap(), GuidanceArg(None));
+        let g = parse_guidance(
+            r#"{"start":0.5,"strength":1,"clearance":0.03,"smoothing":24,"iterations":6}"#,
+        )
+        .unwrap()
+        .0
+        .unwrap();
+        assert_eq!((g.smoothing, g.stride), (24.0, 1));
+        let err = parse_guidance(
+            r#"{"start":0.5,"strength":-1,"clearance":0.03,"smoothing":24,"iterations":6}"#,
+        )
+        .unwrap_err();
+        assert!(format!("{err:#}").contains("guidance.strength"), "{err:#}");
+        assert!(parse_guidance("{}").is_err());
+        let mut settings = xflowmp::SamplerSettings::default();
+        let args = SamplerArgs {
+            solver: None,
+            form: None,
+            tracking: Some(-1.0),
+            repair_weight: None,
+            time_grid: None,
+            prior_scale: None,
+            guidance: None,
+        };
+        let err = args.apply_to_settings(&mut settings).unwrap_err();
+        assert!(
+            format!("{err:#}").contains("derivative_tracking = -1"),
+            "{err:#}"
+        );
+        let args = SamplerArgs {
+            tracking: None,
+            repair_weight: Some(f64::NAN),
+            ..args
+        };
+        let err = args.apply_to_settings(&mut settings).unwrap_err();
+        assert!(format!("{err:#}").contains("repair_weight"), "{err:#}");
+    }
 }

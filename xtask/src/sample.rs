@@ -56,6 +56,12 @@ pub struct SampleArgs {
 pub const RPM_DEFAULT_TASK: ([f64; 2], [f64; 2]) = ([0.305, -0.142], [-0.700, 0.131]);
 
 pub fn run(args: SampleArgs) -> anyhow::Result<()> {
+    if args.out == args.plot {
+        bail!(
+            "--out and --plot are both {}: the picture would overwrite the plan",
+            args.out.display()
+        );
+    }
     let weights = args
         .weights
         .clone()
@@ -124,7 +130,7 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
         "projected_motions": xflowmp::Plan::to_physical(&plan.projected, &normaliser)?,
         "raw_motions": xflowmp::Plan::to_physical(&plan.raw, &normaliser)?,
     });
-    write_atomic(&args.out, serde_json::to_string_pretty(&doc)?.as_bytes())?;
+    // The picture first: a plan file is replaced only when everything it describes was drawn.
     let shown = draw_plan(
         &PlanView {
             bench: args.bench,
@@ -138,6 +144,7 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
         },
         &args.plot,
     )?;
+    write_atomic(&args.out, serde_json::to_string_pretty(&doc)?.as_bytes())?;
     match shown {
         Some(best) => eprintln!("picture (sample {best}) → {}", args.plot.display()),
         None => eprintln!("picture → {}", args.plot.display()),
@@ -193,7 +200,49 @@ pub fn best_arm_motion(
 /// Writes `bytes` to `path` through a temporary file and a rename.
 pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> anyhow::Result<()> {
     let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
-    Ok(())
+    let written = std::fs::write(&tmp, bytes)
+        .with_context(|| format!("writing {}", tmp.display()))
+        .and_then(|()| {
+            std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))
+        });
+    if written.is_err() {
+        // A failure leaves neither a temporary file nor a half-replaced output.
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        sample: SampleArgs,
+    }
+
+    #[test]
+    fn a_failed_write_leaves_no_temporary_file() {
+        let dir = std::env::temp_dir().join(format!("xflowmp-sample-{}", std::process::id()));
+        // The target is a folder, so the rename over it fails after the temporary file exists.
+        let target = dir.join("plan.json");
+        std::fs::create_dir_all(&target).unwrap();
+        assert!(write_atomic(&target, b"{}").is_err());
+        assert!(!target.with_extension("tmp").exists());
+        assert!(target.is_dir());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn the_plan_and_its_picture_must_be_two_files_and_coordinates_may_be_negative() {
+        let cli = Cli::try_parse_from(["sample", "--out", "x.json", "--plot", "x.json"]).unwrap();
+        let err = run(cli.sample).unwrap_err().to_string();
+        assert!(err.contains("would overwrite"), "{err}");
+        let cli =
+            Cli::try_parse_from(["sample", "--start", "-0.5,0.2", "--goal", "-0.7,0.131"]).unwrap();
+        assert_eq!(cli.sample.start.as_deref(), Some("-0.5,0.2"));
+        assert_eq!(cli.sample.goal.as_deref(), Some("-0.7,0.131"));
+    }
 }

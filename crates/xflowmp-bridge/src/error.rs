@@ -36,6 +36,9 @@ pub enum BridgeError {
         /// What it must satisfy.
         why: &'static str,
     },
+    /// A method name that is none of the four.
+    #[error("unknown method '{0}': expected one of fm, otcfm, si, xflowmp")]
+    UnknownMethod(String),
     /// The assignment solver failed (only on invalid costs; kept for completeness).
     #[error("assignment problem failed: {0}")]
     Assignment(String),

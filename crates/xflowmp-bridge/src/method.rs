@@ -72,11 +72,7 @@ impl FromStr for Method {
         Method::ALL
             .into_iter()
             .find(|m| m.key().eq_ignore_ascii_case(s))
-            .ok_or(BridgeError::InvalidParameter {
-                name: "method",
-                value: f64::NAN,
-                why: "expected one of fm, otcfm, si, xflowmp",
-            })
+            .ok_or_else(|| BridgeError::UnknownMethod(s.to_string()))
     }
 }
 

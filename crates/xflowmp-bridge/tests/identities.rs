@@ -173,7 +173,11 @@ fn bad_inputs_are_typed_errors() {
     let mut no_noise_score = Bridge::preset(Method::Fm);
     no_noise_score.score_head = true;
     assert!(no_noise_score.validate().is_err());
-    assert!("nope".parse::<Method>().is_err());
+    let err = "nope".parse::<Method>().unwrap_err().to_string();
+    assert_eq!(
+        err,
+        "unknown method 'nope': expected one of fm, otcfm, si, xflowmp"
+    );
     assert_eq!("XFlowMP".parse::<Method>().unwrap(), Method::XFlowMp);
 }
 
