@@ -157,11 +157,12 @@ pub fn shelf_expert_config() -> ExpertConfig {
 
 /// Settings of a Kinova Gen3 shelf dataset.
 ///
-/// Default: all 6 planning modes (3 levels × 2 columns), 5 train and 2 test tasks per mode, 2
-/// experts per task: 10 train demonstrations per mode under varying starts, as the paper
-/// trained on (30 train tasks / 60 motions), and a held-out test split of 12 tasks / 24
-/// motions; `L = 256`, `T ≥ 5 s`. Generation takes seconds on 2 cores (an expert costs about
-/// 40 ms), so larger sets are cheap: raise the counts.
+/// Default: all 6 planning modes (3 levels × 2 columns), 50 train and 4 test tasks per mode, 8
+/// experts per task: 300 train tasks / 2400 motions and a held-out test split of 24 tasks / 192
+/// motions; `L = 256`, `T ≥ 5 s`. The paper trained on 10 demonstrations per mode (30 tasks ×
+/// 2 experts, `train_tasks_per_mode = 5, experts_per_task = 2`), which left the field
+/// underfit: with those no raw sample was collision free. An expert costs about 40 ms, so the
+/// default set takes about a minute on 2 cores, with a progress bar, and is cached.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct KinovaShelfConfig {
     /// Planning modes (shelf cells, `0 … num_modes − 1`) the tasks are spread over.
@@ -194,9 +195,9 @@ impl Default for KinovaShelfConfig {
     fn default() -> Self {
         Self {
             modes: (0..6).collect(),
-            train_tasks_per_mode: 5,
-            test_tasks_per_mode: 2,
-            experts_per_task: 2,
+            train_tasks_per_mode: 50,
+            test_tasks_per_mode: 4,
+            experts_per_task: 8,
             duration: 5.0,
             max_duration: 20.0,
             start_perturbation: 0.2,

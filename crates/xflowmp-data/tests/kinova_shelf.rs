@@ -326,17 +326,18 @@ fn invalid_settings_are_typed_errors() {
 }
 
 #[test]
-fn default_has_a_held_out_test_split_and_ten_demonstrations_per_mode() {
+fn default_has_a_held_out_test_split_and_four_hundred_demonstrations_per_mode() {
     let cfg = KinovaShelfConfig::default();
     assert!(cfg.validate(checker().scene()).is_ok());
     assert_eq!(cfg.modes.len(), checker().scene().num_modes());
-    assert!(cfg.test_tasks() >= 10);
-    assert_eq!(cfg.train_tasks_per_mode * cfg.experts_per_task, 10);
+    assert!(cfg.train_tasks() >= 300 && cfg.experts_per_task >= 8);
+    assert!(cfg.test_tasks() >= 24);
+    assert_eq!(cfg.train_tasks_per_mode * cfg.experts_per_task, 400);
     assert_eq!(cfg.planner, shelf_expert_config());
     assert_eq!(cfg.planner.len, 256);
     let name = cfg.file_name();
     assert!(
-        name.starts_with("kinova-shelf-L256-30x2-test12-seed0-"),
+        name.starts_with("kinova-shelf-L256-300x8-test24-seed0-"),
         "{name}"
     );
     assert_ne!(
