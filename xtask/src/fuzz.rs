@@ -245,8 +245,16 @@ pub struct Corpus {
 impl Drop for Corpus {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.dir);
+        // The process's folder goes too once its last corpus is gone (it fails while another
+        // corpus of the same target, in another test thread, still uses it).
+        if let Some(parent) = self.dir.parent() {
+            let _ = std::fs::remove_dir(parent);
+        }
     }
 }
+
+/// Distinguishes the corpora of one target that one process builds (tests run in threads).
+static CORPUS_SERIAL: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 
 fn synthetic_shapes() -> Vec<xflowmp_data::lasa::LasaShape> {
     use xflowmp_data::lasa::{LasaDemo, LasaShape};
@@ -272,11 +280,14 @@ fn synthetic_shapes() -> Vec<xflowmp_data::lasa::LasaShape> {
 impl Corpus {
     /// The real inputs of `target`.
     pub fn new(target: Target) -> anyhow::Result<Self> {
-        let dir = std::env::temp_dir().join(format!(
-            "xflowmp-fuzz-{}-{}",
-            target.key(),
-            std::process::id()
-        ));
+        let serial = CORPUS_SERIAL.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let dir = std::env::temp_dir()
+            .join(format!(
+                "xflowmp-fuzz-{}-{}",
+                target.key(),
+                std::process::id()
+            ))
+            .join(serial.to_string());
         std::fs::create_dir_all(&dir)?;
         let root = crate::bench::workspace_root();
         let inputs = match target {

@@ -26,10 +26,12 @@ pub const FORMAT_VERSION: u32 = 1;
 /// Metadata key under which [`DatasetMeta`] is stored.
 pub const META_KEY: &str = "xflowmp";
 
-/// Metadata key of the payload's SHA-256 (every tensor's name, dtype, shape and bytes, in name
-/// order), recorded by [`Dataset::to_bytes`] and verified by [`Dataset::from_bytes`] when
-/// present (files written before it existed have none).
-pub const CHECKSUM_KEY: &str = "xflowmp.payload_sha256";
+/// Name of the `U8` tensor that holds the payload's SHA-256 as lowercase hex (every other
+/// tensor's name, dtype, shape and bytes, in name order), written by [`Dataset::to_bytes`] and
+/// verified by [`Dataset::from_bytes`] when present (files written before it existed have
+/// none). A tensor, not a metadata entry: safetensors writes several metadata entries in hash
+/// order, and the file's bytes must be a function of the data set.
+pub const CHECKSUM_KEY: &str = "checksum.payload_sha256";
 
 /// Largest |value| a stored motion or task may hold, in normalised units (positions lie in
 /// `[-1, 1]`; derivatives of real demonstrations stay below 10³): larger is a corrupt file.
@@ -269,6 +271,17 @@ impl Dataset {
                 i64_bytes(s.tasks.iter().map(|t| t.class_id.map_or(-1, |c| c as i64))),
             ));
         }
+        let sum = payload_digest(
+            owned
+                .iter()
+                .map(|(n, dt, shape, b)| (n.as_str(), *dt, shape.as_slice(), b.as_slice())),
+        );
+        owned.push((
+            CHECKSUM_KEY.to_string(),
+            Dtype::U8,
+            vec![sum.len()],
+            sum.into_bytes(),
+        ));
         let views = owned
             .iter()
             .map(|(n, dt, shape, bytes)| {
@@ -279,15 +292,10 @@ impl Dataset {
             .collect::<Result<Vec<_>, _>>()?;
         let meta_json = serde_json::to_string(&self.meta)
             .map_err(|e| DataError::malformed("dataset metadata", e.to_string()))?;
-        let sum = payload_digest(
-            owned
-                .iter()
-                .map(|(n, dt, shape, b)| (n.as_str(), *dt, shape.as_slice(), b.as_slice())),
-        );
-        let info = Some(std::collections::HashMap::from([
-            (META_KEY.to_string(), meta_json),
-            (CHECKSUM_KEY.to_string(), sum),
-        ]));
+        let info = Some(std::collections::HashMap::from([(
+            META_KEY.to_string(),
+            meta_json,
+        )]));
         safetensors::serialize(views, &info)
             .map_err(|e| DataError::malformed("dataset", e.to_string()))
     }
@@ -313,14 +321,16 @@ impl Dataset {
         }
         let st = safetensors::SafeTensors::deserialize(bytes)
             .map_err(|e| bad(format!("tensors do not parse: {e}")))?;
-        if let Some(recorded) = header.metadata().as_ref().and_then(|m| m.get(CHECKSUM_KEY)) {
+        if let Ok(recorded) = st.tensor(CHECKSUM_KEY) {
+            let recorded = String::from_utf8_lossy(recorded.data()).into_owned();
             let tensors = st.tensors();
             let computed = payload_digest(
                 tensors
                     .iter()
+                    .filter(|(n, _)| n != CHECKSUM_KEY)
                     .map(|(n, v)| (n.as_str(), v.dtype(), v.shape(), v.data())),
             );
-            if *recorded != computed {
+            if recorded != computed {
                 return Err(bad(format!(
                     "payload checksum mismatch: recorded {recorded}, computed {computed} (the \
                      file is corrupt)"
@@ -524,11 +534,11 @@ mod tests {
     fn without_checksum(bytes: &[u8], edit: impl Fn(&mut [u8])) -> Vec<u8> {
         let st = safetensors::SafeTensors::deserialize(bytes).unwrap();
         let (_, header) = safetensors::SafeTensors::read_metadata(bytes).unwrap();
-        let mut meta = header.metadata().clone().unwrap();
-        meta.remove(CHECKSUM_KEY);
+        let meta = header.metadata().clone().unwrap();
         let owned: Vec<(String, Dtype, Vec<usize>, Vec<u8>)> = st
             .tensors()
             .into_iter()
+            .filter(|(n, _)| n != CHECKSUM_KEY)
             .map(|(n, v)| {
                 let mut d = v.data().to_vec();
                 if n == "train.motions" {
@@ -543,7 +553,7 @@ mod tests {
         safetensors::serialize(views, &Some(meta)).unwrap()
     }
 
-    /// Issue 46, case 9: a changed value inside a valid file fails the payload checksum; a
+    /// A changed value inside a valid file fails the payload checksum; a
     /// file without one (as older caches are) still loads, but a non-finite or absurd value
     /// (1e30) is a typed error rather than a channel scale of 6e27.
     #[test]

@@ -890,7 +890,7 @@ mod tests {
         }
     }
 
-    /// Issue 46, case 3: corrupt MAT files (every truncation, byte flips everywhere, lengths
+    /// Corrupt MAT files (every truncation, byte flips everywhere, lengths
     /// claiming gigabytes, a deflate bomb, deep nesting) are typed errors or valid reads,
     /// never panics and never allocations beyond the inflate cap.
     #[test]

@@ -53,7 +53,7 @@ fn zero_steps_are_rejected() {
     assert!(serde_json::from_str::<SolverConfig>(r#"{"solver":"rk4","steps":-3}"#).is_err());
 }
 
-/// Issue 46, case 13: `rk4` with 10⁹ steps ran indefinitely; now every fixed-step solver
+/// `rk4` with 10⁹ steps used to run indefinitely; every fixed-step solver
 /// refuses more than `MAX_STEPS` before calling the field, and the adaptive solvers refuse a
 /// step cap above it.
 #[test]

@@ -616,7 +616,7 @@ fn polish(ineq: &Inequalities, x: Vec<f64>, b: &[f64], start: f64, goal: f64) ->
 mod tests {
     use super::*;
 
-    /// Issue 46, case 1: a layout of 10¹² samples (a corrupt weights record) is a typed error
+    /// A layout of 10¹² samples (a corrupt weights record) is a typed error
     /// before any matrix is allocated, not memory growing without bound.
     #[test]
     fn an_absurd_horizon_is_refused_before_allocating() {

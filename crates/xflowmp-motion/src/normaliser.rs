@@ -300,7 +300,7 @@ mod tests {
 
     #[test]
     fn mismatched_or_degenerate_records_are_typed_errors() {
-        // Issue 46, cases 2 and 8: a record whose centre and radius differ in length, a
+        // A record whose centre and radius differ in length, a
         // negative or zero duration, a zero, negative or non-finite radius.
         // Deserialisation goes through `RawNormaliser` (serde's `try_from`); the weights and
         // dataset loaders' own tests feed the same records as JSON.

@@ -235,7 +235,7 @@ impl UNetConfig {
 mod tests {
     use super::*;
 
-    /// Issue 46 (fuzzing): a weights record of 2³² blocks a level asked for 2 GiB in one
+    /// Found by fuzzing: a weights record of 2³² blocks a level asked for 2 GiB in one
     /// allocation; absurd sizes are now refused by `validate`.
     #[test]
     fn absurd_sizes_are_refused() {

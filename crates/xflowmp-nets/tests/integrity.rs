@@ -1,6 +1,6 @@
 //! Weights files: recorded checksums (a flipped bit, swapped tensors and edited metadata are
 //! typed errors), files without checksums still load, and every recorded record is validated
-//! at load (issue 46, cases 1, 2, 8 and 10).
+//! at load.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};

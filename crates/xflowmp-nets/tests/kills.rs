@@ -1,6 +1,6 @@
 //! A training run killed at any point of a checkpoint write leaves a consistent pair of
 //! checkpoint and loss log; orphaned temporary files are removed; resuming without a
-//! checkpoint says so (issue 46, case 5).
+//! checkpoint says so.
 
 use std::path::PathBuf;
 

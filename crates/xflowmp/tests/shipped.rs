@@ -172,42 +172,15 @@ fn guidance_in_a_world_without_obstacles_is_a_no_op() {
 fn bad_guidance_is_refused_before_integrating_naming_the_setting() {
     let mut planner = planner(Method::Fm);
     let task = default_task(&planner);
-    let cases = [
-        (
-            "guidance.strength",
-            Guidance {
-                strength: -1.0,
-                ..guidance()
-            },
-        ),
-        (
-            "guidance.strength",
-            Guidance {
-                strength: f64::NAN,
-                ..guidance()
-            },
-        ),
-        (
-            "guidance.start",
-            Guidance {
-                start: 1.0,
-                ..guidance()
-            },
-        ),
-        (
-            "guidance.clearance",
-            Guidance {
-                clearance: -0.1,
-                ..guidance()
-            },
-        ),
-    ];
-    for (name, g) in cases {
-        planner.settings.guidance = Some(g);
-        match planner.plan(&task, 2, 0) {
-            Err(PlanError::InvalidSetting { name: n, .. }) => assert_eq!(n, name),
-            other => panic!("{g:?}: {:?}", other.map(|p| p.successes())),
-        }
+    // Every setting's range is the unit tests' (`guidance.rs`); here the planner refuses one
+    // before integrating anything.
+    planner.settings.guidance = Some(Guidance {
+        start: 1.0,
+        ..guidance()
+    });
+    match planner.plan(&task, 2, 0) {
+        Err(PlanError::InvalidSetting { name, .. }) => assert_eq!(name, "guidance.start"),
+        other => panic!("{:?}", other.map(|p| p.successes())),
     }
     // The same check when a weights file records the settings.
     let mut model = xflowmp_nets::Model::load(&weights(Method::Fm)).unwrap();
