@@ -444,16 +444,13 @@ fn describe_settings(s: &xflowmp::SamplerSettings, source: &str) -> anyhow::Resu
     }
     if let Some(g) = &s.guidance {
         text += &format!(
-            ", guided from s = {} (strength {}, clearance {}, smoothing σ {} samples, {} rounds, \
-             the world asked at every {} waypoint{})",
-            g.start,
-            g.strength,
-            g.clearance,
-            g.smoothing,
-            g.iterations,
-            g.stride,
-            if g.stride == 1 { "" } else { "s" }
+            ", guided from s = {} (strength {}, clearance {}, smoothing σ {} samples, {} rounds",
+            g.start, g.strength, g.clearance, g.smoothing, g.iterations
         );
+        if g.stride != 1 {
+            text += &format!(", the world asked at every {}th waypoint", g.stride);
+        }
+        text += ")";
     }
     Ok(format!("{text}): {source}"))
 }
