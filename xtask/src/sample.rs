@@ -197,19 +197,12 @@ pub fn best_arm_motion(
     Ok((best, motion))
 }
 
-/// Writes `bytes` to `path` through a temporary file and a rename.
+/// Writes `bytes` to `path` through a temporary file and a rename
+/// ([`xflowmp_data::dataset::write_atomic`]: a temporary name per write, removed when the write
+/// fails, so a failure leaves neither it nor a half-replaced output).
 pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let tmp = path.with_extension("tmp");
-    let written = std::fs::write(&tmp, bytes)
-        .with_context(|| format!("writing {}", tmp.display()))
-        .and_then(|()| {
-            std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))
-        });
-    if written.is_err() {
-        // A failure leaves neither a temporary file nor a half-replaced output.
-        let _ = std::fs::remove_file(&tmp);
-    }
-    written
+    xflowmp_data::dataset::write_atomic(path, bytes)
+        .with_context(|| format!("writing {}", path.display()))
 }
 
 #[cfg(test)]
@@ -230,7 +223,12 @@ mod tests {
         let target = dir.join("plan.json");
         std::fs::create_dir_all(&target).unwrap();
         assert!(write_atomic(&target, b"{}").is_err());
-        assert!(!target.with_extension("tmp").exists());
+        // Nothing but the target is left in its folder.
+        let left: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(left, vec![std::ffi::OsString::from("plan.json")]);
         assert!(target.is_dir());
         std::fs::remove_dir_all(&dir).unwrap();
     }
