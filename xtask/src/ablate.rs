@@ -893,7 +893,7 @@ fn finish(
         let mut model = xflowmp_nets::Model::load(target)
             .with_context(|| format!("weights to adopt into {}", target.display()))?;
         if target != weights {
-            ensure_same_kind(planner.bridge(), &planner.layout(), &model)
+            ensure_same_kind(planner.bridge(), &planner.layout(), planner.space(), &model)
                 .with_context(|| format!("adopting into {}", target.display()))?;
         }
         model.info.insert(
@@ -918,8 +918,14 @@ fn finish(
 fn ensure_same_kind(
     bridge: &xflowmp_bridge::Bridge,
     layout: &xflowmp_motion::MotionLayout,
+    space: xflowmp_motion::MotionSpace,
     target: &xflowmp_nets::Model,
 ) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        space == target.space,
+        "the measured weights' space {space:?} is not the target's {:?}",
+        target.space
+    );
     anyhow::ensure!(
         *bridge == target.bridge,
         "the measured weights' bridge {bridge:?} is not the target's {:?}",
@@ -1596,13 +1602,20 @@ mod tests {
             |bench, method| xflowmp_nets::Model::load(&shipped_weights(bench, method)).unwrap();
         let lasa_xf = load(Bench::Lasa, Method::XFlowMp);
         let same_kind = |target: &xflowmp_nets::Model| {
-            ensure_same_kind(&lasa_xf.bridge, &lasa_xf.layout, target)
+            ensure_same_kind(&lasa_xf.bridge, &lasa_xf.layout, lasa_xf.space, target)
         };
         same_kind(&lasa_xf).unwrap();
         let err = same_kind(&load(Bench::Lasa, Method::Fm)).unwrap_err();
         assert!(err.to_string().contains("bridge"), "{err}");
         let err = same_kind(&load(Bench::Rpm, Method::XFlowMp)).unwrap_err();
         assert!(err.to_string().contains("layout"), "{err}");
+        let mut spline = lasa_xf.clone();
+        spline.space = xflowmp_motion::MotionSpace::Spline(xflowmp_motion::SplineSpace {
+            control_points: 128,
+            degree: 5,
+        });
+        let err = same_kind(&spline).unwrap_err();
+        assert!(err.to_string().contains("space"), "{err}");
     }
 
     #[test]

@@ -158,7 +158,7 @@ impl Bench {
 }
 
 /// The Gen3 shelf scene, built once per process (the environment and the limits both need it).
-fn gen3_checker() -> anyhow::Result<&'static ShelfChecker> {
+pub fn gen3_checker() -> anyhow::Result<&'static ShelfChecker> {
     static CHECKER: std::sync::OnceLock<ShelfChecker> = std::sync::OnceLock::new();
     if let Some(c) = CHECKER.get() {
         return Ok(c);

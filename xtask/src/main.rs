@@ -4,14 +4,17 @@
 mod ablate;
 mod bench;
 mod compare;
+mod denoise;
 mod fuzz;
 mod losses;
 mod perf;
 mod plot;
 mod sample;
 mod seeds;
+mod spline;
 mod train;
 mod verify;
+mod vs_expert;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
@@ -68,6 +71,11 @@ enum Command {
     /// Seeded mutations of real inputs fed to the loaders (weights, checkpoint, urdf, dataset,
     /// plan, mat) under catch_unwind, a time limit and an allocation cap; prints the counts.
     Fuzz(fuzz::FuzzArgs),
+    /// A weights file's denoised-endpoint error on the training experts, beside the
+    /// Bayes-optimal value.
+    Denoise(denoise::DenoiseArgs),
+    /// The fit error of splines of K control points on a benchmark's training experts.
+    SplineFit(spline::SplineFitArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -95,6 +103,8 @@ fn main() -> anyhow::Result<()> {
         Command::Losses(args) => losses::run(args),
         Command::Bench(args) => perf::run(args),
         Command::Fuzz(args) => fuzz::run(args),
+        Command::SplineFit(args) => spline::run(args),
+        Command::Denoise(args) => denoise::run(args),
     }
 }
 

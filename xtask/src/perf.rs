@@ -442,6 +442,18 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| root.join("target/bench"));
     std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    // The learned planner against the expert planner needs neither torch nor the cross-check.
+    if !args.only.is_empty() && args.only.iter().all(|p| p.starts_with("vs_expert")) {
+        let path = out_dir.join("bench.json");
+        let mut out: BTreeMap<String, Value> = std::fs::read_to_string(&path)
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or_default();
+        vs_expert_cases(&args.only, &mut out)?;
+        write_atomic(&path, &serde_json::to_string_pretty(&out)?)?;
+        eprintln!("updated {}", path.display());
+        return Ok(());
+    }
     let py = python(&root, args.python.clone())?;
     let load_start = loadavg();
     let busy = busy_fraction(Duration::from_secs(2));
@@ -508,6 +520,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         score: None,
         bridge: Bridge::preset(Method::Fm),
         layout: l1000,
+        space: xflowmp_motion::MotionSpace::Grid,
         normaliser: None,
         channel_scale: ChannelScale::IDENTITY,
         info: Default::default(),
@@ -684,6 +697,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             json!({"what": m.what, "ours": m.ours.json(), "torch": m.torch.json()}),
         );
     }
+    vs_expert_cases(&args.only, &mut out)?;
     let path = out_dir.join("bench.json");
     write_atomic(&path, &serde_json::to_string_pretty(&out)?)?;
     let meta = json!({
@@ -699,5 +713,31 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         &serde_json::to_string_pretty(&meta)?,
     )?;
     eprintln!("wrote {} and bench-meta.json", path.display());
+    Ok(())
+}
+
+/// The cases `vs_expert_rpm` and `vs_expert_kinova` that `only` selects (all when empty),
+/// measured, printed and inserted into `out`.
+fn vs_expert_cases(only: &[String], out: &mut BTreeMap<String, Value>) -> anyhow::Result<()> {
+    for bench in [Bench::Rpm, Bench::Kinova] {
+        let name = format!("vs_expert_{}", bench.key());
+        if !(only.is_empty() || only.iter().any(|p| name.starts_with(p.as_str()))) {
+            continue;
+        }
+        let v = crate::vs_expert::measure(bench, 0)?;
+        println!(
+            "{name}: ours {:.3} s (median per task), expert planner {:.3} s per task, ratio \
+             {:.2}; feasible: ours {:.1} %, experts {:.1} % ({} tasks × {} motions, {} threads)",
+            v["ours_s"].as_f64().unwrap_or(f64::NAN),
+            v["expert_s"].as_f64().unwrap_or(f64::NAN),
+            v["ratio"].as_f64().unwrap_or(f64::NAN),
+            100.0 * v["ours_feasible"].as_f64().unwrap_or(f64::NAN),
+            100.0 * v["expert_feasible"].as_f64().unwrap_or(f64::NAN),
+            v["tasks"],
+            v["motions_per_task"],
+            v["threads"]
+        );
+        out.insert(name, v);
+    }
     Ok(())
 }

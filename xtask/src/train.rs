@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use xflowmp_bridge::{Bridge, Coupling, CouplingScope, FieldParam, Method, DATA_PARAM_GAP};
-use xflowmp_motion::ChannelScale;
+use xflowmp_motion::{ChannelScale, MotionSpace, SplineCodec, SplineSpace};
 use xflowmp_nets::{
     AdamConfig, ArchPreset, LrSchedule, MemorySource, TrainConfig, Trainer, UNetConfig,
 };
@@ -109,6 +109,12 @@ pub struct TrainArgs {
     /// validation), else 1.
     #[arg(long)]
     pub motions_per_task: Option<usize>,
+    /// The space the networks learn in: `grid` (the `L·3d` motion itself, the paper's) or
+    /// `spline:K[:p]`, the states `[c, G1 c, G2 c]` of a clamped uniform B-spline of `K`
+    /// control points and degree `p` (default 3) on `K` points (`xflowmp_motion::SplineCodec`;
+    /// `cargo xtask spline-fit` measures the fit error of each `K` on the training experts).
+    #[arg(long, default_value = "grid", value_parser = parse_space)]
+    pub space: MotionSpace,
     /// Adam learning rate (1e-3 halved the field loss at 500 steps against 2e-4 and denoised
     /// better at 1000 steps than 2e-4 at 2000: `examples/denoise_probe.rs`).
     #[arg(long, default_value_t = 1e-3)]
@@ -148,21 +154,32 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     } else {
         args.bench.dataset(args.quick)?
     };
-    let (mut motions, tasks, normaliser) = data.train_batch();
-    let layout = motions.layout();
+    let (grid_motions, tasks, normaliser) = data.train_batch();
+    let grid = grid_motions.layout();
     // The dynamic limits the demonstrations respect (normalised units), recorded with the
     // weights: the projection's limits where the robot has none of its own (see Bench::limits).
-    let demo_limits = xflowmp_limits::Limits::from_demonstrations(&motions, DEMO_LIMIT_MARGIN)?;
+    let demo_limits =
+        xflowmp_limits::Limits::from_demonstrations(&grid_motions, DEMO_LIMIT_MARGIN)?;
+    // The states the networks learn: the grid motions, or their spline states.
+    let mut motions = match args.space {
+        MotionSpace::Grid => grid_motions,
+        MotionSpace::Spline(space) => {
+            SplineCodec::new(space, grid)?.encode_batch(&grid_motions, &tasks)?
+        }
+    };
+    let layout = motions.layout();
     // Train in model space: each derivative channel divided by its RMS (see ChannelScale).
     let scale = ChannelScale::of_batch(&motions)?;
     scale.batch_to_model(&mut motions);
     eprintln!("channel scales (q, q̇, q̈): {:?}", scale.scale);
     eprintln!(
-        "{}: {} training motions of L = {}, d = {}",
+        "{}: {} training motions of L = {}, d = {}; the networks learn {:?} states of {} points",
         args.bench.key(),
         motions.batch(),
-        layout.len,
-        layout.dof
+        grid.len,
+        grid.dof,
+        args.space,
+        layout.len
     );
     let param = match args.param.as_str() {
         "data" => FieldParam::Data {
@@ -223,6 +240,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     } else {
         Trainer::new(&arch, bridge, layout, Some(normaliser.clone()), cfg)?
             .with_channel_scale(scale)
+            .with_space(args.space, grid)?
     };
     if let Some(from) = args.lr_cooldown_from {
         trainer = trainer.with_lr_schedule(LrSchedule::Cooldown {
@@ -287,6 +305,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         "sigma": args.sigma,
         "order": args.order,
         "param": args.param,
+        "space": trainer.space(),
         "lr": trainer.config().adam.lr,
         "lr_schedule": trainer.config().lr_schedule,
         "motions_per_task": motions_per_task,
@@ -316,6 +335,29 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         out.display()
     );
     Ok(())
+}
+
+/// `grid` or `spline:K[:p]` (degree 3 unless given); the horizon is checked by the trainer.
+fn parse_space(s: &str) -> Result<MotionSpace, String> {
+    if s == "grid" {
+        return Ok(MotionSpace::Grid);
+    }
+    let parts: Vec<&str> = s.split(':').collect();
+    let number = |t: &str, what: &str| {
+        t.parse::<usize>()
+            .map_err(|_| format!("'{s}': {what} '{t}' is not a whole number"))
+    };
+    match parts.as_slice() {
+        ["spline", k] | ["spline", k, ""] => Ok(MotionSpace::Spline(SplineSpace {
+            control_points: number(k, "K")?,
+            degree: 3,
+        })),
+        ["spline", k, p] => Ok(MotionSpace::Spline(SplineSpace {
+            control_points: number(k, "K")?,
+            degree: number(p, "the degree")?,
+        })),
+        _ => Err(format!("'{s}': expected grid or spline:K[:p]")),
+    }
 }
 
 /// A resumed run trains with the checkpoint's batch size, architecture and seed, so a
@@ -356,6 +398,13 @@ fn check_resumed(
         cfg.seed,
         from.display(),
         cfg.seed
+    );
+    anyhow::ensure!(
+        t.space() == args.space,
+        "--space {:?} differs from the checkpoint's {:?} ({}): resume with its space",
+        args.space,
+        t.space(),
+        from.display()
     );
     Ok(())
 }

@@ -218,6 +218,84 @@ impl Bridge {
         Some(((total - explained) / 3.0).max(0.0))
     }
 
+    /// The Bayes-optimal end point `E[x1 | x_s]` when `x1` is drawn uniformly from a finite
+    /// set of `candidates` (a task's experts) and `x0 ~ N(0, I)` independently of it, written
+    /// into `out`.
+    ///
+    /// At one sample and coordinate the three channels are `x_s = M x0 + diag(b) x1 + σ_s ε`
+    /// (`M` the path's weights of x0's channels, `b` its weight of x1 per channel), so
+    /// `x_s | x1 ~ N(diag(b) x1, Σ)` with `Σ = M Mᵀ + σ_s² I`, the same 3 × 3 block at every
+    /// sample. The posterior weights are `w_m ∝ exp(−½ Σ_{l,j} r_mᵀ Σ⁻¹ r_m)`,
+    /// `r_m = x_s − diag(b) x1^m`, and `E[x1 | x_s] = Σ_m w_m x1^m` (log-sum-exp in f64). A
+    /// trained field's implied end point cannot beat this on average: it is the floor of the
+    /// denoising error. `s` must lie in `[0, 1)`: at `s = 1` the state is the end point.
+    pub fn posterior_mean<T: Real>(
+        &self,
+        layout: &MotionLayout,
+        s: f64,
+        x_s: &[T],
+        candidates: &[&[T]],
+        out: &mut [T],
+    ) -> Result<(), BridgeError> {
+        check_s(s)?;
+        let singular = BridgeError::InvalidParameter {
+            name: "s",
+            value: s,
+            why: "the posterior mean needs x_s to carry noise (s < 1)",
+        };
+        if s >= 1.0 {
+            return Err(singular);
+        }
+        if candidates.is_empty() {
+            return Err(BridgeError::EmptyBatch("posterior candidates"));
+        }
+        let w = layout.width();
+        layout.check_width("x_s", x_s.len())?;
+        layout.check_width("posterior output", out.len())?;
+        check_finite("x_s", x_s)?;
+        for c in candidates {
+            layout.check_width("posterior candidate", c.len())?;
+            check_finite("posterior candidate", c)?;
+        }
+        let sigma = self.noise.sigma(s);
+        let m = self.noise_weights(s, false);
+        let inv = inverse3(&covariance(&m, &m, sigma * sigma)).ok_or(singular)?;
+        let b: [f64; 3] = Channel::ALL.map(|c| self.path.coefficients(s, c).x1);
+        let (d, ch) = (layout.dof, layout.channels());
+        let log_w: Vec<f64> = candidates
+            .iter()
+            .map(|x1| {
+                let mut e = 0.0;
+                for l in 0..layout.len {
+                    for j in 0..d {
+                        let r: [f64; 3] = std::array::from_fn(|c| {
+                            let i = l * ch + c * d + j;
+                            x_s[i].to_f64() - b[c] * x1[i].to_f64()
+                        });
+                        for (p, rp) in r.iter().enumerate() {
+                            for (q, rq) in r.iter().enumerate() {
+                                e += rp * inv[p][q] * rq;
+                            }
+                        }
+                    }
+                }
+                -0.5 * e
+            })
+            .collect();
+        let top = log_w.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let weights: Vec<f64> = log_w.iter().map(|v| (v - top).exp()).collect();
+        let total: f64 = weights.iter().sum();
+        for i in 0..w {
+            let v: f64 = candidates
+                .iter()
+                .zip(&weights)
+                .map(|(x1, wm)| wm * x1[i].to_f64())
+                .sum();
+            out[i] = T::from_f64(v / total);
+        }
+        Ok(())
+    }
+
     /// `M`: the weights of x0's channels `[q, q̇, q̈]` in each channel of `μ_s` at one sample and
     /// coordinate (row = channel of `μ_s`), or in `μ̇_s` (`Ṁ`) when `derivative`.
     fn noise_weights(&self, s: f64, derivative: bool) -> [[f64; 3]; 3] {

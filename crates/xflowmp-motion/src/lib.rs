@@ -19,6 +19,9 @@
 //! motion's channels), their transpose for pulling gradients back to coefficients, and the
 //! least-squares fit of a grid motion with exact endpoints (`c_0 = q_start`,
 //! `c_{K−1} = q_goal`, which clamped knots make `q(0)` and `q(1)`). See [`spline`].
+//! A model of a spline space integrates states `[c, G1 c, G2 c]` on `K` points (the control
+//! points and the curve's derivatives at the Greville abscissae); [`SplineCodec`] maps grid
+//! motions to them and back ([`spline_state`]).
 //!
 //! This crate depends on nothing else of the workspace; every other layer depends on it.
 
@@ -29,6 +32,7 @@ mod layout;
 mod normaliser;
 mod scale;
 pub mod spline;
+pub mod spline_state;
 mod task;
 
 pub use error::MotionError;
@@ -36,12 +40,13 @@ pub use layout::{Channel, MotionBatch, MotionLayout};
 pub use normaliser::Normaliser;
 pub use scale::ChannelScale;
 pub use spline::{MotionSpace, SplineBasis, SplineSpace};
+pub use spline_state::SplineCodec;
 pub use task::Task;
 
 /// Everything a typical user of the motion vocabulary needs.
 pub mod prelude {
     pub use crate::{
         Channel, ChannelScale, MotionBatch, MotionError, MotionLayout, MotionSpace, Normaliser,
-        SplineBasis, SplineSpace, Task,
+        SplineBasis, SplineCodec, SplineSpace, Task,
     };
 }

@@ -58,11 +58,25 @@ pub enum MotionSpace {
 
 impl MotionSpace {
     /// Numbers per motion in this space: `L·3d` for [`MotionSpace::Grid`], `K·d` for
-    /// [`MotionSpace::Spline`].
+    /// [`MotionSpace::Spline`] (the control points; the state a model integrates,
+    /// [`MotionSpace::state_layout`], adds their derivative channels).
     pub fn model_width(&self, layout: &MotionLayout) -> usize {
         match self {
             MotionSpace::Grid => layout.width(),
             MotionSpace::Spline(s) => s.control_points * layout.dof,
+        }
+    }
+
+    /// The layout of the states a model of this space integrates for motions of `layout`:
+    /// `layout` itself for the grid, `(K, d)` for a spline (`[c, G1 c, G2 c]`,
+    /// [`crate::SplineCodec`]).
+    pub fn state_layout(&self, layout: &MotionLayout) -> Result<MotionLayout, MotionError> {
+        match self {
+            MotionSpace::Grid => Ok(*layout),
+            MotionSpace::Spline(s) => {
+                s.validate(layout.len)?;
+                MotionLayout::new(s.control_points, layout.dof)
+            }
         }
     }
 

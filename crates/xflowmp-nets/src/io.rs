@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use sha2::{Digest, Sha256};
 use xflowmp_bridge::Bridge;
-use xflowmp_motion::{ChannelScale, MotionLayout, Normaliser};
+use xflowmp_motion::{ChannelScale, MotionLayout, MotionSpace, Normaliser};
 
 use crate::unet::UNet;
 use crate::{NetError, Network, UNetConfig};
@@ -87,8 +87,12 @@ pub struct Model {
     pub score: Option<Network<f32>>,
     /// The bridge (method preset) the networks were trained with.
     pub bridge: Bridge,
-    /// Layout of the motions.
+    /// Layout of the (grid) motions the model plans.
     pub layout: MotionLayout,
+    /// The space the networks work in: the grid motion itself, or the states of a spline
+    /// space (`Model::state_layout`); files written before this field existed read as
+    /// [`MotionSpace::Grid`].
+    pub space: MotionSpace,
     /// Normaliser of the training data, when known.
     pub normaliser: Option<Normaliser>,
     /// Per-channel scales of the space the networks were trained in (identity for files that
@@ -101,17 +105,29 @@ pub struct Model {
 }
 
 /// Metadata keys the model format itself owns; every other `xflowmp.*` key is [`Model::info`].
-const OWN_KEYS: [&str; 7] = [
+const OWN_KEYS: [&str; 8] = [
     "xflowmp.format",
     CHECKSUM_KEY,
     "xflowmp.arch",
     "xflowmp.bridge",
     "xflowmp.layout",
+    "xflowmp.space",
     "xflowmp.normaliser",
     "xflowmp.channel_scale",
 ];
 
 impl Model {
+    /// The layout of the states the networks see: [`Model::layout`] for the grid, `(K, d)`
+    /// for a spline space ([`MotionSpace::state_layout`]).
+    pub fn state_layout(&self) -> Result<MotionLayout, NetError> {
+        self.space
+            .state_layout(&self.layout)
+            .map_err(|e| NetError::Metadata {
+                field: "xflowmp.space".into(),
+                problem: e.to_string(),
+            })
+    }
+
     /// Tape-free evaluators of the motion field and (when present) the score network, weights
     /// packed once: what the sampler calls at every solver step.
     pub fn fast(&self) -> (crate::FastNet, Option<crate::FastNet>) {
@@ -173,6 +189,10 @@ impl Model {
         m.insert(
             "xflowmp.layout".into(),
             json("xflowmp.layout", serde_json::to_string(&self.layout))?,
+        );
+        m.insert(
+            "xflowmp.space".into(),
+            json("xflowmp.space", serde_json::to_string(&self.space))?,
         );
         m.insert(
             "xflowmp.normaliser".into(),
@@ -467,6 +487,19 @@ impl<'a> Parsed<'a> {
                 layout.len
             )));
         }
+        let space: MotionSpace = if self.meta_str("xflowmp.space").is_ok() {
+            self.meta_json("xflowmp.space")?
+        } else {
+            MotionSpace::Grid
+        };
+        // The networks see states of the space; a spline space must fit the horizon, and the
+        // tensors' channels and the architecture's depth are checked against its states.
+        let state = space
+            .state_layout(&layout)
+            .map_err(|e| NetError::Metadata {
+                field: "xflowmp.space".into(),
+                problem: e.to_string(),
+            })?;
         let normaliser: Option<Normaliser> = self.meta_json("xflowmp.normaliser")?;
         let channel_scale: ChannelScale = if self.meta_str("xflowmp.channel_scale").is_ok() {
             self.meta_json("xflowmp.channel_scale")?
@@ -508,8 +541,12 @@ impl<'a> Parsed<'a> {
                 });
             }
         }
-        arch.check_len(layout.len).map_err(|e| NetError::Metadata {
-            field: "xflowmp.layout".into(),
+        arch.check_len(state.len).map_err(|e| NetError::Metadata {
+            field: if space.is_grid() {
+                "xflowmp.layout".into()
+            } else {
+                "xflowmp.space".into()
+            },
             problem: e.to_string(),
         })?;
         let unet = UNet::new(&arch)?;
@@ -538,6 +575,7 @@ impl<'a> Parsed<'a> {
             score,
             bridge,
             layout,
+            space,
             normaliser,
             channel_scale,
             info,

@@ -12,7 +12,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use xflowmp_bridge::{Bridge, FieldParam};
-use xflowmp_motion::{ChannelScale, MotionLayout, Normaliser, Task};
+use xflowmp_motion::{ChannelScale, MotionLayout, MotionSpace, Normaliser, Task};
 
 use crate::io::{
     push_net, remove_orphaned_tmp, write_atomic, write_file, Model, NamedTensor, Parsed,
@@ -99,7 +99,12 @@ pub struct Trainer {
     adam_field: Adam,
     adam_score: Option<Adam>,
     bridge: Bridge,
+    /// Layout of the training states (the grid motions', or a spline space's states).
     layout: MotionLayout,
+    /// The space of the states and the layout of the motions they stand for (recorded in the
+    /// weights).
+    space: MotionSpace,
+    motion_layout: MotionLayout,
     normaliser: Option<Normaliser>,
     channel_scale: ChannelScale,
     cfg: TrainConfig,
@@ -175,6 +180,8 @@ impl Trainer {
             score,
             bridge,
             layout,
+            space: MotionSpace::Grid,
+            motion_layout: layout,
             normaliser,
             channel_scale: ChannelScale::IDENTITY,
             rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x0078_666c_6f77_6d70),
@@ -190,6 +197,39 @@ impl Trainer {
     pub fn with_channel_scale(mut self, scale: ChannelScale) -> Self {
         self.channel_scale = scale;
         self
+    }
+
+    /// Declares the training states to be those of `space` for motions of `motion_layout`
+    /// (recorded in the weights, so the planner decodes them): `space`'s state layout must be
+    /// the trainer's. The default is the grid, with the states' layout.
+    pub fn with_space(
+        mut self,
+        space: MotionSpace,
+        motion_layout: MotionLayout,
+    ) -> Result<Self, NetError> {
+        let state = space
+            .state_layout(&motion_layout)
+            .map_err(|e| NetError::Config(e.to_string()))?;
+        if state != self.layout {
+            return Err(NetError::Config(format!(
+                "the {space:?} states of motions (L = {}, d = {}) have layout (len = {}, d = {}), \
+                 the trainer's is (len = {}, d = {})",
+                motion_layout.len,
+                motion_layout.dof,
+                state.len,
+                state.dof,
+                self.layout.len,
+                self.layout.dof
+            )));
+        }
+        self.space = space;
+        self.motion_layout = motion_layout;
+        Ok(self)
+    }
+
+    /// The space of the training states.
+    pub fn space(&self) -> MotionSpace {
+        self.space
     }
 
     /// Replaces the learning-rate schedule, e.g. to cool a resumed constant-rate run down.
@@ -245,7 +285,8 @@ impl Trainer {
             field: self.field.clone(),
             score: self.score.clone(),
             bridge: self.bridge,
-            layout: self.layout,
+            layout: self.motion_layout,
+            space: self.space,
             normaliser: self.normaliser.clone(),
             channel_scale: self.channel_scale,
             info: Default::default(),
@@ -263,7 +304,8 @@ impl Trainer {
             field,
             score,
             bridge: self.bridge,
-            layout: self.layout,
+            layout: self.motion_layout,
+            space: self.space,
             normaliser: self.normaliser.clone(),
             channel_scale: self.channel_scale,
             info: Default::default(),
@@ -552,6 +594,7 @@ impl Trainer {
         let bytes = std::fs::read(path).map_err(|e| NetError::io(path, e))?;
         let file = Parsed::new(path, &bytes)?;
         let ema = file.model()?;
+        let state_layout = ema.state_layout()?;
         let state: TrainState = file.meta_json("xflowmp.train")?;
         let unet = ema.field.unet().clone();
         let bad_state = |p: &str| NetError::Metadata {
@@ -603,7 +646,9 @@ impl Trainer {
             field,
             score,
             bridge: ema.bridge,
-            layout: ema.layout,
+            layout: state_layout,
+            space: ema.space,
+            motion_layout: ema.layout,
             normaliser: ema.normaliser,
             channel_scale: ema.channel_scale,
             cfg: state.cfg,

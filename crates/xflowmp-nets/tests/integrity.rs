@@ -24,6 +24,7 @@ fn sample_model() -> Model {
         score: Some(Network::new(&arch, 2).unwrap()),
         bridge: Bridge::preset(Method::XFlowMp),
         layout,
+        space: xflowmp_motion::MotionSpace::Grid,
         normaliser: Some(Normaliser::from_bounds(&[-1.0, -2.0], &[1.0, 2.0], 3.0).unwrap()),
         channel_scale: ChannelScale::IDENTITY,
         info: Default::default(),
@@ -167,4 +168,45 @@ fn recorded_layout_normaliser_and_scales_are_validated_at_load() {
     assert!(e.starts_with("xflowmp.channel_scale"), "{e}");
     // The untouched records load.
     assert!(write(&q, &(tensors.clone(), meta.clone())).is_ok());
+}
+
+/// The space is recorded and read back; one that cannot hold the horizon, or whose states are
+/// shorter than the architecture's down-sampling, is a typed error naming `xflowmp.space`.
+#[test]
+fn the_space_is_recorded_and_a_space_that_does_not_fit_is_refused() {
+    use xflowmp_motion::{MotionSpace, SplineSpace};
+    let spline = |k, p| {
+        MotionSpace::Spline(SplineSpace {
+            control_points: k,
+            degree: p,
+        })
+    };
+    let path = tmp("space.safetensors");
+    let mut m = sample_model();
+    m.space = spline(8, 3);
+    m.save(&path).unwrap();
+    let back = Model::load(&path).unwrap();
+    assert_eq!(back.space, spline(8, 3));
+    assert_eq!(
+        back.state_layout().unwrap(),
+        MotionLayout::new(8, 2).unwrap()
+    );
+    // K above L, K below p + 1, an unsupported degree: refused at load.
+    for bad in [spline(17, 3), spline(3, 3), spline(8, 2)] {
+        m.space = bad;
+        m.save(&path).unwrap();
+        let err = Model::load(&path).unwrap_err().to_string();
+        assert!(err.contains("xflowmp.space"), "{bad:?}: {err}");
+    }
+    // A file without the key (written before spaces existed) reads as the grid.
+    m.space = MotionSpace::Grid;
+    m.save(&path).unwrap();
+    let (tensors, mut meta) = contents(&std::fs::read(&path).unwrap());
+    meta.remove("xflowmp.space");
+    meta.remove(CHECKSUM_KEY);
+    assert_eq!(
+        write(&path, &(tensors, meta)).unwrap().space,
+        MotionSpace::Grid
+    );
+    std::fs::remove_file(&path).ok();
 }

@@ -178,6 +178,7 @@ fn sample_model() -> Model {
         score: Some(Network::new(&arch, 2).unwrap()),
         bridge: Bridge::preset(Method::XFlowMp),
         layout,
+        space: xflowmp_motion::MotionSpace::Grid,
         normaliser: Some(Normaliser::from_bounds(&[-1.0, -2.0], &[1.0, 2.0], 3.0).unwrap()),
         channel_scale: ChannelScale {
             scale: [1.0, 2.5, 17.0],

@@ -20,7 +20,7 @@
 //! in the flow is carried out in the steps that remain. Environments without obstacles push
 //! nothing, and guidance is then a no-op.
 
-use xflowmp_motion::{diff, Channel, MotionLayout};
+use xflowmp_motion::{diff, Channel, MotionLayout, SplineCodec};
 
 use crate::PlanError;
 
@@ -261,13 +261,33 @@ pub(crate) fn lift(
         }
     }
     diff::fill_derivatives(layout, delta)?;
+    to_model_units(layout, channel_scale, delta);
+    Ok(())
+}
+
+/// Divides each channel of a flat direction by the model's scale of that channel.
+fn to_model_units(layout: &MotionLayout, channel_scale: [f32; 3], delta: &mut [f32]) {
     for l in 0..layout.len {
         for c in Channel::ALL {
-            for j in 0..d {
+            for j in 0..layout.dof {
                 delta[layout.index(l, c, j)] /= channel_scale[c as usize];
             }
         }
     }
+}
+
+/// Step 3 for a spline model: the push `p` (`L × d`) as a direction of its states,
+/// `δ = [δc, G1 δc, G2 δc]` with `δc` the least-squares spline of `p` with zero end control
+/// points (`SplineCodec::encode_positions`), each channel divided by the model's scale, into
+/// `delta` (`K·3d`).
+pub(crate) fn lift_to_spline(
+    codec: &SplineCodec,
+    p: &[f64],
+    channel_scale: [f32; 3],
+    delta: &mut [f32],
+) -> Result<(), PlanError> {
+    codec.encode_positions(p, delta)?;
+    to_model_units(&codec.state_layout(), channel_scale, delta);
     Ok(())
 }
 

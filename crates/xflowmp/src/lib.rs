@@ -18,17 +18,25 @@
 //! environment's clearance push ([`Environment::guidance_push`]) moves the predicted end point,
 //! and the mean path's affine map turns that move into a drift.
 //!
+//! A model may learn in a spline space (`xflowmp_motion::MotionSpace::Spline`): it integrates
+//! the states of `K` control points, which the planner decodes to grid motions right after
+//! integration, so everything after (projection, checks, repair, the plan) sees grid motions.
+//! [`denoising_errors`] measures how well a field denoises its training experts against the
+//! Bayes-optimal floor.
+//!
 //! Everything the planner needs comes from the self-describing weights file
 //! ([`Planner::load`]); the environment ([`Environment`]) and the physical limits are the
 //! caller's. Every sample drawn is reported, failures included.
 
 #![warn(missing_docs)]
+mod denoising;
 mod environment;
 mod error;
 mod guidance;
 mod planner;
 mod settings;
 
+pub use denoising::{denoising_errors, DenoisingError};
 pub use environment::{
     CheckerEnvironment, Environment, Judge, RepairRoute, REPAIR_CLEARANCE_BUFFER,
 };

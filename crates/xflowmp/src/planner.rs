@@ -10,7 +10,9 @@ use xflowmp_bridge::{Bridge, DATA_PARAM_GAP};
 use xflowmp_eval::{judge_sample, SampleVerdict};
 use xflowmp_integrate::{integrate, FieldError, RunOptions, ScalarDiffusion, Snapshot, SolveStats};
 use xflowmp_limits::{Limits, ProjectionReport, Projector, StateTracking};
-use xflowmp_motion::{Channel, ChannelScale, MotionBatch, MotionLayout, Normaliser, Task};
+use xflowmp_motion::{
+    Channel, ChannelScale, MotionBatch, MotionLayout, MotionSpace, Normaliser, SplineCodec, Task,
+};
 use xflowmp_nets::{FastNet, Model};
 
 use crate::environment::Judge;
@@ -142,6 +144,10 @@ fn recorded<T: serde::de::DeserializeOwned>(
 pub struct Planner {
     bridge: Bridge,
     layout: MotionLayout,
+    /// The layout of the states the networks integrate (`layout` for a grid model).
+    state_layout: MotionLayout,
+    /// The decoder of a spline model's states (`None` for a grid model).
+    codec: Option<SplineCodec>,
     normaliser: Option<Normaliser>,
     channel_scale: ChannelScale,
     num_classes: usize,
@@ -158,6 +164,11 @@ impl Planner {
     /// dynamic limit ([`Planner::with_limits`] sets real ones).
     pub fn from_model(model: Model, settings: SamplerSettings) -> Result<Self, PlanError> {
         let layout = model.layout;
+        let state_layout = model.state_layout()?;
+        let codec = match model.space {
+            MotionSpace::Grid => None,
+            MotionSpace::Spline(space) => Some(SplineCodec::new(space, layout)?),
+        };
         let d = layout.dof;
         let limits = Limits::new(
             vec![-1.0; d],
@@ -168,6 +179,8 @@ impl Planner {
         Ok(Self {
             bridge: model.bridge,
             layout,
+            state_layout,
+            codec,
             normaliser: model.normaliser.clone(),
             channel_scale: model.channel_scale,
             num_classes: model.field.unet().config().num_classes,
@@ -230,6 +243,20 @@ impl Planner {
     /// The motion layout of the model.
     pub fn layout(&self) -> MotionLayout {
         self.layout
+    }
+
+    /// The layout of the states the networks integrate: [`Planner::layout`] for a grid model,
+    /// `(K, d)` for a spline model, whose states are decoded to grid motions right after
+    /// integration ([`SplineCodec`]).
+    pub fn state_layout(&self) -> MotionLayout {
+        self.state_layout
+    }
+
+    /// The space the networks learn in (the grid, or a spline space whose states are decoded).
+    pub fn space(&self) -> MotionSpace {
+        self.codec
+            .as_ref()
+            .map_or(MotionSpace::Grid, |c| MotionSpace::Spline(c.space()))
     }
 
     /// The data normaliser recorded in the model, if any.
@@ -344,7 +371,10 @@ impl Planner {
         }
 
         let layout = self.layout;
-        let (b, w) = (n, layout.width());
+        // The networks integrate states of `state` (the grid motion itself, or a spline's).
+        let state_layout = self.state_layout;
+        let codec = self.codec.as_ref();
+        let (b, w) = (n, state_layout.width());
         let tasks = vec![task.clone(); b];
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let x0: Vec<f32> = (0..b * w)
@@ -383,7 +413,7 @@ impl Planner {
             // Data parameterisation: the net gave x̂1; the drift is A x_s + B x̂1.
             if let Some(map) = data_map {
                 for (xr, dr) in x.chunks_exact(w).zip(dx.chunks_exact_mut(w)) {
-                    map.apply_in_place(&layout, xr, dr);
+                    map.apply_in_place(&state_layout, xr, dr);
                 }
             }
             if let Some((g, env)) = guided {
@@ -396,7 +426,7 @@ impl Planner {
                         .zip(dx.chunks_exact(w))
                         .zip(x1_hat.chunks_exact_mut(w))
                     {
-                        map.endpoint(&layout, xr, dr, yr)?;
+                        map.endpoint(&state_layout, xr, dr, yr)?;
                     }
                 }
                 // Samples are pushed independently; the push is a function of the sample.
@@ -404,11 +434,24 @@ impl Planner {
                     .par_chunks_mut(w)
                     .zip(dx.par_chunks_mut(w))
                     .try_for_each(|(y, dr)| -> Result<(), PlanError> {
-                        channel_scale.from_model(&layout, y);
-                        set_endpoints(&layout, task, y);
-                        if let Some(p) = guidance::push(env, &layout, y, &g, &smoother)? {
-                            guidance::lift(&layout, &p, channel_scale.scale, y)?;
-                            map.shift_endpoint(&layout, y, g.strength, dr);
+                        channel_scale.from_model(&state_layout, y);
+                        set_endpoints(&state_layout, task, y);
+                        let pushed = match codec {
+                            None => guidance::push(env, &layout, y, &g, &smoother)?
+                                .map(|p| guidance::lift(&layout, &p, channel_scale.scale, y))
+                                .transpose()?,
+                            Some(codec) => {
+                                let mut grid = vec![0.0; layout.width()];
+                                codec.decode(y, &mut grid)?;
+                                guidance::push(env, &layout, &grid, &g, &smoother)?
+                                    .map(|p| {
+                                        guidance::lift_to_spline(codec, &p, channel_scale.scale, y)
+                                    })
+                                    .transpose()?
+                            }
+                        };
+                        if pushed.is_some() {
+                            map.shift_endpoint(&state_layout, y, g.strength, dr);
                         }
                         Ok(())
                     })?;
@@ -425,7 +468,7 @@ impl Planner {
             Ok(())
         };
         let mut inpaint = |_s: f64, x: &mut [f32]| -> Result<(), FieldError> {
-            set_endpoints(&layout, task, x);
+            set_endpoints(&state_layout, task, x);
             Ok(())
         };
         let mut diffusion = ScalarDiffusion(move |_s: f64| g);
@@ -458,14 +501,19 @@ impl Planner {
             0
         };
 
-        // The networks work in model space [q, q̇/s_v, q̈/s_a]; everything after is normalised.
+        // The networks work in model space [q, q̇/s_v, q̈/s_a]; everything after is normalised,
+        // and a spline model's states are decoded to grid motions here.
         let mut state = solution.state;
-        self.channel_scale.from_model(&layout, &mut state);
-        set_endpoints(&layout, task, &mut state);
+        self.channel_scale.from_model(&state_layout, &mut state);
+        set_endpoints(&state_layout, task, &mut state);
+        let state = self.decode_states(state)?;
         let mut snapshots = solution.snapshots;
         for snap in &mut snapshots {
-            self.channel_scale.from_model(&layout, &mut snap.state);
+            self.channel_scale
+                .from_model(&state_layout, &mut snap.state);
+            snap.state = self.decode_states(std::mem::take(&mut snap.state))?;
         }
+        let w = layout.width();
         let rows: Vec<Vec<f32>> = state.chunks(w).map(<[f32]>::to_vec).collect();
         let raw = MotionBatch::from_rows(layout, &rows)?;
         let judge = |m: &[f32]| -> Result<Option<SampleVerdict>, PlanError> {
@@ -542,6 +590,22 @@ impl Planner {
             },
             snapshots,
         })
+    }
+}
+
+impl Planner {
+    /// Row-major states (normalised units) as grid motions: themselves for a grid model, the
+    /// decoded splines of a spline model (whose endpoints are its end control points).
+    fn decode_states(&self, states: Vec<f32>) -> Result<Vec<f32>, PlanError> {
+        let Some(codec) = &self.codec else {
+            return Ok(states);
+        };
+        let (ws, w) = (self.state_layout.width(), self.layout.width());
+        let mut out = vec![0.0; states.len() / ws.max(1) * w];
+        for (z, m) in states.chunks_exact(ws).zip(out.chunks_exact_mut(w)) {
+            codec.decode(z, m)?;
+        }
+        Ok(out)
     }
 }
 
