@@ -22,6 +22,20 @@
 //!
 //! `decode(encode(x)) = x` for every grid motion `x` that is the image of a spline of the
 //! space (up to [`SplineBasis::fit_condition`] times f32 rounding).
+//!
+//! **Tracking decode** ([`SplineCodec::with_tracking`]). A generated state is not consistent:
+//! its derivative channels are not exactly `G1 c`, `G2 c` of its position channel, and its
+//! control points carry the sampler's residual noise, which the curve's derivatives amplify
+//! (`B2 c` of white noise of amplitude `a` on `K` points is `≈ a K²`). With weights
+//! `w_v, w_a ≥ 0` the decode uses all three channels: the control points
+//!
+//! `c* = argmin_c ‖c − ĉ‖² + w_v ‖G1 c − ĉ'‖² + w_a ‖G2 c − ĉ''‖²`, `c_0 = start`,
+//! `c_{K−1} = goal`,
+//!
+//! i.e. `M_II c_I = r_I − M_{I,0} c_0 − M_{I,K−1} c_{K−1}` with `M = I + w_v G1ᵀG1 + w_a G2ᵀG2`
+//! and `r = ĉ + w_v G1ᵀ ĉ' + w_a G2ᵀ ĉ''` (`I` the interior `1 … K−2`), per coordinate; the
+//! consistent state closest to the generated one, as the grid's tracking projection is for
+//! grid motions. A consistent state is a fixed point, and `w_v = w_a = 0` is the plain decode.
 
 use crate::{Channel, MotionBatch, MotionError, MotionLayout, SplineBasis, SplineSpace, Task};
 
@@ -35,6 +49,56 @@ pub struct SplineCodec {
     greville: Vec<f64>,
     /// `G1`, `G2` (`K × K`, row-major): the basis' first and second derivatives at `ξ_k`.
     derivative_at_greville: [Vec<f64>; 2],
+    /// The tracking decode, when its weights are not both zero.
+    tracking: Option<TrackingDecode>,
+}
+
+/// The precomputed solve of the tracking decode (module docs).
+#[derive(Debug, Clone)]
+struct TrackingDecode {
+    /// `w_v`, `w_a`.
+    weights: [f64; 2],
+    /// `M_II⁻¹` (`(K−2) × (K−2)`, row-major).
+    inverse: Vec<f64>,
+    /// Columns `M_{I,0}` and `M_{I,K−1}`.
+    ends: [Vec<f64>; 2],
+}
+
+/// The inverse of a symmetric positive definite `n × n` matrix (row-major) by Cholesky;
+/// `None` when it is not positive definite.
+fn spd_inverse(a: &[f64], n: usize) -> Option<Vec<f64>> {
+    let mut l = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..=i {
+            let s: f64 = a[i * n + j] - (0..j).map(|k| l[i * n + k] * l[j * n + k]).sum::<f64>();
+            if i == j {
+                if !(s > 0.0 && s.is_finite()) {
+                    return None;
+                }
+                l[i * n + i] = s.sqrt();
+            } else {
+                l[i * n + j] = s / l[j * n + j];
+            }
+        }
+    }
+    // Columns of A⁻¹ from L Lᵀ x = e_c.
+    let mut inv = vec![0.0; n * n];
+    let mut y = vec![0.0; n];
+    for c in 0..n {
+        for i in 0..n {
+            let e = if i == c { 1.0 } else { 0.0 };
+            y[i] = (e - (0..i).map(|k| l[i * n + k] * y[k]).sum::<f64>()) / l[i * n + i];
+        }
+        for i in (0..n).rev() {
+            let x = (y[i]
+                - (i + 1..n)
+                    .map(|k| l[k * n + i] * inv[k * n + c])
+                    .sum::<f64>())
+                / l[i * n + i];
+            inv[i * n + c] = x;
+        }
+    }
+    Some(inv)
 }
 
 impl SplineCodec {
@@ -60,7 +124,66 @@ impl SplineCodec {
             state,
             greville,
             derivative_at_greville: g,
+            tracking: None,
         })
+    }
+
+    /// The same codec decoding with tracking weights `w_v, w_a ≥ 0` (module docs); both zero
+    /// gives the plain decode. `Err` on a negative or non-finite weight.
+    pub fn with_tracking(mut self, w_v: f64, w_a: f64) -> Result<Self, MotionError> {
+        for (what, w) in [
+            ("velocity tracking weight", w_v),
+            ("acceleration tracking weight", w_a),
+        ] {
+            if !(w.is_finite() && w >= 0.0) {
+                return Err(MotionError::OutOfRange {
+                    what,
+                    value: w,
+                    range: "[0, ∞)",
+                });
+            }
+        }
+        if w_v == 0.0 && w_a == 0.0 {
+            self.tracking = None;
+            return Ok(self);
+        }
+        let k = self.state.len;
+        let [g1, g2] = &self.derivative_at_greville;
+        // M = I + w_v G1ᵀG1 + w_a G2ᵀG2.
+        let mut m = vec![0.0; k * k];
+        for a in 0..k {
+            for b in 0..k {
+                let mut v: f64 = (0..k)
+                    .map(|r| {
+                        w_v * g1[r * k + a] * g1[r * k + b] + w_a * g2[r * k + a] * g2[r * k + b]
+                    })
+                    .sum();
+                if a == b {
+                    v += 1.0;
+                }
+                m[a * k + b] = v;
+            }
+        }
+        let n = k - 2;
+        let interior: Vec<f64> = (0..n * n).map(|i| m[(i / n + 1) * k + i % n + 1]).collect();
+        let inverse = spd_inverse(&interior, n).ok_or_else(|| {
+            MotionError::InvalidSpline(format!(
+                "the tracking decode's normal matrix is not positive definite (w_v = {w_v}, \
+                 w_a = {w_a})"
+            ))
+        })?;
+        let ends = [0, k - 1].map(|e| (1..k - 1).map(|a| m[a * k + e]).collect());
+        self.tracking = Some(TrackingDecode {
+            weights: [w_v, w_a],
+            inverse,
+            ends,
+        });
+        Ok(self)
+    }
+
+    /// The decode's tracking weights `[w_v, w_a]` (zeros for the plain decode).
+    pub fn tracking(&self) -> [f64; 2] {
+        self.tracking.as_ref().map_or([0.0; 2], |t| t.weights)
     }
 
     /// The spline space.
@@ -154,11 +277,53 @@ impl SplineCodec {
         Ok(z)
     }
 
-    /// The grid motion `[B0 c, B1 c, B2 c]` of a state's control points `c` (its position
-    /// channel), written into `out` (`L·3d`).
+    /// The grid motion `[B0 c, B1 c, B2 c]` of a state's control points: its position
+    /// channel `c`, or with tracking weights the control points `c*` that also follow its
+    /// derivative channels (module docs; the end control points are kept). Written into
+    /// `out` (`L·3d`).
     pub fn decode(&self, state: &[f32], out: &mut [f32]) -> Result<(), MotionError> {
         let c = self.coefficients(state)?;
+        let c = match &self.tracking {
+            None => c,
+            Some(t) => self.track(t, state, &c)?,
+        };
         self.basis.grid_motion(&self.grid, &c, out)
+    }
+
+    /// `c*` of the tracking decode for a state whose position channel is `c`.
+    fn track(&self, t: &TrackingDecode, state: &[f32], c: &[f32]) -> Result<Vec<f32>, MotionError> {
+        if state.iter().any(|v| !v.is_finite()) {
+            return Err(MotionError::NonFinite("spline state"));
+        }
+        let (k, d) = (self.state.len, self.state.dof);
+        let n = k - 2;
+        let [g1, g2] = &self.derivative_at_greville;
+        let [w_v, w_a] = t.weights;
+        let mut out = c.to_vec();
+        let mut rhs = vec![0.0; k];
+        for j in 0..d {
+            // r = ĉ + w_v G1ᵀ ĉ' + w_a G2ᵀ ĉ''.
+            for (a, r) in rhs.iter_mut().enumerate() {
+                *r = c[a * d + j] as f64;
+            }
+            for row in 0..k {
+                let v = state[self.state.index(row, Channel::Velocity, j)] as f64;
+                let acc = state[self.state.index(row, Channel::Acceleration, j)] as f64;
+                for (a, r) in rhs.iter_mut().enumerate() {
+                    *r += w_v * g1[row * k + a] * v + w_a * g2[row * k + a] * acc;
+                }
+            }
+            let (c0, c1) = (c[j] as f64, c[(k - 1) * d + j] as f64);
+            let b: Vec<f64> = (0..n)
+                .map(|i| rhs[i + 1] - t.ends[0][i] * c0 - t.ends[1][i] * c1)
+                .collect();
+            for i in 0..n {
+                let row = &t.inverse[i * n..(i + 1) * n];
+                let v: f64 = row.iter().zip(&b).map(|(x, y)| x * y).sum();
+                out[(i + 1) * d + j] = v as f32;
+            }
+        }
+        Ok(out)
     }
 
     /// The state direction of a position push `p` on the grid (`L × d`, row-major, zero at
@@ -276,6 +441,21 @@ mod tests {
     }
 
     #[test]
+    fn tracking_with_zero_weights_is_the_plain_decode_and_bad_weights_are_refused() {
+        let c = codec(10, 3, 40, 1);
+        assert!(c.clone().with_tracking(-1.0, 0.0).is_err());
+        assert!(c.clone().with_tracking(0.0, f64::NAN).is_err());
+        assert_eq!(
+            c.clone().with_tracking(0.0, 0.0).unwrap().tracking(),
+            [0.0; 2]
+        );
+        assert_eq!(
+            c.clone().with_tracking(0.5, 0.1).unwrap().tracking(),
+            [0.5, 0.1]
+        );
+    }
+
+    #[test]
     fn bad_shapes_are_errors() {
         let c = codec(8, 3, 32, 2);
         let mut out = vec![0.0; c.state_layout().width()];
@@ -328,6 +508,48 @@ mod tests {
                     prop_assert!((a - b).abs() < 1e-4 * (1.0 + b.abs()), "{ch:?} {a} vs {b}");
                 }
             }
+        }
+
+        /// A consistent state is a fixed point of the tracking decode, and for any state the
+        /// tracked control points zero the objective's gradient on the interior.
+        #[test]
+        fn the_tracking_decode_keeps_consistent_states_and_minimises_its_objective(
+            coeffs in prop::collection::vec(-1.0f32..1.0, 9),
+            noise in prop::collection::vec(-0.5f32..0.5, 27),
+            w_v in 0.0f64..0.3,
+            w_a in 0.0f64..0.01,
+        ) {
+            let plain = codec(9, 3, 36, 1);
+            let c = plain.clone().with_tracking(w_v, w_a + 1e-4).unwrap();
+            let s = c.state_layout();
+            let mut z = vec![0.0; s.width()];
+            c.state_of_coefficients(&coeffs, &mut z).unwrap();
+            let (mut a, mut b) = (vec![0.0; 36 * 3], vec![0.0; 36 * 3]);
+            c.decode(&z, &mut a).unwrap();
+            plain.decode(&z, &mut b).unwrap();
+            for (x, y) in a.iter().zip(&b) {
+                prop_assert!((x - y).abs() < 2e-3 * (1.0 + y.abs()), "{x} vs {y}");
+            }
+            // A noisy state: J's gradient at c* vanishes on the interior.
+            let noisy: Vec<f32> = z.iter().zip(&noise).map(|(x, e)| x + e).collect();
+            let t = c.tracking.as_ref().unwrap();
+            let cs = c.track(t, &noisy, &c.coefficients(&noisy).unwrap()).unwrap();
+            let [g1, g2] = &c.derivative_at_greville;
+            let [wv, wa] = t.weights;
+            let k = 9;
+            let lin = |g: &[f64], r: usize| -> f64 {
+                (0..k).map(|i| g[r * k + i] * cs[i] as f64).sum()
+            };
+            for a in 1..k - 1 {
+                let mut grad = cs[a] as f64 - noisy[s.index(a, Channel::Position, 0)] as f64;
+                for r in 0..k {
+                    grad += wv * g1[r * k + a] * (lin(g1, r) - noisy[s.index(r, Channel::Velocity, 0)] as f64);
+                    grad += wa * g2[r * k + a] * (lin(g2, r) - noisy[s.index(r, Channel::Acceleration, 0)] as f64);
+                }
+                prop_assert!(grad.abs() < 1e-3, "∂J/∂c_{a} = {grad}");
+            }
+            prop_assert_eq!(cs[0], noisy[s.index(0, Channel::Position, 0)]);
+            prop_assert_eq!(cs[8], noisy[s.index(8, Channel::Position, 0)]);
         }
 
         /// A position push is encoded linearly, with zero end control points.

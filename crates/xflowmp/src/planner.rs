@@ -370,6 +370,14 @@ impl Planner {
             _ => {}
         }
 
+        // A spline model's states are decoded with the projection's derivative tracking: the
+        // control points that also follow the generated derivative channels.
+        let [_, s_v, s_a] = self.channel_scale.scale.map(f64::from);
+        let tracking = StateTracking::from_channel_scales(settings.derivative_tracking, s_v, s_a);
+        let want = [tracking.velocity, tracking.acceleration];
+        if let Some(codec) = self.codec.as_ref().filter(|c| c.tracking() != want) {
+            self.codec = Some(codec.clone().with_tracking(want[0], want[1])?);
+        }
         let layout = self.layout;
         // The networks integrate states of `state` (the grid motion itself, or a spline's).
         let state_layout = self.state_layout;
@@ -533,9 +541,6 @@ impl Planner {
         let mut motions = rows.clone();
         let mut projection = vec![None; b];
         if settings.project {
-            let [_, s_v, s_a] = self.channel_scale.scale.map(f64::from);
-            let tracking =
-                StateTracking::from_channel_scales(settings.derivative_tracking, s_v, s_a);
             if tracking != self.projector.tracking() {
                 self.projector = self.projector.clone().with_tracking(tracking)?;
             }
