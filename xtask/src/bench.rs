@@ -7,12 +7,13 @@ use anyhow::{bail, Context};
 use clap::ValueEnum;
 use xflowmp::{CheckerEnvironment, Environment};
 use xflowmp_bridge::Method;
-use xflowmp_data::kinova_shelf::{shelf_expert_config, KinovaShelfConfig, ShelfChecker};
+use xflowmp_data::kinova_shelf::{shelf_expert_config, KinovaShelfConfig};
 use xflowmp_data::lasa::{load_lasa, LasaConfig};
-use xflowmp_data::{CollisionChecker, Dataset, Env2D, PointMassConfig};
+use xflowmp_data::{Dataset, PointMassConfig};
 use xflowmp_limits::Limits;
 use xflowmp_motion::Normaliser;
 use xflowmp_nets::ArchPreset;
+use xflowmp_world::{CollisionChecker, Env2D, ShelfChecker};
 
 /// A benchmark of SPEC §8.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -123,7 +124,7 @@ impl Bench {
                 let v_max = checker.velocity_limits()?;
                 Box::new(
                     CheckerEnvironment::new(checker, normaliser.clone(), "Kinova Gen3 shelf")
-                        .with_repair_config(shelf_expert_config())
+                        .with_repair_config(shelf_expert_config().repair_config())
                         .with_velocity_limits(v_max)?,
                 )
             }

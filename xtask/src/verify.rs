@@ -684,7 +684,7 @@ pub fn evaluate_planner(
 /// Where a benchmark's figures are drawn: a 2-D benchmark's environment, or the arm's shelf
 /// scene (end-effector paths in two views).
 enum FigureCanvas {
-    Plane(xflowmp_data::Env2D),
+    Plane(xflowmp_world::Env2D),
     Arm(Box<xflowmp_kinova::Scene>),
 }
 

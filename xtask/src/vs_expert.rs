@@ -17,11 +17,11 @@ use std::time::Instant;
 use anyhow::Context;
 use rayon::prelude::*;
 use serde_json::{json, Value};
-use xflowmp::Judge;
 use xflowmp_bridge::Method;
-use xflowmp_data::{plan_experts, timing::motion_from_positions, CollisionChecker, ExpertConfig};
+use xflowmp_data::{plan_experts, ExpertConfig};
 use xflowmp_eval::judge_sample;
 use xflowmp_motion::Task;
+use xflowmp_world::{timing::motion_from_positions, CollisionChecker};
 
 use crate::bench::{gen3_checker, load_planner, rpm_config, shipped_weights, Bench};
 
@@ -52,7 +52,6 @@ pub fn measure(bench: Bench, seed: u64) -> anyhow::Result<Value> {
     let env = planner
         .environment()
         .context("the planner has no environment to judge by")?;
-    let judge = Judge(env);
     let expert = |checker: &(dyn CollisionChecker + Sync),
                   cfg: &ExpertConfig|
      -> anyhow::Result<(f64, usize)> {
@@ -83,7 +82,7 @@ pub fn measure(bench: Bench, seed: u64) -> anyhow::Result<Value> {
                     q.extend(normaliser.normalise_position(p)?.into_iter().map(f64::from));
                 }
                 let m = motion_from_positions(&layout, &q)?;
-                ok += usize::from(judge_sample(&judge, &layout, task, &m)?.success());
+                ok += usize::from(judge_sample(env, &layout, task, &m)?.success());
             }
         }
         Ok((per_task, ok))

@@ -8,6 +8,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use xflowmp_data::pointmass::sample_task;
 use xflowmp_data::prelude::*;
+use xflowmp_world::prelude::*;
 
 fn experts(c: &mut Criterion) {
     let env = EnvKind::Dense.build();

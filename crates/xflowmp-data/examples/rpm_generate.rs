@@ -5,6 +5,7 @@
 use std::time::Instant;
 
 use xflowmp_data::prelude::*;
+use xflowmp_world::prelude::*;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();

@@ -8,8 +8,9 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use xflowmp_data::pointmass::sample_task;
 use xflowmp_data::prelude::*;
-use xflowmp_data::timing::motion_from_positions;
 use xflowmp_motion::{MotionBatch, MotionLayout, Normaliser, Task};
+use xflowmp_world::prelude::*;
+use xflowmp_world::timing::motion_from_positions;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();

@@ -10,8 +10,8 @@ use xflowmp_motion::{MotionBatch, MotionLayout, Normaliser, Task};
 
 use crate::dataset::Split;
 use crate::expert::Expert;
-use crate::timing::motion_from_positions;
 use crate::DataError;
+use xflowmp_world::timing::motion_from_positions;
 
 /// One planned task slot: start and goal (checker coordinates) and the task's experts.
 pub(crate) type SlotResult = (Vec<f64>, Vec<f64>, Vec<Expert>);

@@ -17,39 +17,6 @@ pub enum DataError {
         /// What was given.
         got: usize,
     },
-    /// A start or goal outside the workspace (or joint) bounds.
-    #[error("{what} {point:?} lies outside the bounds {lower:?} … {upper:?}")]
-    OutOfBounds {
-        /// `"start"` or `"goal"`.
-        what: &'static str,
-        /// The offending point.
-        point: Vec<f64>,
-        /// Lower bounds.
-        lower: Vec<f64>,
-        /// Upper bounds.
-        upper: Vec<f64>,
-    },
-    /// A start or goal whose clearance is not above the collision margin.
-    #[error("{what} {point:?} is in collision: clearance {clearance:.4} ≤ margin {margin}")]
-    InCollision {
-        /// `"start"` or `"goal"`.
-        what: &'static str,
-        /// The offending point.
-        point: Vec<f64>,
-        /// Its signed distance to the nearest obstacle.
-        clearance: f64,
-        /// The margin it had to exceed.
-        margin: f64,
-    },
-    /// A non-finite number in an input.
-    #[error("non-finite value in {0}")]
-    NonFinite(&'static str),
-    /// RRT-Connect found no path within its iteration budget.
-    #[error("no collision-free path found after {iterations} RRT-Connect iterations")]
-    NoPath {
-        /// The budget that was exhausted.
-        iterations: usize,
-    },
     /// Not a single expert survived smoothing for a task.
     #[error("no collision-free expert for the task after {attempts} attempts: {reason}")]
     NoExpert {
@@ -61,9 +28,6 @@ pub enum DataError {
     /// Sampling tasks failed (environment too cluttered for the distance asked).
     #[error("could not sample a task: {0}")]
     TaskSampling(String),
-    /// The trajectory optimiser failed.
-    #[error("smoothing failed: {0}")]
-    Smoothing(String),
     /// A dataset or MAT file whose content is not what it must be.
     #[error("malformed {what}: {reason}")]
     Malformed {
@@ -84,6 +48,10 @@ pub enum DataError {
         #[source]
         source: std::io::Error,
     },
+    /// An error of the planning-time world: an endpoint out of bounds or in collision, a
+    /// non-finite input, RRT-Connect without a path, a failed smoothing.
+    #[error(transparent)]
+    World(#[from] xflowmp_world::WorldError),
     /// An error of the motion vocabulary (layouts, normaliser, tasks).
     #[error(transparent)]
     Motion(#[from] xflowmp_motion::MotionError),

@@ -2,7 +2,7 @@
 //! trajectory optimisation and time-parametrised to `L` samples.
 //!
 //! Per task (seeded, reproducible):
-//! 1. RRT-Connect with fresh seeds ([`rrt_connect`]); every other attempt (after the first)
+//! 1. RRT-Connect with fresh seeds ([`rrt_connect`], of `xflowmp-world`); every other attempt (after the first)
 //!    goes through a random via point of the informed ellipse of routes up to
 //!    `via_stretch` × the shortest so far, so that routes around other obstacles turn up; then
 //!    greedy and random shortcutting ([`shortcut_greedy`], [`shortcut`]); routes longer than
@@ -20,17 +20,20 @@
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use xflowmp_limits::{Endpoints, HalfSpace, Limits, SmoothingProblem, Smoothness};
+use xflowmp_world::checker::check_endpoint;
+use xflowmp_world::rrt::{path_length, rrt_connect, shortcut, shortcut_greedy, RrtConfig};
+use xflowmp_world::sqp::smooth_sqp;
+use xflowmp_world::timing::{parametrise, route_distance};
+use xflowmp_world::{CollisionChecker, RepairConfig};
 
-use crate::checker::{check_endpoint, first_collision};
-use crate::rrt::{path_length, rrt_connect, shortcut, shortcut_greedy, RrtConfig};
-use crate::timing::{parametrise, route_distance};
-use crate::{CollisionChecker, DataError};
+use crate::DataError;
 
 /// Version of the expert planner; part of every dataset's metadata and cache file name.
 pub const PLANNER_VERSION: &str = "rrtc-sqp-1";
 
-/// Settings of the expert planner.
+/// Settings of the expert planner. Its serde form is part of every dataset's metadata and, through
+/// a hash, of the cache's file names; the settings the SQP smoother uses are
+/// [`ExpertConfig::repair_config`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ExpertConfig {
     /// Horizon `L` of every expert.
@@ -95,6 +98,18 @@ impl ExpertConfig {
         }
         Ok(())
     }
+
+    /// The settings of the world's SQP smoother and repair that this configuration holds:
+    /// RRT settings, smoothing weight, clearance buffer, influence and SQP rounds.
+    pub fn repair_config(&self) -> RepairConfig {
+        RepairConfig {
+            rrt: self.rrt.clone(),
+            smoothing_weight: self.smoothing_weight,
+            clearance_buffer: self.clearance_buffer,
+            influence: self.influence,
+            sqp_rounds: self.sqp_rounds,
+        }
+    }
 }
 
 /// One expert trajectory.
@@ -107,164 +122,6 @@ pub struct Expert {
     pub route: usize,
     /// SQP rounds the smoothing took.
     pub sqp_rounds: usize,
-}
-
-/// SQP smoothing of a collision-free reference `q_ref` (`L × d` flat) with endpoints fixed
-/// (formulas in the [module docs](self)). Returns the first iterate that passes the collision
-/// check of SPEC §8, or an error after `cfg.sqp_rounds` rounds.
-///
-/// Half-spaces accumulate over rounds. Each linearises the signed distance of the nearest
-/// obstacle, which is convex for a convex obstacle, so a half-space never cuts away a point
-/// that is free of that obstacle by `δ + b`.
-pub fn smooth_sqp<C: CollisionChecker + ?Sized>(
-    checker: &C,
-    q_ref: &[f64],
-    cfg: &ExpertConfig,
-) -> Result<(Vec<f64>, usize), DataError> {
-    sqp(checker, q_ref, cfg, Smoothness::Absolute, None)
-}
-
-/// The SQP of [`smooth_sqp`] for repairing a smooth motion `q_ref` that collides: the same
-/// half-spaces and check, but the objective `Σ‖Δ²(q − q_ref)‖² + w‖q − q_ref‖²`
-/// ([`Smoothness::Deviation`]) keeps the motion's own shape and spreads the change the
-/// obstacles force over `≈ (16/w)^¼` samples. ([`smooth_sqp`]'s `Σ‖Δ²q‖²` would instead
-/// flatten the whole motion at small `w`, and at large `w` bend it sharply at the
-/// constrained samples alone.)
-pub fn repair_sqp<C: CollisionChecker + ?Sized>(
-    checker: &C,
-    q_ref: &[f64],
-    cfg: &ExpertConfig,
-) -> Result<(Vec<f64>, usize), DataError> {
-    sqp(checker, q_ref, cfg, Smoothness::Deviation, None)
-}
-
-/// [`repair_sqp`] for a robot with velocity limits: every QP also holds `|D₁q| ≤ v_max`
-/// (one bound per coordinate, in the checker's units per unit of normalised time `u`, i.e. the
-/// physical limit times the motion's duration `T`; `D₁` has step `1/(L−1)`) and the position
-/// bounds, from the first round. Without them a repair that pushes an arm out of an obstacle
-/// over a few samples can leave it clear but too fast, and the motion stays infeasible.
-pub fn repair_sqp_within_velocity<C: CollisionChecker + ?Sized>(
-    checker: &C,
-    q_ref: &[f64],
-    cfg: &ExpertConfig,
-    v_max: &[f64],
-) -> Result<(Vec<f64>, usize), DataError> {
-    if v_max.len() != checker.dof() || v_max.iter().any(|v| v.is_nan() || *v <= 0.0) {
-        return Err(DataError::InvalidConfig(format!(
-            "repair velocity limits {v_max:?}: need {} values > 0",
-            checker.dof()
-        )));
-    }
-    sqp(checker, q_ref, cfg, Smoothness::Deviation, Some(v_max))
-}
-
-/// [`smooth_sqp`] (objective `Σ‖Δ²q‖² + w‖q − q_ref‖²`) with the velocity limits and position
-/// bounds of [`repair_sqp_within_velocity`] in every QP: slowing down a free but too-fast motion
-/// `q_ref`. Smoothing the motion itself, rather than its deviation, rounds off the fast
-/// stretch's sharp bend instead of clipping its speed at the bound, which would leave the bend
-/// and add a jerk at every corner of the clipped stretch.
-pub fn smooth_sqp_within_velocity<C: CollisionChecker + ?Sized>(
-    checker: &C,
-    q_ref: &[f64],
-    cfg: &ExpertConfig,
-    v_max: &[f64],
-) -> Result<(Vec<f64>, usize), DataError> {
-    sqp(checker, q_ref, cfg, Smoothness::Absolute, Some(v_max))
-}
-
-fn sqp<C: CollisionChecker + ?Sized>(
-    checker: &C,
-    q_ref: &[f64],
-    cfg: &ExpertConfig,
-    smoothness: Smoothness,
-    v_max: Option<&[f64]>,
-) -> Result<(Vec<f64>, usize), DataError> {
-    let d = checker.dof();
-    let len = q_ref.len() / d;
-    let want = checker.margin() + cfg.clearance_buffer;
-    let limits = Limits {
-        lower: checker.lower().to_vec(),
-        upper: checker.upper().to_vec(),
-        v_max: v_max.map_or_else(|| vec![f64::INFINITY; d], <[f64]>::to_vec),
-        a_max: vec![f64::INFINITY; d],
-        j_max: None,
-    };
-    let mut problem = SmoothingProblem {
-        len,
-        dof: d,
-        dt: 1.0 / (len as f64 - 1.0),
-        q_ref: q_ref.to_vec(),
-        weight: cfg.smoothing_weight,
-        endpoints: Endpoints {
-            start: q_ref[..d].to_vec(),
-            goal: q_ref[(len - 1) * d..].to_vec(),
-        },
-        // Bounds cost two rows per variable; they are added only once an iterate leaves them,
-        // unless there are velocity limits to hold from the start.
-        limits: v_max.is_some().then(|| limits.clone()),
-        halfspaces: Vec::new(),
-        smoothness,
-        // The repair's QP has no acceleration limit to stop a zigzag under the velocity bound.
-        forward_velocity: v_max.is_some(),
-    };
-    let mut bounds_added = v_max.is_some();
-    let mut grad = vec![0.0; d];
-    let mut q = q_ref.to_vec();
-    let mut last = String::from("no round ran");
-    for round in 1..=cfg.sqp_rounds {
-        let before = problem.halfspaces.len();
-        // Round 1 linearises at the (free) reference every sample near an obstacle; later
-        // rounds only the samples the last solve left too close.
-        let reach = if round == 1 {
-            want + cfg.influence
-        } else {
-            want
-        };
-        for l in 1..len - 1 {
-            let p = &q[l * d..(l + 1) * d];
-            if checker.clearance(p) >= reach {
-                continue;
-            }
-            // Linearise where the way from the reference sample to the iterate first comes
-            // within `want` of an obstacle: that obstacle, seen from the route's side, so the
-            // half-space keeps the route's way around it (linearising inside an obstacle
-            // could push the sample out through the far face).
-            let base = entry_point(checker, &q_ref[l * d..(l + 1) * d], p, want);
-            let phi = checker.clearance_grad(&base, &mut grad);
-            let norm: f64 = grad.iter().map(|g| g * g).sum::<f64>().sqrt();
-            if norm > 1e-9 {
-                let n: Vec<f64> = grad.iter().map(|g| g / norm).collect();
-                let nb: f64 = n.iter().zip(&base).map(|(a, b)| a * b).sum();
-                problem.halfspaces.push(HalfSpace {
-                    sample: l,
-                    normal: n,
-                    // φ(q) ≈ φ(b) + ∇φ·(q − b) ≥ want, divided by |∇φ| (≠ 1 for an arm's
-                    // clearance in joint space): n·q ≥ (want − φ)/|∇φ| + n·b.
-                    offset: (want - phi) / norm + nb,
-                });
-            }
-        }
-        let out = q.chunks_exact(d).any(|p| !checker.in_bounds(p));
-        if out && !bounds_added {
-            problem.limits = Some(limits.clone());
-            bounds_added = true;
-        } else if round > 1 && problem.halfspaces.len() == before {
-            // Nothing new to linearise and the bounds are in force: the check failed on
-            // points between samples that no half-space of a sample catches.
-            break;
-        }
-        q = problem
-            .solve()
-            .map_err(|e| DataError::Smoothing(e.to_string()))?;
-        match first_collision(checker, &q)? {
-            None => return Ok((q, round)),
-            Some(l) => last = format!("round {round}: collision at segment {l}"),
-        }
-    }
-    Err(DataError::Smoothing(format!(
-        "still in collision after {} SQP rounds ({last})",
-        cfg.sqp_rounds
-    )))
 }
 
 /// A free via point drawn uniformly from the informed set `{x : ‖x − s‖ + ‖x − g‖ ≤ c}`,
@@ -322,40 +179,6 @@ fn informed_via<C: CollisionChecker + ?Sized, R: rand::Rng>(
     None
 }
 
-/// The point of the segment `a → b` where the clearance first drops below `want`, walking
-/// from `a` (found by bisection after a coarse scan); `a` itself when it is already that close,
-/// `b` when the whole segment keeps `want`.
-fn entry_point<C: CollisionChecker + ?Sized>(
-    checker: &C,
-    a: &[f64],
-    b: &[f64],
-    want: f64,
-) -> Vec<f64> {
-    let at = |t: f64| -> Vec<f64> { a.iter().zip(b).map(|(x, y)| x + t * (y - x)).collect() };
-    if checker.clearance(a) < want {
-        return a.to_vec();
-    }
-    let steps = 8;
-    let mut lo = 0.0;
-    for i in 1..=steps {
-        let t = i as f64 / steps as f64;
-        if checker.clearance(&at(t)) < want {
-            let mut hi = t;
-            for _ in 0..20 {
-                let mid = 0.5 * (lo + hi);
-                if checker.clearance(&at(mid)) < want {
-                    hi = mid;
-                } else {
-                    lo = mid;
-                }
-            }
-            return at(lo);
-        }
-        lo = t;
-    }
-    b.to_vec()
-}
-
 /// Plans up to `n` experts from `start` to `goal` (recipe in the [module docs](self)); the
 /// same `seed` gives the same experts. Returns fewer than `n` only when the attempt budget ran
 /// out; an error when start or goal are invalid (wrong dimension, outside the bounds, in
@@ -384,9 +207,10 @@ pub fn plan_experts<C: CollisionChecker + ?Sized>(
     let mut attempts = 0;
     let mut best_len = f64::INFINITY;
     let mut last_err = String::from("no attempt made");
+    let sqp = cfg.repair_config();
     let smooth = |route: &[Vec<f64>], class: usize| -> Result<Expert, DataError> {
         let q_ref = parametrise(route, cfg.len);
-        let (positions, rounds) = smooth_sqp(checker, &q_ref, cfg)?;
+        let (positions, rounds) = smooth_sqp(checker, &q_ref, &sqp)?;
         Ok(Expert {
             positions,
             route: class,
@@ -485,5 +309,41 @@ pub(crate) fn all_experts_or_why<C: CollisionChecker + ?Sized>(
         Ok(e) if e.len() == n => Ok(e),
         Ok(e) => Err(format!("only {} of {n} experts", e.len())),
         Err(e) => Err(e.to_string()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_repair_config_holds_the_expert_planners_sqp_settings() {
+        // The defaults agree, so the planner's repair and the experts' smoother start alike.
+        assert_eq!(
+            ExpertConfig::default().repair_config(),
+            RepairConfig::default()
+        );
+        let cfg = ExpertConfig {
+            rrt: RrtConfig {
+                step: 0.3,
+                ..RrtConfig::default()
+            },
+            smoothing_weight: 1e-2,
+            clearance_buffer: 0.01,
+            influence: 0.04,
+            sqp_rounds: 3,
+            ..ExpertConfig::default()
+        };
+        let r = cfg.repair_config();
+        assert_eq!(
+            (
+                r.rrt,
+                r.smoothing_weight,
+                r.clearance_buffer,
+                r.influence,
+                r.sqp_rounds
+            ),
+            (cfg.rrt, 1e-2, 0.01, 0.04, 3)
+        );
     }
 }

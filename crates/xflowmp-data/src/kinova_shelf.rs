@@ -1,10 +1,8 @@
 //! The Kinova Gen3 shelf benchmark data (SPEC §8): experts in joint space (7-D), from
 //! configurations near the home posture to the pre-grasp configuration of a shelf cell.
 //!
-//! * [`ShelfChecker`] puts the shelf [`Scene`] of `xflowmp-kinova` behind the data layer's
-//!   [`CollisionChecker`]: bounds = joint limits (continuous joints `±2π`), margin `δ` = the
-//!   scene's, clearance `φ(q)` = the smallest sphere–box / sphere–sphere distance (metres) and
-//!   its exact gradient `∂φ/∂q = nᵀ J_v` at the closest pair.
+//! * The experts are planned in the world's [`ShelfChecker`] (`xflowmp-world`: the shelf
+//!   [`Scene`](xflowmp_kinova::Scene) of `xflowmp-kinova` behind its [`CollisionChecker`]).
 //! * [`KinovaShelfConfig`] generates a [`Dataset`]: per planning mode `m` (a shelf cell) some
 //!   train and test tasks. Task slot `k` of split `s` has mode `modes[k mod |modes|]` and draws
 //!   everything from its own stream `mix_seed(seed, s, k)` (SplitMix64): the start
@@ -24,109 +22,23 @@ use std::path::PathBuf;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use xflowmp_kinova::{KinError, Scene};
+use xflowmp_kinova::Scene;
 use xflowmp_motion::{Channel, MotionLayout, Normaliser};
+use xflowmp_world::checker::first_collision;
+use xflowmp_world::rrt::RrtConfig;
+use xflowmp_world::{CollisionChecker, ShelfChecker};
 
 use crate::assemble::{check_disjoint, plan_split, task_bar, SlotResult};
-use crate::checker::first_collision;
 use crate::dataset::{cache_dir, Dataset, DatasetMeta, FORMAT_VERSION};
 use crate::expert::{all_experts_or_why, ExpertConfig, PLANNER_VERSION};
 use crate::pointmass::mix_seed;
-use crate::rrt::RrtConfig;
-use crate::{CollisionChecker, DataError};
+use crate::DataError;
 
 /// Benchmark name written into the dataset metadata.
 pub const BENCHMARK: &str = "KinovaGen3Shelf";
 
 /// Durations `T` are rounded up to a multiple of this many seconds when lengthened.
 pub const DURATION_STEP: f64 = 0.1;
-
-/// Converts an error of the kinematics layer (scene construction, IK) into the data layer's.
-fn kin_error(context: &str, e: KinError) -> DataError {
-    DataError::InvalidConfig(format!("Kinova shelf scene: {context}: {e}"))
-}
-
-/// The Gen3 shelf scene as a [`CollisionChecker`] in joint space (radians; clearance in metres).
-#[derive(Debug, Clone)]
-pub struct ShelfChecker {
-    scene: Scene,
-    lower: Vec<f64>,
-    upper: Vec<f64>,
-}
-
-impl ShelfChecker {
-    /// The Gen3 in front of the default shelf ([`Scene::gen3_shelf`]).
-    pub fn gen3() -> Result<Self, DataError> {
-        let scene = Scene::gen3_shelf().map_err(|e| kin_error("building the Gen3 shelf", e))?;
-        Ok(Self::new(scene))
-    }
-
-    /// Any shelf scene; the bounds are its joint limits (continuous joints `±2π`).
-    pub fn new(scene: Scene) -> Self {
-        let (lower, upper) = scene.joint_limits();
-        Self {
-            scene,
-            lower,
-            upper,
-        }
-    }
-
-    /// The scene (robot, shelf, cells, IK goals).
-    pub fn scene(&self) -> &Scene {
-        &self.scene
-    }
-
-    /// Joint velocity limits `v_j` (rad/s) of the robot.
-    pub fn velocity_limits(&self) -> Result<Vec<f64>, DataError> {
-        self.scene
-            .velocity_limits()
-            .map_err(|e| kin_error("velocity limits", e))
-    }
-}
-
-impl CollisionChecker for ShelfChecker {
-    fn dof(&self) -> usize {
-        self.scene.dof()
-    }
-
-    fn lower(&self) -> &[f64] {
-        &self.lower
-    }
-
-    fn upper(&self) -> &[f64] {
-        &self.upper
-    }
-
-    fn margin(&self) -> f64 {
-        self.scene.config().margin
-    }
-
-    /// `φ(q)`: minimum over the checked sphere pairs (m); `−∞` for a malformed `q`.
-    fn clearance(&self, q: &[f64]) -> f64 {
-        self.scene.clearance(q)
-    }
-
-    /// `φ(q)` and the exact `∂φ/∂q = nᵀ J_v` of the closest pair (a subgradient at ties).
-    /// A malformed `q` gives `−∞` and a zero gradient, which no planner accepts.
-    fn clearance_grad(&self, q: &[f64], grad: &mut [f64]) -> f64 {
-        match self.scene.clearance_with_gradient(q) {
-            Ok((d, g)) if g.len() == grad.len() => {
-                grad.copy_from_slice(&g);
-                d
-            }
-            _ => {
-                grad.iter_mut().for_each(|g| *g = 0.0);
-                f64::NEG_INFINITY
-            }
-        }
-    }
-
-    /// Inside the joint limits and `φ(q) > δ`, with the scene's early-exit test (the same
-    /// predicate as `clearance(q) > margin()`, but it stops at the first pair too close).
-    fn is_free(&self, q: &[f64]) -> bool {
-        self.in_bounds(q) && self.scene.is_collision_free(q)
-    }
-}
 
 /// Expert-planner settings for the arm in joint space. Configuration distances (RRT step and
 /// resolution, route separation) are in radians, clearances (buffer, influence) in metres.

@@ -5,9 +5,10 @@ use std::path::Path;
 
 use plotters::prelude::*;
 use xflowmp_motion::{Channel, MotionBatch, Normaliser, Task};
+use xflowmp_world::{Env2D, Obstacle};
 
 use crate::dataset::write_atomic;
-use crate::{DataError, Env2D, Obstacle};
+use crate::DataError;
 
 /// A set of motions drawn in one colour (e.g. the experts, or generated samples).
 #[derive(Debug, Clone, Copy)]

@@ -16,11 +16,12 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use xflowmp_motion::{MotionLayout, Normaliser};
+use xflowmp_world::{CollisionChecker, EnvKind};
 
 use crate::assemble::{check_disjoint, plan_split, task_bar, SlotResult};
 use crate::dataset::{cache_dir, Dataset, DatasetMeta, FORMAT_VERSION};
 use crate::expert::{all_experts_or_why, ExpertConfig, PLANNER_VERSION};
-use crate::{CollisionChecker, DataError, EnvKind};
+use crate::DataError;
 
 /// Settings of a RobotPointMass dataset.
 ///

@@ -7,10 +7,11 @@ use std::sync::OnceLock;
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use xflowmp_data::checker::first_collision;
 use xflowmp_data::kinova_shelf::{required_duration, shelf_expert_config, DURATION_STEP};
 use xflowmp_data::prelude::*;
 use xflowmp_motion::{Channel, MotionLayout, Normaliser};
+use xflowmp_world::checker::first_collision;
+use xflowmp_world::prelude::*;
 
 /// Gen3 velocity limits of SPEC §8 (rad/s), written out so the test does not trust the URDF.
 const V_MAX: [f64; 7] = [1.3963, 1.3963, 1.3963, 1.3963, 1.2218, 1.2218, 1.2218];

@@ -4,11 +4,12 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use xflowmp_data::checker::trajectory_is_free;
 use xflowmp_data::pointmass::sample_task;
 use xflowmp_data::prelude::*;
-use xflowmp_data::timing::{motion_from_positions, route_distance};
 use xflowmp_motion::{Channel, MotionLayout};
+use xflowmp_world::checker::trajectory_is_free;
+use xflowmp_world::prelude::*;
+use xflowmp_world::timing::{motion_from_positions, route_distance};
 
 fn small_config() -> ExpertConfig {
     ExpertConfig::default()
@@ -190,32 +191,62 @@ fn invalid_endpoints_are_typed_errors() {
     // Start inside the circle at (0.33135, 0.62881).
     let r = plan_experts(&env, &[0.33135, 0.62881], &free, 2, 0, &cfg);
     assert!(
-        matches!(r, Err(DataError::InCollision { what: "start", .. })),
+        matches!(
+            r,
+            Err(DataError::World(WorldError::InCollision {
+                what: "start",
+                ..
+            }))
+        ),
         "{r:?}"
     );
     // Goal inside the margin of a box face (clearance 0.005 < 0.01).
     let r = plan_experts(&env, &free, &[0.71278, 0.19512], 2, 0, &cfg);
     assert!(
-        matches!(r, Err(DataError::InCollision { what: "goal", .. })),
+        matches!(
+            r,
+            Err(DataError::World(WorldError::InCollision {
+                what: "goal",
+                ..
+            }))
+        ),
         "{r:?}"
     );
     let r = plan_experts(&env, &[1.2, 0.0], &free, 2, 0, &cfg);
     assert!(
-        matches!(r, Err(DataError::OutOfBounds { what: "start", .. })),
+        matches!(
+            r,
+            Err(DataError::World(WorldError::OutOfBounds {
+                what: "start",
+                ..
+            }))
+        ),
         "{r:?}"
     );
     let r = plan_experts(&env, &free, &[0.0, -1.0001], 2, 0, &cfg);
     assert!(
-        matches!(r, Err(DataError::OutOfBounds { what: "goal", .. })),
+        matches!(
+            r,
+            Err(DataError::World(WorldError::OutOfBounds {
+                what: "goal",
+                ..
+            }))
+        ),
         "{r:?}"
     );
     let r = plan_experts(&env, &free, &[0.0, 0.0, 0.0], 2, 0, &cfg);
     assert!(
-        matches!(r, Err(DataError::DimensionMismatch { .. })),
+        matches!(
+            r,
+            Err(DataError::World(WorldError::DimensionMismatch { .. }))
+        ),
         "{r:?}"
     );
     let r = plan_experts(&env, &[f64::NAN, 0.0], &free, 2, 0, &cfg);
-    assert!(matches!(r, Err(DataError::NonFinite(_))), "{r:?}");
+    assert!(
+        matches!(r, Err(DataError::World(WorldError::NonFinite(_)))),
+        "{r:?}"
+    );
     let bad = PointMassConfig {
         test_tasks: 0,
         ..PointMassConfig::default()
@@ -302,7 +333,7 @@ fn planner_works_in_three_dimensions_with_a_clearance_only_checker() {
 
 #[test]
 fn shortcutting_keeps_ends_and_never_lengthens() {
-    use xflowmp_data::rrt::{path_length, rrt_connect, shortcut, shortcut_greedy, RrtConfig};
+    use xflowmp_world::rrt::{path_length, rrt_connect, shortcut, shortcut_greedy, RrtConfig};
     let env = EnvKind::Dense.build();
     let cfg = RrtConfig::default();
     for seed in 0..10u64 {
@@ -315,7 +346,7 @@ fn shortcutting_keeps_ends_and_never_lengthens() {
             assert_eq!(p[0], s.to_vec());
             assert_eq!(p[p.len() - 1], g.to_vec());
             for w in p.windows(2) {
-                assert!(xflowmp_data::checker::segment_is_free(
+                assert!(xflowmp_world::checker::segment_is_free(
                     &env,
                     &w[0],
                     &w[1],
@@ -326,4 +357,18 @@ fn shortcutting_keeps_ends_and_never_lengthens() {
         assert!(path_length(&a) <= path_length(&raw) + 1e-12);
         assert!(path_length(&b) <= path_length(&a) + 1e-12);
     }
+}
+
+#[test]
+fn the_default_cache_file_names_are_pinned() {
+    // The names hash the generator's configuration: a change to its serde form (fields, their
+    // names or defaults) would silently regenerate every cached data set.
+    assert_eq!(
+        PointMassConfig::default().file_name(),
+        "rpm-EnvDense2D-L256-200x20-test20-seed0-rrtc-sqp-1-3b0f9132.safetensors"
+    );
+    assert_eq!(
+        KinovaShelfConfig::default().file_name(),
+        "kinova-shelf-L256-300x8-test24-seed0-rrtc-sqp-1-3e9a8b4e.safetensors"
+    );
 }

@@ -8,8 +8,8 @@
 //!
 //! `cargo run --release -p xflowmp --example clearance_probe -- fixtures/weights/rpm-xflowmp.safetensors train 10`
 use xflowmp::{CheckerEnvironment, Planner};
-use xflowmp_data::Env2D;
 use xflowmp_motion::{Channel, MotionBatch, MotionLayout};
+use xflowmp_world::Env2D;
 
 fn depth(env: &Env2D, layout: &MotionLayout, m: &[f32]) -> f64 {
     let x = layout.extract_f64(m, Channel::Position, 0);

@@ -27,15 +27,15 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::Context;
-use xflowmp::{CheckerEnvironment, DriftForm, Environment, Judge, Planner, SamplerSettings};
-use xflowmp_data::checker::INTERPOLATED_POINTS;
-use xflowmp_data::expert::{repair_sqp_within_velocity, smooth_sqp_within_velocity};
-use xflowmp_data::kinova_shelf::{shelf_expert_config, KinovaShelfConfig, ShelfChecker};
-use xflowmp_data::CollisionChecker;
+use xflowmp::{CheckerEnvironment, DriftForm, Environment, Planner, SamplerSettings};
+use xflowmp_data::kinova_shelf::{shelf_expert_config, KinovaShelfConfig};
 use xflowmp_eval::{jerkiness, judge_sample, SampleVerdict, GOAL_TOLERANCE};
 use xflowmp_kinova::ContactKind;
 use xflowmp_limits::Limits;
 use xflowmp_motion::{Channel, MotionLayout, Normaliser};
+use xflowmp_world::checker::INTERPOLATED_POINTS;
+use xflowmp_world::sqp::{repair_sqp_within_velocity, smooth_sqp_within_velocity};
+use xflowmp_world::{CollisionChecker, ShelfChecker};
 
 const USAGE: &str =
     "usage: kinova_failures <kinova weights.safetensors> [tasks=10] [samples=25] [solver JSON]";
@@ -82,7 +82,7 @@ fn probe_velocity_limited(
 /// The Kinova environment of `bench::Bench::environment`.
 fn environment(c: &ShelfChecker, n: &Normaliser) -> anyhow::Result<Env> {
     Ok(Env::new(c.clone(), n.clone(), "Kinova Gen3 shelf")
-        .with_repair_config(shelf_expert_config())
+        .with_repair_config(shelf_expert_config().repair_config())
         .with_velocity_limits(c.velocity_limits()?)?)
 }
 
@@ -410,7 +410,7 @@ fn main() -> anyhow::Result<()> {
             match env.repair(&layout, &projected, planner.settings.repair_weight) {
                 None => println!("    repair     none found"),
                 Some(r) => {
-                    let rv = judge_sample(&Judge(&env), &layout, &plan.task, &r)?;
+                    let rv = judge_sample(&env, &layout, &plan.task, &r)?;
                     println!("    repair     {} (rejected)", verdict_str(Some(&rv)));
                     print_detail("      ", &detail(&checker, &layout, &normaliser, &r)?);
                     let w = planner.settings.repair_weight;

@@ -5,10 +5,10 @@
 //! jerkiness TJ of SPEC §9 of each result (the point mass's positions are already normalised).
 //!
 //! `cargo run --release -p xflowmp --example repair_probe -- plan.json [weight] [rounds]`
-use xflowmp_data::expert::{repair_sqp, smooth_sqp, ExpertConfig};
-use xflowmp_data::repair::repair_by_detour;
-use xflowmp_data::Env2D;
 use xflowmp_motion::{Channel, MotionLayout};
+use xflowmp_world::repair::repair_by_detour;
+use xflowmp_world::sqp::{repair_sqp, smooth_sqp};
+use xflowmp_world::{Env2D, RepairConfig};
 
 /// TJ of flat positions `L × d` (normalised units), by the project's metric
 /// ([`xflowmp_eval::jerkiness`] reads only the position channel).
@@ -32,9 +32,9 @@ fn main() -> anyhow::Result<()> {
         doc["dof"].as_u64().unwrap_or(0) as usize,
     );
     let env = Env2D::default();
-    let mut cfg = ExpertConfig {
+    let mut cfg = RepairConfig {
         smoothing_weight: weight,
-        ..ExpertConfig::default()
+        ..RepairConfig::default()
     };
     if let Some(r) = std::env::args().nth(3) {
         cfg.sqp_rounds = r.parse()?;

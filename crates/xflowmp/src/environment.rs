@@ -1,33 +1,33 @@
-use xflowmp_data::checker::{check_endpoint, first_collision, CollisionChecker};
-use xflowmp_data::cost::{clearance_cost, clearance_push};
-use xflowmp_data::expert::{
-    repair_sqp, repair_sqp_within_velocity, smooth_sqp_within_velocity, ExpertConfig,
-};
-use xflowmp_data::repair::repair_by_detour;
 use xflowmp_eval::SampleChecker;
 use xflowmp_motion::{diff, Channel, MotionLayout, Normaliser};
+use xflowmp_world::checker::{check_endpoint, first_collision, CollisionChecker};
+use xflowmp_world::cost::{clearance_cost, clearance_push};
+use xflowmp_world::repair::repair_by_detour;
+use xflowmp_world::sqp::{repair_sqp, repair_sqp_within_velocity, smooth_sqp_within_velocity};
+use xflowmp_world::RepairConfig;
 
 use crate::PlanError;
 
 /// What the planner needs to know about the world a motion lives in. Motions and
 /// configurations are in normalised units; an implementation converts as it needs.
-pub trait Environment: Send + Sync {
+///
+/// The motion-level checks are the evaluation layer's [`SampleChecker`]
+/// ([`SampleChecker::is_collision_free`]: SPEC §8's check of the whole motion;
+/// [`SampleChecker::is_within_limits`]: the position and any dynamic limits), so an environment
+/// is judged directly: `judge_sample(env, …)` with `env: &dyn Environment`.
+pub trait Environment: SampleChecker + Send + Sync {
     /// A short name for reports.
     fn name(&self) -> String;
     /// Dimension `d`.
     fn dof(&self) -> usize;
     /// `Ok` when `q` (normalised) is a valid start or goal: inside the bounds, free.
     fn check_endpoint(&self, which: &'static str, q: &[f32]) -> Result<(), PlanError>;
-    /// `true` when the whole motion is collision free (SPEC §8's check).
-    fn is_collision_free(&self, layout: &MotionLayout, motion: &[f32]) -> bool;
-    /// `true` when the motion respects the position (and any dynamic) limits.
-    fn is_within_limits(&self, layout: &MotionLayout, motion: &[f32]) -> bool;
     /// Tries to move a colliding motion out of collision, keeping its endpoints; `weight` is the
     /// pull toward the motion itself. `None` when no repair was found.
     fn repair(&self, layout: &MotionLayout, motion: &[f32], weight: f64) -> Option<Vec<f32>>;
 
     /// The clearance cost `C = Σ_l ½ (δ + c − φ(q_l))₊²` of a motion's positions
-    /// (`xflowmp_data::cost::clearance_cost`) and, with `grad` (`L × d`), its gradient with
+    /// (`xflowmp_world::cost::clearance_cost`) and, with `grad` (`L × d`), its gradient with
     /// respect to the normalised positions. `0` for a world without obstacles (the default).
     fn clearance_cost(
         &self,
@@ -45,7 +45,7 @@ pub trait Environment: Send + Sync {
 
     /// Guided sampling's per-waypoint push: for normalised positions `positions` (`L × d`,
     /// flat), the least-norm step of each waypoint (in normalised units) that brings its
-    /// linearised clearance to `δ + c` (`xflowmp_data::cost::clearance_push`), written into
+    /// linearised clearance to `δ + c` (`xflowmp_world::cost::clearance_push`), written into
     /// `push`; returns how many waypoints were pushed. A world without obstacles pushes nothing
     /// (the default), so guidance there is a no-op.
     fn guidance_push(
@@ -62,7 +62,7 @@ pub trait Environment: Send + Sync {
 }
 
 /// Clearance `b` beyond the margin that the repair asks for (the experts' SQP uses 0.015).
-/// Detours are routed with it as well (`xflowmp_data::repair::detour_reference`), and a larger
+/// Detours are routed with it as well (`xflowmp_world::repair::detour_reference`), and a larger
 /// `b` closes the narrow gaps of EnvDense2D to them, so the routes get longer. Measured when it
 /// was chosen (session 4, on the validation split with the RobotPointMass XFlowMP shipped then,
 /// RK4 × 5, repair weight 1e-3): MMD, TJ and EC 1.565 / 2.7e3 / 7.00 at b = 0.015,
@@ -77,19 +77,7 @@ const REPAIR_VELOCITY_TIGHTENING: f64 = 1e-4;
 /// Multiples of the repair weight tried, in order, by the velocity-limited second repair.
 const VELOCITY_REPAIR_WEIGHT_FACTORS: [f64; 2] = [1e-2, 1.0];
 
-/// Adapts an [`Environment`] to the evaluation layer's [`SampleChecker`].
-pub struct Judge<'a>(pub &'a dyn Environment);
-
-impl SampleChecker for Judge<'_> {
-    fn is_collision_free(&self, layout: &MotionLayout, motion: &[f32]) -> bool {
-        self.0.is_collision_free(layout, motion)
-    }
-    fn is_within_limits(&self, layout: &MotionLayout, motion: &[f32]) -> bool {
-        self.0.is_within_limits(layout, motion)
-    }
-}
-
-/// An [`Environment`] over any [`CollisionChecker`] of the data layer (RobotPointMass, the
+/// An [`Environment`] over any [`CollisionChecker`] of the world layer (RobotPointMass, the
 /// Kinova scene), which works in physical units: the normaliser converts.
 pub struct CheckerEnvironment<C> {
     /// The physical-unit checker.
@@ -98,10 +86,10 @@ pub struct CheckerEnvironment<C> {
     pub normaliser: Normaliser,
     /// Name for reports.
     pub label: String,
-    /// Settings of the SQP repair (the expert smoother's, with the planner's weight).
-    pub repair_config: ExpertConfig,
+    /// Settings of the SQP repair and the RRT detours (the weight is replaced by the planner's).
+    pub repair_config: RepairConfig,
     /// Physical velocity limits `v_max` per coordinate, checked by
-    /// [`Environment::is_within_limits`] when set (a robot arm; the point mass has none).
+    /// [`SampleChecker::is_within_limits`] when set (a robot arm; the point mass has none).
     pub velocity_limits: Option<Vec<f64>>,
 }
 
@@ -113,16 +101,17 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
             checker,
             normaliser,
             label: label.into(),
-            repair_config: ExpertConfig {
+            repair_config: RepairConfig {
                 clearance_buffer: REPAIR_CLEARANCE_BUFFER,
-                ..ExpertConfig::default()
+                ..RepairConfig::default()
             },
             velocity_limits: None,
         }
     }
 
-    /// Uses `config` for the SQP repair (e.g. the arm's expert settings).
-    pub fn with_repair_config(mut self, config: ExpertConfig) -> Self {
+    /// Uses `config` for the SQP repair and the detours (e.g. the arm's expert settings,
+    /// `shelf_expert_config().repair_config()` of `xflowmp-data`).
+    pub fn with_repair_config(mut self, config: RepairConfig) -> Self {
         self.repair_config = config;
         self
     }
@@ -167,7 +156,7 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
         ];
         for (what, got, expected) in dims {
             if got != expected {
-                return Err(xflowmp_data::DataError::DimensionMismatch {
+                return Err(xflowmp_world::WorldError::DimensionMismatch {
                     what,
                     expected,
                     got,
@@ -206,29 +195,7 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
     }
 }
 
-impl<C: CollisionChecker + Send + Sync> Environment for CheckerEnvironment<C> {
-    fn name(&self) -> String {
-        self.label.clone()
-    }
-
-    fn dof(&self) -> usize {
-        self.checker.dof()
-    }
-
-    fn check_endpoint(&self, which: &'static str, q: &[f32]) -> Result<(), PlanError> {
-        let p =
-            self.normaliser
-                .denormalise_position(q)
-                .map_err(|e| PlanError::InvalidEndpoint {
-                    which,
-                    reason: e.to_string(),
-                })?;
-        check_endpoint(&self.checker, which, &p).map_err(|e| PlanError::InvalidEndpoint {
-            which,
-            reason: e.to_string(),
-        })
-    }
-
+impl<C: CollisionChecker + Send + Sync> SampleChecker for CheckerEnvironment<C> {
     fn is_collision_free(&self, layout: &MotionLayout, motion: &[f32]) -> bool {
         if motion.iter().any(|v| !v.is_finite()) {
             return false;
@@ -254,6 +221,30 @@ impl<C: CollisionChecker + Send + Sync> Environment for CheckerEnvironment<C> {
                     motion[layout.index(l, Channel::Velocity, j)] as f64 * n.radius[j] / n.duration;
                 dq.abs() <= v * (1.0 + SLACK)
             })
+        })
+    }
+}
+
+impl<C: CollisionChecker + Send + Sync> Environment for CheckerEnvironment<C> {
+    fn name(&self) -> String {
+        self.label.clone()
+    }
+
+    fn dof(&self) -> usize {
+        self.checker.dof()
+    }
+
+    fn check_endpoint(&self, which: &'static str, q: &[f32]) -> Result<(), PlanError> {
+        let p =
+            self.normaliser
+                .denormalise_position(q)
+                .map_err(|e| PlanError::InvalidEndpoint {
+                    which,
+                    reason: e.to_string(),
+                })?;
+        check_endpoint(&self.checker, which, &p).map_err(|e| PlanError::InvalidEndpoint {
+            which,
+            reason: e.to_string(),
         })
     }
 
@@ -286,7 +277,7 @@ impl<C: CollisionChecker + Send + Sync> Environment for CheckerEnvironment<C> {
         Ok(cost)
     }
 
-    /// The Gauss–Newton push of `xflowmp_data::cost::clearance_push` in normalised coordinates
+    /// The Gauss–Newton push of `xflowmp_world::cost::clearance_push` in normalised coordinates
     /// (`scale` = the normaliser's radii).
     fn guidance_push(
         &self,
@@ -352,7 +343,7 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
         cfg.smoothing_weight = weight;
         // The SQP from the sample itself keeps its shape and timing (`repair_sqp` smooths the
         // deviation, not the motion). When it stalls (a sample through the middle of an
-        // obstacle), re-route the colliding stretches (`xflowmp_data::repair`). A detour whose
+        // obstacle), re-route the colliding stretches (`xflowmp_world::repair`). A detour whose
         // SQP fails comes back as its kinked polyline (0 rounds, TJ ~1e4 on RobotPointMass),
         // so a few other RRT seeds are tried before settling for the first polyline. Fixed
         // seeds: the repair is a function of the motion.
@@ -434,7 +425,7 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use xflowmp_data::Env2D;
+    use xflowmp_world::Env2D;
 
     /// A motion at rest at the centre whose velocity channel holds `v` for coordinate 0.
     fn motion_with_velocity(layout: &MotionLayout, v: f32) -> Vec<f32> {
@@ -470,8 +461,8 @@ mod tests {
         // bends it away at 0.573 m/s; with a limit of 0.54 m/s the repair must stay below it.
         let (layout, n, motion) = line_across_simple(0.73);
         let free =
-            CheckerEnvironment::new(xflowmp_data::EnvKind::Simple.build(), n.clone(), "free");
-        let limited = CheckerEnvironment::new(xflowmp_data::EnvKind::Simple.build(), n, "limited")
+            CheckerEnvironment::new(xflowmp_world::EnvKind::Simple.build(), n.clone(), "free");
+        let limited = CheckerEnvironment::new(xflowmp_world::EnvKind::Simple.build(), n, "limited")
             .with_velocity_limits(vec![0.54, 0.54])
             .unwrap();
         assert!(limited.is_within_limits(&layout, &motion));
@@ -499,7 +490,7 @@ mod tests {
 
     /// A line across EnvSimple2D at height `y`, from x = 0.1 to 0.6 over T = 1 s.
     fn line_across_simple(y: f64) -> (MotionLayout, Normaliser, Vec<f32>) {
-        let env2d = xflowmp_data::EnvKind::Simple.build();
+        let env2d = xflowmp_world::EnvKind::Simple.build();
         let (lo, hi) = (env2d.lower().to_vec(), env2d.upper().to_vec());
         let n = Normaliser::from_bounds(&lo, &hi, 1.0).unwrap();
         let layout = MotionLayout::new(128, 2).unwrap();
@@ -534,8 +525,8 @@ mod tests {
         // (2.8 m/s). Within 0.8 m/s no motion from the sample's half-spaces exists (the QP is
         // infeasible); from the free repair's it does.
         let (layout, n, motion) = line_across_simple(0.62881 + 0.005);
-        let free = CheckerEnvironment::new(xflowmp_data::EnvKind::Simple.build(), n.clone(), "f");
-        let limited = CheckerEnvironment::new(xflowmp_data::EnvKind::Simple.build(), n, "l")
+        let free = CheckerEnvironment::new(xflowmp_world::EnvKind::Simple.build(), n.clone(), "f");
+        let limited = CheckerEnvironment::new(xflowmp_world::EnvKind::Simple.build(), n, "l")
             .with_velocity_limits(vec![0.8, 0.8])
             .unwrap();
         assert!(limited.is_within_limits(&layout, &motion));

@@ -29,7 +29,7 @@ pub enum PlanError {
     },
     /// The world could not evaluate a cost or a push (bad shapes, non-finite positions).
     #[error(transparent)]
-    World(#[from] xflowmp_data::DataError),
+    World(#[from] xflowmp_world::WorldError),
     /// The bridge's maps failed (a singular prediction map).
     #[error(transparent)]
     Bridge(#[from] xflowmp_bridge::BridgeError),

@@ -26,7 +26,9 @@
 //!
 //! Everything the planner needs comes from the self-describing weights file
 //! ([`Planner::load`]); the environment ([`Environment`]) and the physical limits are the
-//! caller's. Every sample drawn is reported, failures included.
+//! caller's. An environment is judged directly by the evaluation layer: its motion-level checks
+//! are `xflowmp_eval::SampleChecker`, a supertrait of [`Environment`]. Checkers, the repair and
+//! the clearance cost are `xflowmp-world`'s. Every sample drawn is reported, failures included.
 
 #![warn(missing_docs)]
 mod denoising;
@@ -37,9 +39,7 @@ mod planner;
 mod settings;
 
 pub use denoising::{denoising_errors, DenoisingError};
-pub use environment::{
-    CheckerEnvironment, Environment, Judge, RepairRoute, REPAIR_CLEARANCE_BUFFER,
-};
+pub use environment::{CheckerEnvironment, Environment, RepairRoute, REPAIR_CLEARANCE_BUFFER};
 pub use error::PlanError;
 pub use guidance::{Guidance, MAX_GUIDANCE_ITERATIONS};
 pub use planner::{
@@ -54,5 +54,6 @@ pub mod prelude {
         CheckerEnvironment, DriftForm, Environment, Guidance, Plan, PlanError, Planner,
         SamplerSettings,
     };
+    pub use xflowmp_eval::SampleChecker;
     pub use xflowmp_motion::Task;
 }

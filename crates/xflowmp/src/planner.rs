@@ -15,7 +15,6 @@ use xflowmp_motion::{
 };
 use xflowmp_nets::{FastNet, Model};
 
-use crate::environment::Judge;
 use crate::guidance::{self, Smoother};
 use crate::{DriftForm, Environment, PlanError, SamplerSettings};
 
@@ -518,7 +517,7 @@ impl Planner {
         let raw = MotionBatch::from_rows(layout, &rows)?;
         let judge = |m: &[f32]| -> Result<Option<SampleVerdict>, PlanError> {
             match &self.environment {
-                Some(env) => Ok(Some(judge_sample(&Judge(env.as_ref()), &layout, task, m)?)),
+                Some(env) => Ok(Some(judge_sample(env.as_ref(), &layout, task, m)?)),
                 None => Ok(None),
             }
         };
@@ -633,7 +632,7 @@ fn repair_sample(
     let Some(env) = environment else {
         return Ok(None);
     };
-    let judge = |m: &[f32]| judge_sample(&Judge(env), layout, task, m);
+    let judge = |m: &[f32]| judge_sample(env, layout, task, m);
     let projected = judge(m)?;
     let mut outcome = RepairOutcome {
         projected,

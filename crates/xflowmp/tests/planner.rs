@@ -6,11 +6,12 @@ use std::sync::OnceLock;
 
 use xflowmp::prelude::*;
 use xflowmp_bridge::{Bridge, Method};
-use xflowmp_data::{Env2D, PointMassConfig};
+use xflowmp_data::PointMassConfig;
 use xflowmp_eval::{energy, jerkiness, mmd};
 use xflowmp_integrate::{AdaptiveSdeSettings, IntegrateError, SolverConfig, TimeGrid};
 use xflowmp_motion::{Channel, ChannelScale, MotionLayout, Normaliser};
 use xflowmp_nets::{ArchPreset, MemorySource, Model, TrainConfig, Trainer, UNetConfig};
+use xflowmp_world::Env2D;
 
 const LEN: usize = 32;
 

@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 
 use xflowmp::prelude::*;
 use xflowmp_bridge::{MeanPath, Method};
-use xflowmp_data::Env2D;
 use xflowmp_motion::Channel;
+use xflowmp_world::Env2D;
 
 /// The task `cargo xtask sample --bench rpm` plans by default (physical units): the first
 /// held-out test task, rounded.

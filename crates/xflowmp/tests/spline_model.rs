@@ -5,11 +5,12 @@
 
 use xflowmp::prelude::*;
 use xflowmp_bridge::{Bridge, Method};
-use xflowmp_data::{Env2D, PointMassConfig};
+use xflowmp_data::PointMassConfig;
 use xflowmp_motion::{
     Channel, ChannelScale, MotionLayout, MotionSpace, Normaliser, SplineCodec, SplineSpace,
 };
 use xflowmp_nets::{ArchPreset, MemorySource, Model, TrainConfig, Trainer, UNetConfig};
+use xflowmp_world::Env2D;
 
 const LEN: usize = 32;
 const K: usize = 8;

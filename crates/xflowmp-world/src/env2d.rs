@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{CollisionChecker, DataError, Obstacle};
+use crate::{CollisionChecker, Obstacle, WorldError};
 
 /// Circle radius of every RobotPointMass circle.
 pub const CIRCLE_RADIUS: f64 = 0.125;
@@ -97,14 +97,14 @@ impl EnvKind {
     }
 
     /// Parses an MPD name (case-insensitive, with or without the `Env` prefix and `2D` suffix).
-    pub fn from_name(name: &str) -> Result<Self, DataError> {
+    pub fn from_name(name: &str) -> Result<Self, WorldError> {
         let n = name.to_ascii_lowercase();
         let n = n.trim_start_matches("env").trim_end_matches("2d");
         match n {
             "dense" => Ok(EnvKind::Dense),
             "simple" => Ok(EnvKind::Simple),
             "narrowpassagedense" | "narrow" => Ok(EnvKind::NarrowPassageDense),
-            _ => Err(DataError::InvalidConfig(format!(
+            _ => Err(WorldError::InvalidConfig(format!(
                 "unknown environment {name:?}; expected EnvDense2D, EnvSimple2D or EnvNarrowPassageDense2D"
             ))),
         }

@@ -8,7 +8,7 @@
 use rand::Rng;
 
 use crate::checker::{check_endpoint, segment_is_free};
-use crate::{CollisionChecker, DataError};
+use crate::{CollisionChecker, WorldError};
 
 /// Settings of [`rrt_connect`].
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -32,7 +32,9 @@ impl Default for RrtConfig {
 }
 
 impl RrtConfig {
-    pub(crate) fn validate(&self) -> Result<(), DataError> {
+    /// Checks that the step and resolution are positive and finite and the budget is at least one
+    /// iteration.
+    pub fn validate(&self) -> Result<(), WorldError> {
         let ok = self.step.is_finite()
             && self.step > 0.0
             && self.resolution.is_finite()
@@ -41,7 +43,7 @@ impl RrtConfig {
         if ok {
             Ok(())
         } else {
-            Err(DataError::InvalidConfig(format!(
+            Err(WorldError::InvalidConfig(format!(
                 "RRT step {} and resolution {} must be positive and finite, iterations {} ≥ 1",
                 self.step, self.resolution, self.max_iterations
             )))
@@ -156,7 +158,7 @@ pub fn rrt_connect<C: CollisionChecker + ?Sized, R: Rng>(
     goal: &[f64],
     cfg: &RrtConfig,
     rng: &mut R,
-) -> Result<Vec<Vec<f64>>, DataError> {
+) -> Result<Vec<Vec<f64>>, WorldError> {
     cfg.validate()?;
     check_endpoint(checker, "start", start)?;
     check_endpoint(checker, "goal", goal)?;
@@ -208,7 +210,7 @@ pub fn rrt_connect<C: CollisionChecker + ?Sized, R: Rng>(
         std::mem::swap(&mut a, &mut b);
         a_is_start = !a_is_start;
     }
-    Err(DataError::NoPath {
+    Err(WorldError::NoPath {
         iterations: cfg.max_iterations,
     })
 }

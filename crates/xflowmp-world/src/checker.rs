@@ -1,5 +1,6 @@
-//! The collision-checker abstraction the expert planner is generic over, and the trajectory
-//! check of SPEC §8.
+//! The collision-checker abstraction every planner of xflowmp is generic over (the expert
+//! planner, the learned planner's checks, guidance and repair), and the trajectory check of
+//! SPEC §8.
 //!
 //! A checker knows its dimension `d`, box bounds `[lower, upper]` (workspace or joint limits), a
 //! margin `δ`, and a clearance `φ(q)` (signed distance to the nearest obstacle, in whatever
@@ -8,7 +9,7 @@
 //! RobotPointMass implements it with exact gradients; the Kinova arm can implement only
 //! [`CollisionChecker::clearance`] and inherit a finite-difference gradient.
 
-use crate::DataError;
+use crate::WorldError;
 
 /// Number of points interpolated strictly inside each segment of a trajectory by the collision
 /// check of SPEC §8 (MPD's protocol).
@@ -120,10 +121,10 @@ pub fn segment_is_free<C: CollisionChecker + ?Sized>(
 pub fn first_collision<C: CollisionChecker + ?Sized>(
     checker: &C,
     positions: &[f64],
-) -> Result<Option<usize>, DataError> {
+) -> Result<Option<usize>, WorldError> {
     let d = checker.dof();
     if d == 0 || !positions.len().is_multiple_of(d) || positions.is_empty() {
-        return Err(DataError::InvalidConfig(format!(
+        return Err(WorldError::InvalidConfig(format!(
             "trajectory of {} numbers is not a whole number of {d}-dimensional waypoints",
             positions.len()
         )));
@@ -155,7 +156,7 @@ pub fn first_collision<C: CollisionChecker + ?Sized>(
 pub fn trajectory_is_free<C: CollisionChecker + ?Sized>(
     checker: &C,
     positions: &[f64],
-) -> Result<bool, DataError> {
+) -> Result<bool, WorldError> {
     Ok(first_collision(checker, positions)?.is_none())
 }
 
@@ -165,19 +166,19 @@ pub fn check_endpoint<C: CollisionChecker + ?Sized>(
     checker: &C,
     what: &'static str,
     q: &[f64],
-) -> Result<(), DataError> {
+) -> Result<(), WorldError> {
     if q.len() != checker.dof() {
-        return Err(DataError::DimensionMismatch {
+        return Err(WorldError::DimensionMismatch {
             what,
             expected: checker.dof(),
             got: q.len(),
         });
     }
     if q.iter().any(|v| !v.is_finite()) {
-        return Err(DataError::NonFinite(what));
+        return Err(WorldError::NonFinite(what));
     }
     if !checker.in_bounds(q) {
-        return Err(DataError::OutOfBounds {
+        return Err(WorldError::OutOfBounds {
             what,
             point: q.to_vec(),
             lower: checker.lower().to_vec(),
@@ -186,7 +187,7 @@ pub fn check_endpoint<C: CollisionChecker + ?Sized>(
     }
     let clearance = checker.clearance(q);
     if clearance <= checker.margin() {
-        return Err(DataError::InCollision {
+        return Err(WorldError::InCollision {
             what,
             point: q.to_vec(),
             clearance,

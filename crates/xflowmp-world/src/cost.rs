@@ -12,28 +12,28 @@
 //! a smooth (C¹) penalty that is exactly `0` wherever every waypoint has at least `c` of
 //! clearance beyond the margin. A checker without obstacles (`φ = +∞`) has cost `0` everywhere.
 
-use crate::{CollisionChecker, DataError};
+use crate::{CollisionChecker, WorldError};
 
 /// Checks a trajectory's shape (`L × d` positions, flat) and a clearance `c` (finite, `≥ 0`).
 fn check(
     checker: &(impl CollisionChecker + ?Sized),
     positions: &[f64],
     clearance: f64,
-) -> Result<usize, DataError> {
+) -> Result<usize, WorldError> {
     let d = checker.dof();
     if d == 0 || positions.is_empty() || !positions.len().is_multiple_of(d) {
-        return Err(DataError::InvalidConfig(format!(
+        return Err(WorldError::InvalidConfig(format!(
             "trajectory of {} numbers is not a whole number of {d}-dimensional waypoints",
             positions.len()
         )));
     }
     if !(clearance.is_finite() && clearance >= 0.0) {
-        return Err(DataError::InvalidConfig(format!(
+        return Err(WorldError::InvalidConfig(format!(
             "guidance clearance c = {clearance}: it must be finite and ≥ 0"
         )));
     }
     if positions.iter().any(|v| !v.is_finite()) {
-        return Err(DataError::NonFinite("trajectory positions"));
+        return Err(WorldError::NonFinite("trajectory positions"));
     }
     Ok(d)
 }
@@ -47,11 +47,11 @@ pub fn clearance_cost<C: CollisionChecker + ?Sized>(
     positions: &[f64],
     clearance: f64,
     mut grad: Option<&mut [f64]>,
-) -> Result<f64, DataError> {
+) -> Result<f64, WorldError> {
     let d = check(checker, positions, clearance)?;
     if let Some(g) = grad.as_deref_mut() {
         if g.len() != positions.len() {
-            return Err(DataError::DimensionMismatch {
+            return Err(WorldError::DimensionMismatch {
                 what: "cost gradient",
                 expected: positions.len(),
                 got: g.len(),
@@ -97,14 +97,14 @@ pub fn clearance_push<C: CollisionChecker + ?Sized>(
     scale: &[f64],
     clearance: f64,
     push: &mut [f64],
-) -> Result<usize, DataError> {
+) -> Result<usize, WorldError> {
     let d = check(checker, positions, clearance)?;
     for (what, got, expected) in [
         ("push", push.len(), positions.len()),
         ("scale", scale.len(), d),
     ] {
         if got != expected {
-            return Err(DataError::DimensionMismatch {
+            return Err(WorldError::DimensionMismatch {
                 what,
                 expected,
                 got,
@@ -112,7 +112,7 @@ pub fn clearance_push<C: CollisionChecker + ?Sized>(
         }
     }
     if scale.iter().any(|r| !(r.is_finite() && *r > 0.0)) {
-        return Err(DataError::InvalidConfig(format!(
+        return Err(WorldError::InvalidConfig(format!(
             "push scale {scale:?}: every value must be finite and > 0"
         )));
     }

@@ -18,9 +18,9 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::checker::{first_collision, segment_is_free, Inflated};
-use crate::expert::smooth_sqp;
 use crate::rrt::{rrt_connect, shortcut_greedy};
-use crate::{CollisionChecker, DataError, ExpertConfig};
+use crate::sqp::smooth_sqp;
+use crate::{CollisionChecker, RepairConfig, WorldError};
 
 /// A collision-free reference for positions `q` (`L × d` flat, checker coordinates) with the
 /// same endpoints, built as the [module docs](self) describe. A motion that is already free
@@ -29,9 +29,9 @@ use crate::{CollisionChecker, DataError, ExpertConfig};
 pub fn detour_reference<C: CollisionChecker + ?Sized>(
     checker: &C,
     q: &[f64],
-    cfg: &ExpertConfig,
+    cfg: &RepairConfig,
     seed: u64,
-) -> Result<Vec<f64>, DataError> {
+) -> Result<Vec<f64>, WorldError> {
     // Routes planned at the bare margin hug the obstacles (clearance ≈ δ), where the SQP,
     // which asks for δ + b, stalls (seen on RobotPointMass). So the stretches that collide
     // (at the margin) are re-routed at the margin raised by b, between waypoints that have
@@ -51,12 +51,12 @@ fn route_around<C: CollisionChecker + ?Sized, R: CollisionChecker + ?Sized>(
     detect: &C,
     route: &R,
     q: &[f64],
-    cfg: &ExpertConfig,
+    cfg: &RepairConfig,
     seed: u64,
-) -> Result<Vec<f64>, DataError> {
+) -> Result<Vec<f64>, WorldError> {
     let d = detect.dof();
     if d == 0 || !q.len().is_multiple_of(d) || q.len() < 2 * d {
-        return Err(DataError::InvalidConfig(format!(
+        return Err(WorldError::InvalidConfig(format!(
             "a motion of {} numbers is not L ≥ 2 waypoints of dimension {d}",
             q.len()
         )));
@@ -65,7 +65,7 @@ fn route_around<C: CollisionChecker + ?Sized, R: CollisionChecker + ?Sized>(
     let point = |l: usize| &q[l * d..(l + 1) * d];
     for (what, l) in [("start", 0), ("goal", len - 1)] {
         if !route.is_free(point(l)) {
-            return Err(DataError::InvalidConfig(format!(
+            return Err(WorldError::InvalidConfig(format!(
                 "the motion's {what} is in collision: nothing to route from"
             )));
         }
@@ -111,9 +111,9 @@ fn route_around<C: CollisionChecker + ?Sized, R: CollisionChecker + ?Sized>(
 pub fn repair_by_detour<C: CollisionChecker + ?Sized>(
     checker: &C,
     q: &[f64],
-    cfg: &ExpertConfig,
+    cfg: &RepairConfig,
     seed: u64,
-) -> Result<(Vec<f64>, usize), DataError> {
+) -> Result<(Vec<f64>, usize), WorldError> {
     let reference = detour_reference(checker, q, cfg, seed)?;
     match smooth_sqp(checker, &reference, cfg) {
         Ok(smoothed) => Ok(smoothed),
@@ -183,95 +183,6 @@ mod tests {
     }
 
     #[test]
-    fn the_repair_sqp_keeps_a_wiggly_motions_shape_where_the_experts_sqp_flattens_it() {
-        // A wiggly motion across EnvSimple2D that clips the circle at (0.33135, 0.62881)
-        // (radius 0.125) 0.1 from its centre. At w = 1e-3 the repair's change spreads over
-        // ≈ (16/w)^¼ ≈ 11 samples around the clipped stretch.
-        let env = EnvKind::Simple.build();
-        let n = 128;
-        let q: Vec<f64> = line([0.1, 0.73], [0.6, 0.73], n)
-            .chunks(2)
-            .enumerate()
-            .flat_map(|(l, p)| {
-                let u = l as f64 / (n - 1) as f64;
-                [p[0], p[1] + 0.01 * (20.0 * std::f64::consts::PI * u).sin()]
-            })
-            .collect();
-        assert!(!trajectory_is_free(&env, &q).unwrap());
-        let cfg = ExpertConfig {
-            len: n,
-            smoothing_weight: 1e-3,
-            ..ExpertConfig::default()
-        };
-        // Largest change over the first and last eighth, away from the obstacle.
-        let far_change = |r: &[f64]| {
-            r.chunks(2)
-                .zip(q.chunks(2))
-                .enumerate()
-                .filter(|(l, _)| *l < n / 8 || *l >= n - n / 8)
-                .map(|(_, (a, b))| (a[0] - b[0]).hypot(a[1] - b[1]))
-                .fold(0.0f64, f64::max)
-        };
-        let (kept, _) = crate::expert::repair_sqp(&env, &q, &cfg).unwrap();
-        assert!(trajectory_is_free(&env, &kept).unwrap());
-        assert_eq!((&kept[..2], &kept[2 * n - 2..]), (&q[..2], &q[2 * n - 2..]));
-        let (flat, _) = smooth_sqp(&env, &q, &cfg).unwrap();
-        let (k, f) = (far_change(&kept), far_change(&flat));
-        // The wiggle (amplitude 0.01, 10 periods) is all but removed by the experts' SQP.
-        assert!(
-            k < 0.003 && f > 0.008,
-            "far from the obstacle: repair moved {k}, smoothing {f}"
-        );
-    }
-
-    #[test]
-    fn a_repair_within_velocity_limits_stays_below_them() {
-        // A straight line at y = 0.73 across EnvSimple2D, 0.101 from the centre of the circle
-        // at (0.33135, 0.62881) of radius 0.125: at w = 1e-4 the free repair bends it away
-        // over a short stretch, faster than the line's own speed 0.5 (per unit of u).
-        let env = EnvKind::Simple.build();
-        let n = 128;
-        let q = line([0.1, 0.73], [0.6, 0.73], n);
-        let cfg = ExpertConfig {
-            len: n,
-            smoothing_weight: 1e-4,
-            ..ExpertConfig::default()
-        };
-        let d1 = xflowmp_limits::DiffOperator::velocity(n, 1.0 / (n as f64 - 1.0));
-        let top_speed = |r: &[f64]| {
-            (0..2)
-                .map(|j| {
-                    let col: Vec<f64> = r.iter().skip(j).step_by(2).copied().collect();
-                    d1.apply(&col)
-                        .unwrap()
-                        .iter()
-                        .fold(0.0f64, |m, v| m.max(v.abs()))
-                })
-                .fold(0.0f64, f64::max)
-        };
-        let (free, _) = crate::expert::repair_sqp(&env, &q, &cfg).unwrap();
-        assert!(trajectory_is_free(&env, &free).unwrap());
-        let v_max = 0.6;
-        assert!(
-            top_speed(&free) > v_max,
-            "free repair speed {}",
-            top_speed(&free)
-        );
-        let (held, _) =
-            crate::expert::repair_sqp_within_velocity(&env, &q, &cfg, &[v_max, v_max]).unwrap();
-        assert!(trajectory_is_free(&env, &held).unwrap());
-        assert!(
-            top_speed(&held) <= v_max * (1.0 + 1e-6),
-            "{}",
-            top_speed(&held)
-        );
-        assert_eq!(&held[..2], &q[..2]);
-        assert_eq!(&held[2 * (n - 1)..], &q[2 * (n - 1)..]);
-        assert!(crate::expert::repair_sqp_within_velocity(&env, &q, &cfg, &[v_max]).is_err());
-        assert!(crate::expert::repair_sqp_within_velocity(&env, &q, &cfg, &[v_max, 0.0]).is_err());
-    }
-
-    #[test]
     fn arc_length_resampling_spaces_points_evenly() {
         // An L-shaped polyline of length 2: five points at arc lengths 0, ½, 1, 1½, 2.
         let poly = vec![vec![0.0, 0.0], vec![1.0, 0.0], vec![1.0, 1.0]];
@@ -289,10 +200,9 @@ mod tests {
         let env = EnvKind::Simple.build();
         let q = line([0.15, 0.62881], [0.55, 0.62881], 64);
         assert!(!trajectory_is_free(&env, &q).unwrap());
-        let cfg = ExpertConfig {
-            len: 64,
+        let cfg = RepairConfig {
             smoothing_weight: 1e-2,
-            ..ExpertConfig::default()
+            ..RepairConfig::default()
         };
         // Straight through the centre: the SQP from the motion itself stalls (the reason this
         // module exists).
@@ -326,11 +236,10 @@ mod tests {
         // margin, so its free polyline is the answer then.
         let env = EnvKind::Simple.build();
         let q = line([0.15, 0.62881], [0.55, 0.62881], 64);
-        let cfg = ExpertConfig {
-            len: 64,
+        let cfg = RepairConfig {
             clearance_buffer: 0.3,
             sqp_rounds: 2,
-            ..ExpertConfig::default()
+            ..RepairConfig::default()
         };
         let reference = detour_reference(&env, &q, &cfg, 0).unwrap();
         assert!(smooth_sqp(&env, &reference, &cfg).is_err());
@@ -345,7 +254,7 @@ mod tests {
         let env = EnvKind::Simple.build();
         let q = line([-0.95, -0.95], [-0.95, -0.7], 16);
         assert!(trajectory_is_free(&env, &q).unwrap());
-        let cfg = ExpertConfig::default();
+        let cfg = RepairConfig::default();
         assert_eq!(detour_reference(&env, &q, &cfg, 0).unwrap(), q);
         assert!(detour_reference(&env, &q[..3], &cfg, 0).is_err());
         // Start inside the circle at (-0.43378, 0.33346).
