@@ -6,8 +6,9 @@ use crate::EvalError;
 /// of the goal (SPEC §9: the paper's 10/10 criterion).
 pub const GOAL_TOLERANCE: f64 = 0.01;
 
-/// What an environment must answer about a motion (flat, normalised units). The data and
-/// planner layers implement it for RobotPointMass, LASA and the Kinova scene.
+/// What an environment must answer about a motion (flat, normalised units). It is the
+/// supertrait of the planner's environments (RobotPointMass, LASA, the Kinova scene), so they
+/// are judged directly.
 pub trait SampleChecker {
     /// `true` when no part of the motion collides (for example the MPD check: interpolated
     /// points in every segment, margin, workspace bounds).
