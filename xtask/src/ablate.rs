@@ -96,7 +96,7 @@ pub struct AblateArgs {
     /// again, e.g. after the rule changed. `--bench`, `--weights`, `--tasks`, `--n` and
     /// `--split` must be the stored run's: the tasks are rebuilt for the experts' TJ the rule
     /// needs, and a different task count is refused, as is another `--n` where the rows record
-    /// theirs (since session 17). Rows stored before session 15 lack the
+    /// theirs. Rows stored by older versions of this command lack the
     /// network passes; they are counted from each row's settings
     /// ([`xflowmp::Planner::evaluates_score`]). Several files, comma-separated, one per
     /// training seed (the same grid measured on each seed's model, rows in the same order):
@@ -159,11 +159,11 @@ struct Row {
     network_evals: f64,
     mmd_raw: f64,
     tj_raw_median: f64,
-    /// Samples drawn per task (`--n`); `None` in rows stored before session 17, which did not
+    /// Samples drawn per task (`--n`); `None` in rows stored by older versions, which did not
     /// record it.
     #[serde(default)]
     samples_per_task: Option<usize>,
-    /// What the row was measured on (`None` in rows stored before session 23 and in rows
+    /// What the row was measured on (`None` in rows stored by older versions and in rows
     /// averaged over seeds): [`resumed_rows`] checks it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     measured_on: Option<MeasuredOn>,
@@ -956,7 +956,7 @@ pub const GUIDED_SMOOTHNESS_GUARD: f64 = 3.0;
 /// the paired test says: retraining the same configuration with another seed moves MMD by more
 /// (LASA XFlowMP over three seeds 0.948 ± 0.015, RobotPointMass FM two seeds 3 % apart), so a
 /// smaller sampler difference is not one a user can rely on, and without the margin a
-/// consistent 0.1 % difference decided alone, before TJ and EC were weighed (session 14).
+/// consistent 0.1 % difference decided alone, before TJ and EC were weighed.
 pub const MMD_PRACTICAL_MARGIN: f64 = 0.01;
 
 /// The rule that chooses a row, in stages, each keeping the rows it does not drop (returned in
@@ -969,14 +969,14 @@ pub const MMD_PRACTICAL_MARGIN: f64 = 0.01;
 /// projection alone) not significantly above their lowest (this step keeps the planner from
 /// choosing a sampler whose samples only the repair makes look good); among those, the TJ
 /// after repair, then the EC after repair, each not significantly above the lowest left (the
-/// issue's three metrics in its order, MMD first: before session 13 only the guard looked at
-/// TJ, and the rule took the cheapest of samplers that tied on MMD however much jerkier).
+/// issue's three metrics in its order, MMD first: a rule in which only the guard looked at
+/// TJ took the cheapest of samplers that tied on MMD however much jerkier).
 /// "Not significantly above" is `verify`'s test of the paper's claims ([`tied_with_lowest`]):
 /// every row is measured on the same tasks with the same seeds, so rows are compared task by
 /// task; for the two MMD steps a mean within [`MMD_PRACTICAL_MARGIN`] of the lowest ties too.
 /// Among what is left, the most feasible tasks, then the fewest network passes per plan (the
 /// cost, deterministic unlike wall time: field passes plus score passes, so XFlowMP's SDE at
-/// `n` steps costs `2n`; until session 15 only the field passes counted), then the lowest MMD
+/// `n` steps costs `2n`; rows of older versions counted the field passes only), then the lowest MMD
 /// win ([`cheapest_of_the_last_stage`]).
 fn rule_stages(rows: &[Row], samples: usize, experts_tj: f64) -> Vec<Stage> {
     let all: Vec<usize> = (0..rows.len()).collect();
@@ -1691,7 +1691,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("xflowmp-ablate-json-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("ablation.json");
-        // Rows as session 14 stored them: no `network_evals`.
+        // Rows as older versions stored them: no `network_evals`.
         let sde = SamplerSettings {
             solver: SolverConfig::EulerMaruyama { steps: 40 },
             form: DriftForm::Sde,
@@ -1904,8 +1904,8 @@ mod tests {
             command(&["ablate", "--single", "--tracking", "0,1"]),
             "cargo xtask ablate --single"
         );
-        // A decision read back from stored rows that writes nothing says so (session 32 found
-        // such a table claiming `--write`).
+        // A decision read back from stored rows that writes nothing says so (such a table once
+        // claimed `--write`).
         assert_eq!(
             command(&["ablate", "--from-json", "a.json,b.json"]),
             "cargo xtask ablate --from-json …"

@@ -383,7 +383,7 @@ impl SamplerArgs {
     ///
     /// Why not start a named solver from the planner's defaults: a recorded β (LASA's 0.001)
     /// would then silently revert to 1 and change the result far more than the solver does
-    /// (session 15 measured MMD 1.881 against 0.942 that way).
+    /// (LASA's validation split measured MMD 1.881 against 0.942 that way).
     pub fn apply_to_settings(
         &self,
         settings: &mut xflowmp::SamplerSettings,

@@ -114,8 +114,7 @@ pub(crate) const METRICS: [Metric; 3] = [
 
 /// The number of tasks every stage in `stages` (a label for the messages, the metrics) covers,
 /// after checking that they share their test tasks: every metric has as many per-task values
-/// as the first stage's MMD and, where two stages both record [`task_id`]s (files written since
-/// session 31), the ids are the same in the same order.
+/// as the first stage's MMD and, where two stages both record [`task_id`]s (files of newer versions), the ids are the same in the same order.
 ///
 /// [`task_id`]: crate::verify::task_id
 pub(crate) fn ensure_shared_tasks(stages: &[(String, &StageMetrics)]) -> anyhow::Result<usize> {

@@ -23,8 +23,8 @@ pub struct VerifyArgs {
     #[arg(long, value_enum)]
     pub bench: Vec<Bench>,
     /// Test tasks per benchmark (default: every held-out test task: RobotPointMass 20, LASA 30,
-    /// Kinova 12). Ten tasks could not tell most methods apart (session 7: FM's lead over
-    /// XFlowMP on RobotPointMass was a tie over 10 and significant over 20).
+    /// Kinova 12). Ten tasks could not tell most methods apart (FM's lead over XFlowMP on
+    /// RobotPointMass was once a tie over 10 tasks and significant over 20).
     #[arg(long)]
     pub tasks: Option<usize>,
     /// Samples per task.
@@ -119,7 +119,7 @@ pub struct StageMetrics {
 #[derive(Debug, Clone, Default, Serialize, serde::Deserialize)]
 pub struct PerTask {
     /// Each task's [`task_id`], so runs compared task by task can be checked to hold the same
-    /// tasks, not just as many. Empty in results files written before session 31.
+    /// tasks, not just as many. Empty in results files of older versions.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub task_ids: Vec<String>,
     pub mmd: Vec<f64>,
@@ -127,7 +127,7 @@ pub struct PerTask {
     pub ec_mean: Vec<f64>,
     /// The MMD's kernel means ([`xflowmp_eval::MmdTerms`]; `mmd = generated − 2 cross +
     /// reference`), to tell a method whose samples spread more from one that misses the
-    /// experts. Empty in results files written before session 25.
+    /// experts. Empty in results files of older versions.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub mmd_generated: Vec<f64>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]

@@ -64,7 +64,7 @@ pub trait Environment: SampleChecker + Send + Sync {
 /// Clearance `b` beyond the margin that the repair asks for (the experts' SQP uses 0.015).
 /// Detours are routed with it as well (`xflowmp_world::repair::detour_reference`), and a larger
 /// `b` closes the narrow gaps of EnvDense2D to them, so the routes get longer. Measured when it
-/// was chosen (session 4, on the validation split with the RobotPointMass XFlowMP shipped then,
+/// was chosen (on the validation split with the RobotPointMass XFlowMP shipped then,
 /// RK4 × 5, repair weight 1e-3): MMD, TJ and EC 1.565 / 2.7e3 / 7.00 at b = 0.015,
 /// 1.384 / 2.4e3 / 5.31 at 0.005 and 1.411 / 2.0e3 / 5.04 at 0.002 (`docs/results-history.md`).
 pub const REPAIR_CLEARANCE_BUFFER: f64 = 0.005;
