@@ -922,11 +922,6 @@ fn ensure_same_kind(
     target: &xflowmp_nets::Model,
 ) -> anyhow::Result<()> {
     anyhow::ensure!(
-        space == target.space,
-        "the measured weights' space {space:?} is not the target's {:?}",
-        target.space
-    );
-    anyhow::ensure!(
         *bridge == target.bridge,
         "the measured weights' bridge {bridge:?} is not the target's {:?}",
         target.bridge
@@ -935,6 +930,11 @@ fn ensure_same_kind(
         *layout == target.layout,
         "the measured weights' layout {layout:?} is not the target's {:?}",
         target.layout
+    );
+    anyhow::ensure!(
+        space == target.space,
+        "the measured weights' space {space:?} is not the target's {:?}",
+        target.space
     );
     Ok(())
 }
