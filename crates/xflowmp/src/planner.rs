@@ -378,7 +378,7 @@ impl Planner {
             self.codec = Some(codec.clone().with_tracking(want[0], want[1])?);
         }
         let layout = self.layout;
-        // The networks integrate states of `state` (the grid motion itself, or a spline's).
+        // The networks integrate states of `state_layout`: the grid motion itself, or a spline's.
         let state_layout = self.state_layout;
         let codec = self.codec.as_ref();
         let (b, w) = (n, state_layout.width());
