@@ -77,10 +77,7 @@ pub fn measure(bench: Bench, seed: u64) -> anyhow::Result<Value> {
         let mut ok = 0;
         for (task, motions) in tasks.iter().zip(found) {
             for positions in motions {
-                let mut q = Vec::with_capacity(positions.len());
-                for p in positions.chunks_exact(layout.dof) {
-                    q.extend(normaliser.normalise_position(p)?.into_iter().map(f64::from));
-                }
+                let q = normaliser.normalise_positions(&positions)?;
                 let m = motion_from_positions(&layout, &q)?;
                 ok += usize::from(judge_sample(env, &layout, task, &m)?.success());
             }

@@ -67,10 +67,7 @@ where
             normaliser.normalise_position(&g)?,
         )?);
         for e in experts {
-            let mut q = Vec::with_capacity(e.positions.len());
-            for p in e.positions.chunks_exact(layout.dof) {
-                q.extend(normaliser.normalise_position(p)?.into_iter().map(f64::from));
-            }
+            let q = normaliser.normalise_positions(&e.positions)?;
             let m = motion_from_positions(&layout, &q)?;
             visit(k, &q, &m)?;
             motions.set_row(row, &m)?;

@@ -173,6 +173,25 @@ impl Normaliser {
             .collect())
     }
 
+    /// A flat run of physical positions (`n × d`, e.g. a planned path) normalised point by point
+    /// with [`Normaliser::normalise_position`], widened back to f64: the positions a motion is
+    /// built from. `Err` when the length is not a multiple of `d`.
+    pub fn normalise_positions(&self, q: &[f64]) -> Result<Vec<f64>, MotionError> {
+        let d = self.dof();
+        if d == 0 || q.len() % d != 0 {
+            return Err(MotionError::ShapeMismatch {
+                what: "positions (a multiple of d)",
+                expected: d * (q.len() / d.max(1)),
+                got: q.len(),
+            });
+        }
+        let mut out = Vec::with_capacity(q.len());
+        for p in q.chunks_exact(d) {
+            out.extend(self.normalise_position(p)?.into_iter().map(f64::from));
+        }
+        Ok(out)
+    }
+
     /// Normalised position → physical, `q = c + r q̃`.
     pub fn denormalise_position(&self, q: &[f32]) -> Result<Vec<f64>, MotionError> {
         self.validate()?;
@@ -285,6 +304,17 @@ mod tests {
                 epsilon = 1e-6
             );
         }
+    }
+
+    #[test]
+    fn a_run_of_positions_is_normalised_point_by_point() {
+        let n = Normaliser::from_bounds(&[-2.0, 0.0], &[2.0, 4.0], 1.0).unwrap();
+        let run = [2.0, 4.0, -2.0, 0.0, 1.0, 3.0];
+        assert_eq!(
+            n.normalise_positions(&run).unwrap(),
+            vec![1.0, 1.0, -1.0, -1.0, 0.5, 0.5]
+        );
+        assert!(n.normalise_positions(&run[..5]).is_err());
     }
 
     #[test]
