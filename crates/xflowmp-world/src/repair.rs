@@ -168,12 +168,13 @@ fn resample_by_arc_length(polyline: &[Vec<f64>], n: usize) -> Vec<f64> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::checker::trajectory_is_free;
     use crate::EnvKind;
 
-    fn line(a: [f64; 2], b: [f64; 2], n: usize) -> Vec<f64> {
+    /// `n` points on the segment from `a` to `b`, flat (`n × 2`).
+    pub(crate) fn line(a: [f64; 2], b: [f64; 2], n: usize) -> Vec<f64> {
         (0..n)
             .flat_map(|l| {
                 let t = l as f64 / (n - 1) as f64;

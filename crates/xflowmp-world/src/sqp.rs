@@ -209,16 +209,8 @@ fn entry_point<C: CollisionChecker + ?Sized>(
 mod tests {
     use super::*;
     use crate::checker::trajectory_is_free;
+    use crate::repair::tests::line;
     use crate::EnvKind;
-
-    fn line(a: [f64; 2], b: [f64; 2], n: usize) -> Vec<f64> {
-        (0..n)
-            .flat_map(|l| {
-                let t = l as f64 / (n - 1) as f64;
-                [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]
-            })
-            .collect()
-    }
 
     #[test]
     fn the_repair_sqp_keeps_a_wiggly_motions_shape_where_the_experts_sqp_flattens_it() {
