@@ -79,15 +79,20 @@ pub fn denoising_errors(
         };
         Ok(positions(&grid, &m))
     };
+    // The experts' decoded positions, the same at every flow time.
+    let truths: Vec<Vec<Vec<f32>>> = states
+        .iter()
+        .map(|group| group.iter().map(|z| to_positions(z)).collect())
+        .collect::<Result<_, _>>()?;
     let mut net = FastNet::new(&model.field);
     let w = state.width();
     let mut out = Vec::with_capacity(flow_times.len());
     for &s in flow_times {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let (mut err_model, mut err_bayes, mut count, mut motions) = (0.0, 0.0, 0usize, 0usize);
-        for ((task, _), group) in experts.iter().zip(&states) {
+        for (((task, _), group), truth) in experts.iter().zip(&states).zip(&truths) {
             let candidates: Vec<&[f32]> = group.iter().map(Vec::as_slice).collect();
-            for chunk in group.chunks(CHUNK) {
+            for (chunk, chunk_truth) in group.chunks(CHUNK).zip(truth.chunks(CHUNK)) {
                 let b = chunk.len();
                 let mut x_s = vec![0f32; b * w];
                 for (x1, row) in chunk.iter().zip(x_s.chunks_exact_mut(w)) {
@@ -112,12 +117,11 @@ pub fn denoising_errors(
                     }
                 };
                 let mut bayes = vec![0f32; w];
-                for (i, x1) in chunk.iter().enumerate() {
+                for (i, truth) in chunk_truth.iter().enumerate() {
                     let row = &x_s[i * w..(i + 1) * w];
                     model
                         .bridge
                         .posterior_mean(&state, s, row, &candidates, &mut bayes)?;
-                    let truth = to_positions(x1)?;
                     let guess = to_positions(&x1_hat[i * w..(i + 1) * w])?;
                     let best = to_positions(&bayes)?;
                     for ((t, g), o) in truth.iter().zip(&guess).zip(&best) {
