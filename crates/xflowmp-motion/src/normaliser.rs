@@ -178,7 +178,7 @@ impl Normaliser {
     /// built from. `Err` when the length is not a multiple of `d`.
     pub fn normalise_positions(&self, q: &[f64]) -> Result<Vec<f64>, MotionError> {
         let d = self.dof();
-        if d == 0 || q.len() % d != 0 {
+        if d == 0 || !q.len().is_multiple_of(d) {
             return Err(MotionError::ShapeMismatch {
                 what: "positions (a multiple of d)",
                 expected: d * (q.len() / d.max(1)),
