@@ -103,6 +103,7 @@
 //! ```
 
 #![warn(missing_docs)]
+mod band;
 mod constraints;
 mod error;
 mod limits;

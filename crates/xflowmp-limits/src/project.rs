@@ -397,7 +397,7 @@ impl Projector {
         let (p, lin) = self.objective(t, start, goal);
         let mut unconstrained = None;
         if !own_targets {
-            let free = qp::solve_unconstrained(&p, &lin)?;
+            let free = qp::solve_unconstrained_banded(&p, &lin)?;
             if feasible(&free.x) {
                 return Ok((free.x, free.status, free.iterations));
             }
@@ -415,7 +415,7 @@ impl Projector {
             Err(LimitsError::Solver { .. }) if !self.tracking.is_zero() => {
                 let x_u = match unconstrained {
                     Some(x) => x,
-                    None => qp::solve_unconstrained(&p, &lin)?.x,
+                    None => qp::solve_unconstrained_banded(&p, &lin)?.x,
                 };
                 euclidean_fallback(c, &x_u, &b, j, start, goal)
             }
@@ -692,6 +692,71 @@ mod tests {
             .unwrap();
         for (a, e) in x.iter().zip(&q_e[1..len - 1]) {
             assert!((a - e).abs() < 1e-5, "{a} against the Euclidean {e}");
+        }
+    }
+
+    #[test]
+    fn the_banded_unconstrained_minimiser_is_clarabels() {
+        // The tracking objective of the planner's RobotPointMass setting (L = 256,
+        // β-derived weights at the channel scales 1.59 and 18.3), and a stiffer one.
+        let layout = MotionLayout::new(256, 1).unwrap();
+        let limits = Limits::uniform(1, -1.0, 1.0, 11.0, 960.0).unwrap();
+        for (tracking, agree) in [
+            (StateTracking::from_channel_scales(1.0, 1.587, 18.33), 1e-6),
+            // Entries up to w_a/Δu⁴ ≈ 4e9: the minimiser is ill-determined along flat
+            // directions, so only optimality is compared.
+            (
+                StateTracking {
+                    velocity: 1.0,
+                    acceleration: 1.0,
+                },
+                f64::INFINITY,
+            ),
+        ] {
+            let projector = Projector::new(layout, limits.clone())
+                .unwrap()
+                .with_tracking(tracking)
+                .unwrap();
+            let u = |l: usize| l as f64 / 255.0;
+            let targets = CoordinateTargets {
+                positions: (0..256).map(|l| 0.6 * (5.0 * u(l)).sin()).collect(),
+                velocity: (0..256).map(|l| 3.1 * (5.0 * u(l)).cos()).collect(),
+                acceleration: (0..256).map(|l| -14.0 * (5.0 * u(l)).sin()).collect(),
+            };
+            let (p, lin) = projector.objective(&targets, 0.0, 0.6 * 5f64.sin());
+            let banded = qp::solve_unconstrained_banded(&p, &lin).unwrap();
+            let clarabel = qp::solve_unconstrained(&p, &lin).unwrap();
+            assert_eq!((banded.status, banded.iterations), (SolveStatus::Solved, 0));
+            // Optimality: the gradient Px + c vanishes, to rounding for the direct solve and
+            // to clarabel's tolerance (1e-8) for the interior point.
+            let gradient = |x: &[f64]| {
+                crate::band::symmetric_product(&p, x)
+                    .iter()
+                    .zip(&lin)
+                    .map(|(a, c)| (a + c).abs())
+                    .fold(0.0, f64::max)
+            };
+            let scale = lin.iter().fold(0.0f64, |m, c| m.max(c.abs()));
+            assert!(
+                gradient(&banded.x) <= 1e-12 * scale,
+                "{}",
+                gradient(&banded.x)
+            );
+            assert!(gradient(&banded.x) <= gradient(&clarabel.x));
+            // And the objective ½xᵀPx + cᵀx is no higher than clarabel's.
+            let objective = |x: &[f64]| {
+                let px = crate::band::symmetric_product(&p, x);
+                x.iter()
+                    .zip(&px)
+                    .zip(&lin)
+                    .map(|((x, a), c)| 0.5 * x * a + c * x)
+                    .sum::<f64>()
+            };
+            let (fb, fc) = (objective(&banded.x), objective(&clarabel.x));
+            assert!(fb <= fc + 1e-12 * fc.abs(), "{fb} against clarabel's {fc}");
+            for (a, b) in banded.x.iter().zip(&clarabel.x) {
+                assert!((a - b).abs() < agree, "{a} against clarabel's {b}");
+            }
         }
     }
 }

@@ -7,6 +7,7 @@ use clarabel::solver::{
     SolverStatus,
 };
 
+use crate::band::{symmetric_product, BandCholesky};
 use crate::{LimitKind, LimitsError};
 
 /// How a QP ended when it produced a solution.
@@ -14,7 +15,9 @@ use crate::{LimitKind, LimitsError};
 pub enum SolveStatus {
     /// Nothing to solve: no free variable (L = 2), or the input already satisfied every limit.
     Trivial,
-    /// clarabel converged to full accuracy.
+    /// An exact solution: clarabel converged to full accuracy, or no limit was active and the
+    /// unconstrained minimiser (one banded Cholesky solve, reported with 0 iterations) was
+    /// taken.
     Solved,
     /// clarabel converged to its reduced accuracy (still reported as a solution).
     AlmostSolved,
@@ -155,6 +158,33 @@ pub(crate) fn solve_unconstrained(
 ) -> Result<QpSolution, LimitsError> {
     let a = CscMatrix::zeros((0, q.len()));
     solve(p, q, &a, &[], &[], None)
+}
+
+/// [`solve_unconstrained`] for a banded `P` (the projection's): `x = −P⁻¹q` by a banded
+/// Cholesky factorisation and one step of iterative refinement `x ← x + P⁻¹(−q − Px)`
+/// (`P`'s entries reach `w_a/Δu⁴`, so the refinement recovers the digits its condition
+/// number costs). Falls back to clarabel when `P` is not numerically positive definite.
+pub(crate) fn solve_unconstrained_banded(
+    p: &CscMatrix<f64>,
+    q: &[f64],
+) -> Result<QpSolution, LimitsError> {
+    let direct = BandCholesky::factor(p).and_then(|f| {
+        let rhs: Vec<f64> = q.iter().map(|v| -v).collect();
+        let mut x = f.solve(&rhs)?;
+        let px = symmetric_product(p, &x);
+        let residual: Vec<f64> = rhs.iter().zip(&px).map(|(r, a)| r - a).collect();
+        let dx = f.solve(&residual)?;
+        x.iter_mut().zip(&dx).for_each(|(x, d)| *x += d);
+        x.iter().all(|v| v.is_finite()).then_some(x)
+    });
+    match direct {
+        Some(x) => Ok(QpSolution {
+            x,
+            status: SolveStatus::Solved,
+            iterations: 0,
+        }),
+        None => solve_unconstrained(p, q),
+    }
 }
 
 /// A QP with fixed `P` and `A` whose `q` and `b` change per solve.

@@ -282,6 +282,10 @@ pub struct SplineBasis {
     knots: Vec<f64>,
     /// `[B0, B1, B2]`, each `L × K` row-major.
     mats: [Vec<f64>; 3],
+    /// Per matrix and row `l`, the columns `lo..hi` outside which the row is exactly zero
+    /// (a degree-`p` basis function is nonzero on `p + 1` knot spans, so a row has at most
+    /// `p + 1` nonzeros): products with the rest are skipped.
+    support: [Vec<(usize, usize)>; 3],
     /// Fit operator `F = B0_I⁺ = (B0_Iᵀ B0_I)⁻¹ B0_Iᵀ`, `(K−2) × L` row-major, `I = 1 … K−2`.
     fit_op: Vec<f64>,
     /// `F·B0[·, 0]`, length `K−2`.
@@ -352,11 +356,22 @@ impl SplineBasis {
         };
         let fit_start = apply(0);
         let fit_goal = apply(k - 1);
+        let support = [0, 1, 2].map(|c| {
+            mats[c]
+                .chunks_exact(k)
+                .map(|row| {
+                    let lo = row.iter().position(|&b| b != 0.0).unwrap_or(0);
+                    let hi = row.iter().rposition(|&b| b != 0.0).map_or(lo, |i| i + 1);
+                    (lo, hi)
+                })
+                .collect()
+        });
         Ok(Self {
             space,
             len,
             knots,
             mats,
+            support,
             fit_op,
             fit_start,
             fit_goal,
@@ -470,12 +485,13 @@ impl SplineBasis {
         let (k, d) = (self.space.control_points, layout.dof);
         for l in 0..self.len {
             for c in Channel::ALL {
-                let row = &self.mats[c as usize][l * k..(l + 1) * k];
+                let (lo, hi) = self.support[c as usize][l];
+                let row = &self.mats[c as usize][l * k + lo..l * k + hi];
                 for j in 0..d {
                     let s: f64 = row
                         .iter()
-                        .enumerate()
-                        .map(|(i, b)| b * coeffs[i * d + j] as f64)
+                        .zip(lo..)
+                        .map(|(b, i)| b * coeffs[i * d + j] as f64)
                         .sum();
                     out[layout.index(l, c, j)] = s as f32;
                 }
@@ -564,13 +580,14 @@ impl SplineBasis {
         let mut acc = vec![0.0f64; k * d];
         for l in 0..self.len {
             for c in Channel::ALL {
-                let row = &self.mats[c as usize][l * k..(l + 1) * k];
+                let (lo, hi) = self.support[c as usize][l];
+                let row = &self.mats[c as usize][l * k + lo..l * k + hi];
                 for j in 0..d {
                     let gv = g[layout.index(l, c, j)] as f64;
                     if gv == 0.0 {
                         continue;
                     }
-                    for (i, b) in row.iter().enumerate() {
+                    for (b, i) in row.iter().zip(lo..) {
                         acc[i * d + j] += b * gv;
                     }
                 }

@@ -49,6 +49,10 @@ pub struct SplineCodec {
     greville: Vec<f64>,
     /// `G1`, `G2` (`K × K`, row-major): the basis' first and second derivatives at `ξ_k`.
     derivative_at_greville: [Vec<f64>; 2],
+    /// Per row `k` of `G1` and `G2`, the columns `lo..hi` outside which both are exactly zero
+    /// (at most `p + 1` basis functions are nonzero at a point): products with the rest are
+    /// skipped.
+    derivative_support: Vec<(usize, usize)>,
     /// The tracking decode, when its weights are not both zero.
     tracking: Option<TrackingDecode>,
 }
@@ -118,12 +122,21 @@ impl SplineCodec {
             g[0][row * k..(row + 1) * k].copy_from_slice(&d1);
             g[1][row * k..(row + 1) * k].copy_from_slice(&d2);
         }
+        let derivative_support = (0..k)
+            .map(|row| {
+                let nonzero = |a: &usize| g[0][row * k + a] != 0.0 || g[1][row * k + a] != 0.0;
+                let lo = (0..k).find(nonzero).unwrap_or(0);
+                let hi = (0..k).rev().find(nonzero).map_or(lo, |a| a + 1);
+                (lo, hi)
+            })
+            .collect();
         Ok(Self {
             basis,
             grid,
             state,
             greville,
             derivative_at_greville: g,
+            derivative_support,
             tracking: None,
         })
     }
@@ -235,12 +248,13 @@ impl SplineCodec {
                 .iter()
                 .zip([Channel::Velocity, Channel::Acceleration])
             {
-                let r = &g[row * k..(row + 1) * k];
+                let (lo, hi) = self.derivative_support[row];
+                let r = &g[row * k + lo..row * k + hi];
                 for j in 0..d {
                     let v: f64 = r
                         .iter()
-                        .enumerate()
-                        .map(|(i, b)| b * c[i * d + j] as f64)
+                        .zip(lo..)
+                        .map(|(b, i)| b * c[i * d + j] as f64)
                         .sum();
                     out[self.state.index(row, channel, j)] = v as f32;
                 }
@@ -306,10 +320,10 @@ impl SplineCodec {
             for (a, r) in rhs.iter_mut().enumerate() {
                 *r = c[a * d + j] as f64;
             }
-            for row in 0..k {
+            for (row, &(lo, hi)) in self.derivative_support.iter().enumerate() {
                 let v = state[self.state.index(row, Channel::Velocity, j)] as f64;
                 let acc = state[self.state.index(row, Channel::Acceleration, j)] as f64;
-                for (a, r) in rhs.iter_mut().enumerate() {
+                for (a, r) in rhs.iter_mut().enumerate().take(hi).skip(lo) {
                     *r += w_v * g1[row * k + a] * v + w_a * g2[row * k + a] * acc;
                 }
             }

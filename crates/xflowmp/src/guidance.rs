@@ -142,36 +142,45 @@ impl Smoother {
             return;
         }
         let len = p.len() / d;
-        let last = len as isize - 1;
-        let radius = self.weights.len() as isize - 1;
+        let radius = self.weights.len() - 1;
         let total: f64 = self.weights[0] + 2.0 * self.weights[1..].iter().sum::<f64>();
-        // The odd extension of column j at index m (any integer).
-        let extended = |m: isize, j: usize| -> f64 {
-            let mut m = m;
-            let mut sign = 1.0;
-            // Reflect until inside: each reflection about an end flips the sign.
-            for _ in 0..64 {
-                if m < 0 {
-                    m = -m;
-                    sign = -sign;
-                } else if m > last {
-                    m = 2 * last - m;
-                    sign = -sign;
-                } else {
-                    return sign * p[m as usize * d + j];
-                }
+        // The full kernel w_{|k|}, k = −r..=r, and each column's odd extension padded by r on
+        // both sides, so every output is one dot product over a window (summed in the order
+        // k = −r..=r).
+        let kernel: Vec<f64> = (0..=2 * radius)
+            .map(|i| self.weights[i.abs_diff(radius)])
+            .collect();
+        let mut column = vec![0.0; len + 2 * radius];
+        for j in 0..d {
+            for (i, c) in column.iter_mut().enumerate() {
+                *c = odd_extension(p, d, j, i as isize - radius as isize);
             }
-            0.0
-        };
-        for l in 0..len as isize {
-            for j in 0..d {
-                let num: f64 = (-radius..=radius)
-                    .map(|k| self.weights[k.unsigned_abs()] * extended(l + k, j))
-                    .sum();
-                out[l as usize * d + j] = num / total;
+            for (l, window) in column.windows(kernel.len()).enumerate() {
+                let num: f64 = kernel.iter().zip(window).map(|(w, x)| w * x).sum();
+                out[l * d + j] = num / total;
             }
         }
     }
+}
+
+/// Column `j` of `p` (`L × d`, row-major) at index `m` (any integer), extended oddly about both
+/// ends: each reflection about an end flips the sign, so the extension is zero-mean about the
+/// ends and a smoothed push that is zero there stays zero.
+fn odd_extension(p: &[f64], d: usize, j: usize, m: isize) -> f64 {
+    let last = (p.len() / d) as isize - 1;
+    let (mut m, mut sign) = (m, 1.0);
+    for _ in 0..64 {
+        if m < 0 {
+            m = -m;
+            sign = -sign;
+        } else if m > last {
+            m = 2 * last - m;
+            sign = -sign;
+        } else {
+            return sign * p[m as usize * d + j];
+        }
+    }
+    0.0
 }
 
 /// The push of step 2 for one predicted motion `x1_hat` (normalised, model space: only the
@@ -390,6 +399,36 @@ mod tests {
                 Err(PlanError::InvalidSetting { name: n, .. }) => assert_eq!(n, name),
                 other => panic!("{g:?}: {other:?}"),
             }
+        }
+    }
+
+    /// The smoother's definition, one output at a time: `Σ_k w_|k| ext(l + k) / Σ_k w_|k|`.
+    fn smoothed_by_definition(s: &Smoother, p: &[f64], d: usize) -> Vec<f64> {
+        let len = p.len() / d;
+        let r = s.weights.len() as isize - 1;
+        let total: f64 = s.weights[0] + 2.0 * s.weights[1..].iter().sum::<f64>();
+        (0..len * d)
+            .map(|i| {
+                let (l, j) = ((i / d) as isize, i % d);
+                let num: f64 = (-r..=r)
+                    .map(|k| s.weights[k.unsigned_abs()] * odd_extension(p, d, j, l + k))
+                    .sum();
+                num / total
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_windowed_smoother_equals_its_definition_bit_for_bit() {
+        // Radii below, near and above the horizon (several reflections).
+        for (sigma, len) in [(2.0, 41), (18.0, 256), (18.0, 30), (40.0, 9)] {
+            let s = Smoother::new(sigma);
+            let p: Vec<f64> = (0..2 * len)
+                .map(|i| ((i * 37 % 101) as f64 / 101.0 - 0.5) * (1.0 + i as f64))
+                .collect();
+            let mut out = vec![0.0; p.len()];
+            s.apply(&p, 2, &mut out);
+            assert_eq!(out, smoothed_by_definition(&s, &p, 2), "σ {sigma}, L {len}");
         }
     }
 
