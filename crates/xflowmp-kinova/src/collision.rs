@@ -316,11 +316,52 @@ impl CollisionChecker {
 
     /// The clearance and its gradient `∂d/∂q` at the minimising pair (a subgradient where two
     /// pairs tie). `None` for the gradient when nothing is checked.
+    ///
+    /// The same as the least of [`CollisionChecker::contacts`]`(q, ∞)` (the first of equals),
+    /// but only the minimising pair's gradient is computed: one Jacobian pass instead of one
+    /// per checked pair.
     pub fn clearance_with_gradient(&self, q: &[f64]) -> Result<(f64, Option<Vec<f64>>)> {
-        let contacts = self.contacts(q, f64::INFINITY)?;
-        Ok(contacts
-            .into_iter()
-            .min_by(|a, b| a.distance.total_cmp(&b.distance))
-            .map_or((f64::INFINITY, None), |c| (c.distance, Some(c.gradient))))
+        enum Nearest {
+            Obstacle(usize, Vector3<f64>),
+            Pair(usize, usize),
+        }
+        let f = self.frames(q)?;
+        let mut best: Option<(f64, Nearest)> = None;
+        let mut offer = |d: f64, what: &dyn Fn() -> Nearest| {
+            let better = match &best {
+                None => true,
+                Some((b, _)) => d.total_cmp(b) == std::cmp::Ordering::Less,
+            };
+            if d < f64::INFINITY && better {
+                best = Some((d, what()));
+            }
+        };
+        for &i in &self.model.moving {
+            let radius = self.model.spheres[i].sphere.radius;
+            for b in &self.obstacles {
+                let (sd, g) = b.signed_distance_with_gradient(&f.centers[i]);
+                offer(sd - radius, &|| Nearest::Obstacle(i, g));
+            }
+        }
+        for &(a, b) in &self.model.self_pairs {
+            offer(self.self_distance(&f, a, b), &|| Nearest::Pair(a, b));
+        }
+        Ok(match best {
+            None => (f64::INFINITY, None),
+            Some((d, Nearest::Obstacle(i, g))) => {
+                let mut gradient = vec![0.0; self.chain.dof()];
+                let bs = &self.model.spheres[i];
+                self.chain.accumulate_point_gradient(
+                    &f.poses,
+                    bs.link,
+                    &f.centers[i],
+                    &g,
+                    1.0,
+                    &mut gradient,
+                );
+                (d, Some(gradient))
+            }
+            Some((d, Nearest::Pair(a, b))) => (d, Some(self.self_gradient(&f, a, b))),
+        })
     }
 }

@@ -159,6 +159,32 @@ fn clearance_gradients_match_finite_differences() {
 }
 
 #[test]
+fn the_clearance_gradient_is_the_nearest_contacts_bit_for_bit() {
+    // `clearance_with_gradient` differentiates only the nearest pair; it must give what the
+    // full contact list's first minimum gives, obstacle and self pairs alike.
+    let s = scene();
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let mut kinds = std::collections::BTreeSet::new();
+    for _ in 0..300 {
+        let q: Vec<f64> = s
+            .home()
+            .iter()
+            .map(|h| h + rng.gen_range(-2.5..2.5))
+            .collect();
+        let all = s.checker().contacts(&q, f64::INFINITY).unwrap();
+        let nearest = all
+            .iter()
+            .min_by(|a, b| a.distance.total_cmp(&b.distance))
+            .unwrap();
+        kinds.insert(matches!(nearest.kind, ContactKind::Obstacle { .. }));
+        let (d, g) = s.checker().clearance_with_gradient(&q).unwrap();
+        assert_eq!(d.to_bits(), nearest.distance.to_bits());
+        assert_eq!(g.as_deref(), Some(&nearest.gradient[..]));
+    }
+    assert_eq!(kinds.len(), 2, "both kinds of nearest pair were seen");
+}
+
+#[test]
 fn early_exit_test_agrees_with_the_clearance() {
     let s = scene();
     let mut rng = ChaCha8Rng::seed_from_u64(9);

@@ -45,6 +45,12 @@ pub trait CollisionChecker: Sync {
         self.clearance(q)
     }
 
+    /// `φ(q) > t`. Checkers with an early-exit test (stop at the first pair closer than `t`)
+    /// override it; the predicate must stay `clearance(q) > t`.
+    fn clearance_exceeds(&self, q: &[f64], t: f64) -> bool {
+        self.clearance(q) > t
+    }
+
     /// `true` when `q` lies inside the bounds (inclusive).
     fn in_bounds(&self, q: &[f64]) -> bool {
         q.iter()
@@ -54,7 +60,7 @@ pub trait CollisionChecker: Sync {
 
     /// `true` when `q` is inside the bounds and `φ(q) > δ`.
     fn is_free(&self, q: &[f64]) -> bool {
-        self.in_bounds(q) && self.clearance(q) > self.margin()
+        self.in_bounds(q) && self.clearance_exceeds(q, self.margin())
     }
 }
 
@@ -86,6 +92,9 @@ impl<C: CollisionChecker + ?Sized> CollisionChecker for Inflated<'_, C> {
     }
     fn clearance_grad(&self, q: &[f64], grad: &mut [f64]) -> f64 {
         self.inner.clearance_grad(q, grad)
+    }
+    fn clearance_exceeds(&self, q: &[f64], t: f64) -> bool {
+        self.inner.clearance_exceeds(q, t)
     }
 }
 

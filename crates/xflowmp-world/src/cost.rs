@@ -121,7 +121,8 @@ pub fn clearance_push<C: CollisionChecker + ?Sized>(
     let mut dphi = vec![0.0; d];
     let mut pushed = 0;
     for (q, out) in positions.chunks_exact(d).zip(push.chunks_exact_mut(d)) {
-        if checker.clearance(q) >= target {
+        // At φ = target exactly the violation below is 0 and nothing is pushed either.
+        if checker.clearance_exceeds(q, target) {
             continue;
         }
         let phi = checker.clearance_grad(q, &mut dphi);

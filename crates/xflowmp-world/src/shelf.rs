@@ -89,9 +89,48 @@ impl CollisionChecker for ShelfChecker {
         }
     }
 
+    /// The scene's early-exit test; `false` for a malformed `q` (whose clearance is `−∞`).
+    fn clearance_exceeds(&self, q: &[f64], t: f64) -> bool {
+        self.scene
+            .checker()
+            .clearance_exceeds(q, t)
+            .unwrap_or(false)
+    }
+
     /// Inside the joint limits and `φ(q) > δ`, with the scene's early-exit test (the same
     /// predicate as `clearance(q) > margin()`, but it stops at the first pair too close).
     fn is_free(&self, q: &[f64]) -> bool {
         self.in_bounds(q) && self.scene.is_collision_free(q)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn the_early_exit_test_is_the_clearance_predicate() {
+        let checker = ShelfChecker::gen3().expect("the Gen3 scene builds");
+        let home = checker.scene().home().to_vec();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let (mut above, mut below) = (0, 0);
+        for _ in 0..200 {
+            let q: Vec<f64> = home.iter().map(|h| h + rng.gen_range(-1.5..1.5)).collect();
+            let phi = checker.clearance(&q);
+            for t in [-0.01, 0.0, 0.03, 0.1] {
+                let exceeds = checker.clearance_exceeds(&q, t);
+                assert_eq!(exceeds, phi > t, "q = {q:?}, t = {t}, φ = {phi}");
+                if exceeds {
+                    above += 1;
+                } else {
+                    below += 1;
+                }
+            }
+        }
+        assert!(above > 50 && below > 50, "above {above}, below {below}");
+        // A malformed configuration has clearance −∞.
+        assert!(!checker.clearance_exceeds(&[0.0; 3], -1e9));
     }
 }

@@ -144,20 +144,24 @@ impl Smoother {
         let len = p.len() / d;
         let radius = self.weights.len() - 1;
         let total: f64 = self.weights[0] + 2.0 * self.weights[1..].iter().sum::<f64>();
-        // The full kernel w_{|k|}, k = −r..=r, and each column's odd extension padded by r on
-        // both sides, so every output is one dot product over a window (summed in the order
-        // k = −r..=r).
-        let kernel: Vec<f64> = (0..=2 * radius)
-            .map(|i| self.weights[i.abs_diff(radius)])
-            .collect();
+        // Each column's odd extension, padded by r on both sides, and the kernel w_{|k|},
+        // k = −r..=r, accumulated tap by tap over all outputs at once: every output still sums
+        // its terms in the order k = −r..=r, and the inner loop runs over independent outputs.
         let mut column = vec![0.0; len + 2 * radius];
+        let mut acc = vec![0.0; len];
         for j in 0..d {
             for (i, c) in column.iter_mut().enumerate() {
                 *c = odd_extension(p, d, j, i as isize - radius as isize);
             }
-            for (l, window) in column.windows(kernel.len()).enumerate() {
-                let num: f64 = kernel.iter().zip(window).map(|(w, x)| w * x).sum();
-                out[l * d + j] = num / total;
+            acc.fill(0.0);
+            for tap in 0..=2 * radius {
+                let w = self.weights[tap.abs_diff(radius)];
+                for (a, x) in acc.iter_mut().zip(&column[tap..tap + len]) {
+                    *a += w * x;
+                }
+            }
+            for (l, a) in acc.iter().enumerate() {
+                out[l * d + j] = a / total;
             }
         }
     }
