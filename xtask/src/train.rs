@@ -37,7 +37,7 @@ pub struct TrainArgs {
     /// Minibatch size.
     #[arg(long, default_value_t = 32)]
     pub batch: usize,
-    /// Architecture preset: tiny, default, large or deep (default: the benchmark's, see
+    /// Architecture preset: tiny, default, large, deep or compact (default: the benchmark's, see
     /// `Bench::default_preset`).
     #[arg(long)]
     pub preset: Option<ArchPreset>,
@@ -416,6 +416,7 @@ fn preset_name(arch: &UNetConfig, layout: xflowmp_motion::MotionLayout, classes:
         ArchPreset::Default,
         ArchPreset::Large,
         ArchPreset::Deep,
+        ArchPreset::Compact,
     ]
     .into_iter()
     .find(|&p| UNetConfig::preset(p, layout, classes) == *arch)

@@ -30,6 +30,10 @@ pub enum ArchPreset {
     /// RobotPointMass's and Kinova's L = 256 and most of LASA's 1000, where the default's three
     /// levels see 91.
     Deep,
+    /// ≈ 0.20 M parameters, a quarter of the deep preset's multiply-adds: base width 16, the
+    /// deep preset's six levels (1, 2, 2, 2, 2, 2) and receptive field (819 samples). Sized for
+    /// spline-space models, whose K ≤ 128 positions carry smooth coefficients.
+    Compact,
 }
 
 impl std::str::FromStr for ArchPreset {
@@ -40,8 +44,9 @@ impl std::str::FromStr for ArchPreset {
             "default" => Ok(Self::Default),
             "large" => Ok(Self::Large),
             "deep" => Ok(Self::Deep),
+            "compact" => Ok(Self::Compact),
             other => Err(NetError::Config(format!(
-                "unknown preset `{other}` (tiny, default, large, deep)"
+                "unknown preset `{other}` (tiny, default, large, deep, compact)"
             ))),
         }
     }
@@ -89,6 +94,7 @@ impl UNetConfig {
             ArchPreset::Default => (32, vec![1, 2, 4], 1, 64, 8),
             ArchPreset::Large => (48, vec![1, 2, 4], 2, 128, 8),
             ArchPreset::Deep => (32, vec![1, 2, 2, 2, 2, 2], 1, 64, 8),
+            ArchPreset::Compact => (16, vec![1, 2, 2, 2, 2, 2], 1, 64, 8),
         };
         Self {
             in_channels: c,
@@ -265,6 +271,7 @@ mod tests {
         assert_eq!(rf(ArchPreset::Default), 91);
         // Deep: down 4+1, 8+2, 16+4, 32+8, 64+16, bottom 128 → 283; up 64, 32, 16, 8, 4; final 2.
         assert_eq!(rf(ArchPreset::Deep), 819);
+        assert_eq!(rf(ArchPreset::Compact), 819);
         // Large: two blocks a level double every convolution's share: 2·(45 − 2 − 3) + 3 + 2.
         assert_eq!(rf(ArchPreset::Large), 1 + 2 * 85);
         assert!(rf(ArchPreset::Deep) > layout.len);
