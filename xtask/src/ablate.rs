@@ -78,6 +78,10 @@ pub struct AblateArgs {
     /// before repair within [`GUIDED_SMOOTHNESS_GUARD`] × the experts'.
     #[arg(long, value_delimiter = ';', value_parser = crate::bench::parse_guidance, requires = "single")]
     pub guidance: Vec<crate::bench::GuidanceArg>,
+    /// With `--single`: one row per projection space (`SamplerSettings::projection_space`),
+    /// e.g. `grid,spline` (spline models only; with the other lists, one row per combination).
+    #[arg(long, value_delimiter = ',', value_parser = crate::bench::parse_projection_space, requires = "single")]
+    pub projection_space: Vec<xflowmp::ProjectionSpace>,
     /// With `--single`: this solver (JSON, as `sample --solver`) instead of the recorded one,
     /// with the probability-flow drift for an ODE solver and the SDE drift for a stochastic one.
     #[arg(long)]
@@ -1088,12 +1092,14 @@ fn single_rows(
     } else {
         args.guidance.iter().map(|g| g.0).collect()
     };
+    let spaces = values_or(&args.projection_space, settings.projection_space);
     let mut rows = Vec::new();
     for &w in &weights {
         for &beta in &betas {
-            for (&tau, &guidance) in taus
+            for ((&tau, &guidance), &space) in taus
                 .iter()
                 .flat_map(|t| guidances.iter().map(move |g| (t, g)))
+                .flat_map(|tg| spaces.iter().map(move |s| (tg, s)))
             {
                 let mut row_label = label.to_string();
                 if !args.repair_weight.is_empty() {
@@ -1108,11 +1114,15 @@ fn single_rows(
                 if !args.guidance.is_empty() {
                     row_label = format!("{row_label}, {}", guidance_label(guidance.as_ref()));
                 }
+                if !args.projection_space.is_empty() {
+                    row_label = format!("{row_label}, projection in {space:?} space");
+                }
                 let row = SamplerSettings {
                     repair_weight: w,
                     derivative_tracking: beta,
                     prior_scale: tau,
                     guidance,
+                    projection_space: space,
                     ..settings.clone()
                 };
                 rows.push((row_label, row));
@@ -1140,7 +1150,7 @@ fn guidance_label(guidance: Option<&xflowmp::Guidance>) -> String {
 }
 
 /// `values`, or `own` alone when there are none.
-fn values_or(values: &[f64], own: f64) -> Vec<f64> {
+fn values_or<T: Copy>(values: &[T], own: T) -> Vec<T> {
     if values.is_empty() {
         vec![own]
     } else {

@@ -321,6 +321,16 @@ pub struct SamplerArgs {
     /// Overrides the recorded or chosen settings' value; checked before anything runs.
     #[arg(long, value_parser = parse_guidance)]
     pub guidance: Option<GuidanceArg>,
+    /// The projection's variables (`SamplerSettings::projection_space`): `grid` samples, or
+    /// `spline` coefficients (spline models only).
+    #[arg(long, value_parser = parse_projection_space)]
+    pub projection_space: Option<xflowmp::ProjectionSpace>,
+}
+
+/// Parses `grid` or `spline`.
+pub fn parse_projection_space(s: &str) -> anyhow::Result<xflowmp::ProjectionSpace> {
+    serde_json::from_value(serde_json::Value::String(s.into()))
+        .with_context(|| format!("projection space '{s}' (grid or spline)"))
 }
 
 /// A `--guidance` value: off, or guidance settings.
@@ -411,6 +421,9 @@ impl SamplerArgs {
         if let Some(GuidanceArg(g)) = self.guidance {
             settings.guidance = g;
         }
+        if let Some(space) = self.projection_space {
+            settings.projection_space = space;
+        }
         settings
             .validate()
             .context("the sampler settings with the command line's options")?;
@@ -420,7 +433,8 @@ impl SamplerArgs {
             || self.repair_weight.is_some()
             || self.time_grid.is_some()
             || self.prior_scale.is_some()
-            || self.guidance.is_some())
+            || self.guidance.is_some()
+            || self.projection_space.is_some())
     }
 }
 
@@ -477,6 +491,7 @@ mod tests {
             time_grid: None,
             prior_scale: None,
             guidance: None,
+            projection_space: None,
         };
         let err = args.apply_to_settings(&mut settings).unwrap_err();
         assert!(
@@ -490,5 +505,10 @@ mod tests {
         };
         let err = args.apply_to_settings(&mut settings).unwrap_err();
         assert!(format!("{err:#}").contains("repair_weight"), "{err:#}");
+        assert_eq!(
+            parse_projection_space("spline").unwrap(),
+            xflowmp::ProjectionSpace::Spline
+        );
+        assert!(parse_projection_space("coefficients").is_err());
     }
 }

@@ -170,6 +170,52 @@ impl Inequalities {
     }
 
     /// Slacks `b_r − a_r·x` of the solver rows (`≥ 0` where a row holds).
+    /// [`Inequalities::push_limits`] for variables that are the `K` coefficients of a basis
+    /// `B` (`L × K`, row-major; `idx` indexes the coefficients): every grid row `a·q ≤ b`
+    /// becomes `(a B)·c ≤ b`, so the limits hold at the `L` samples of `q = B c`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn push_limits_in_basis(
+        &mut self,
+        idx: &Indexer,
+        j: usize,
+        limits: &Limits,
+        h: f64,
+        len: usize,
+        basis: &[f64],
+        forward_velocity: bool,
+    ) -> Result<(), LimitsError> {
+        let compose = |op: DiffOperator| {
+            op.compose(basis, idx.len)
+                .ok_or(LimitsError::ShapeMismatch {
+                    what: "basis matrix (L × K)",
+                    expected: len * idx.len,
+                    got: basis.len(),
+                })
+        };
+        for stencil in compose(DiffOperator::identity(len))?.rows() {
+            let terms = |sign: f64| stencil.iter().map(move |&(k, c)| (k, j, sign * c));
+            if limits.upper[j] < f64::INFINITY {
+                self.push(idx, terms(1.0), limits.upper[j], LimitKind::Position);
+            }
+            if limits.lower[j] > f64::NEG_INFINITY {
+                self.push(idx, terms(-1.0), -limits.lower[j], LimitKind::Position);
+            }
+        }
+        let v = compose(DiffOperator::velocity(len, h))?;
+        self.push_two_sided(idx, j, &v, limits.v_max[j], LimitKind::Velocity);
+        if forward_velocity {
+            let f = compose(DiffOperator::forward_velocity(len, h))?;
+            self.push_two_sided(idx, j, &f, limits.v_max[j], LimitKind::Velocity);
+        }
+        let a = compose(DiffOperator::acceleration(len, h))?;
+        self.push_two_sided(idx, j, &a, limits.a_max[j], LimitKind::Acceleration);
+        if let Some(jm) = &limits.j_max {
+            let d3 = compose(DiffOperator::jerk(len, h))?;
+            self.push_two_sided(idx, j, &d3, jm[j], LimitKind::Jerk);
+        }
+        Ok(())
+    }
+
     pub fn slacks(&self, x: &[f64], b: &[f64]) -> Vec<f64> {
         self.rows
             .iter()

@@ -85,6 +85,38 @@ impl DiffOperator {
         Self { len, rows }
     }
 
+    /// The identity on `L` samples: `L` rows `f_l` (the position rows of the limits).
+    pub fn identity(len: usize) -> Self {
+        let rows = (0..len).map(|l| vec![(l, 1.0)]).collect();
+        Self { len, rows }
+    }
+
+    /// `D B` for a basis `B` (`L × K`, row-major) that maps `K` coefficients to the `L`
+    /// samples: row `r` is `Σ_l D_{r,l} B[l, ·]`, an operator on the coefficients (`len` = K),
+    /// exact zeros dropped. `None` when `basis` is not `L × K`.
+    pub fn compose(&self, basis: &[f64], k: usize) -> Option<Self> {
+        if k == 0 || basis.len() != self.len * k {
+            return None;
+        }
+        let rows = self
+            .rows
+            .iter()
+            .map(|stencil| {
+                let mut row = vec![0.0; k];
+                for &(l, c) in stencil {
+                    for (r, b) in row.iter_mut().zip(&basis[l * k..(l + 1) * k]) {
+                        *r += c * b;
+                    }
+                }
+                row.into_iter()
+                    .enumerate()
+                    .filter(|&(_, v)| v != 0.0)
+                    .collect()
+            })
+            .collect();
+        Some(Self { len: k, rows })
+    }
+
     /// Number of samples `L` the operator acts on.
     pub fn len(&self) -> usize {
         self.len
@@ -186,6 +218,26 @@ mod tests {
                 prop_assert!((j - 6.0 * a).abs() < 1e-6);
             }
         }
+    }
+
+    #[test]
+    fn a_composed_operator_acts_on_the_coefficients() {
+        // B maps 3 coefficients to 4 samples; (D₁B)c = D₁(Bc).
+        let basis = [1.0, 0.0, 0.0, 0.5, 0.5, 0.0, 0.0, 0.5, 0.5, 0.0, 0.0, 1.0];
+        let c = [0.3, -1.2, 2.0];
+        let samples: Vec<f64> = (0..4)
+            .map(|l| (0..3).map(|k| basis[l * 3 + k] * c[k]).sum())
+            .collect();
+        let d1 = DiffOperator::velocity(4, 0.25);
+        let composed = d1.compose(&basis, 3).unwrap();
+        assert_eq!(composed.len(), 3);
+        let via = composed.apply(&c).unwrap();
+        for (a, b) in via.iter().zip(d1.apply(&samples).unwrap()) {
+            assert!((a - b).abs() < 1e-12, "{a} {b}");
+        }
+        let id = DiffOperator::identity(4).compose(&basis, 3).unwrap();
+        assert_eq!(id.apply(&c).unwrap(), samples);
+        assert!(d1.compose(&basis, 4).is_none());
     }
 
     #[test]

@@ -2,7 +2,7 @@
 
 use clarabel::algebra::CscMatrix;
 use rayon::prelude::*;
-use xflowmp_motion::{diff, Channel, MotionBatch, MotionLayout, Normaliser, Task};
+use xflowmp_motion::{diff, Channel, MotionBatch, MotionLayout, Normaliser, SplineBasis, Task};
 
 use crate::constraints::{check_endpoints, check_finite, Indexer, Inequalities};
 use crate::objective::LeastSquares;
@@ -95,6 +95,22 @@ struct CoordinateQp {
     qp: PreparedQp,
 }
 
+/// The spline basis a projector in coefficient space solves through
+/// ([`Projector::in_spline_space`]).
+#[derive(Debug, Clone)]
+struct CoefficientBasis {
+    /// `K`, the control points per coordinate.
+    k: usize,
+    /// `B0` (`L × K`, row-major): the grid positions of the coefficients.
+    positions: Vec<f64>,
+    /// The interior coefficients of the straight line from 0 to 1: the Greville abscissae
+    /// `ξ_k = (t_{k+1} + … + t_{k+p})/p`, `k = 1 … K−2` (B-splines reproduce linear functions
+    /// with them), for `polish`.
+    line: Vec<f64>,
+    /// `B0`, `D₁B0` and `D₂B0` as operators on the coefficients (the objective's terms).
+    ops: [DiffOperator; 3],
+}
+
 /// Targets of one coordinate over all `L` samples: positions (endpoints set to the task's)
 /// and the derivative channels (empty when the tracking weights are zero).
 struct CoordinateTargets {
@@ -129,6 +145,8 @@ pub struct Projector {
     limits: Limits,
     tracking: StateTracking,
     coords: Vec<CoordinateQp>,
+    /// `Some` when the variables are spline coefficients ([`Projector::in_spline_space`]).
+    basis: Option<CoefficientBasis>,
 }
 
 impl Projector {
@@ -165,8 +183,90 @@ impl Projector {
             limits,
             tracking: StateTracking::default(),
             coords,
+            basis: None,
         }
         .with_tracking(StateTracking::default())
+    }
+
+    /// The same projector with spline coefficients as its variables: the motion is
+    /// `q = B0 c` for the clamped spline `basis` (`c_0 = start` and `c_{K−1} = goal`, so only
+    /// `K − 2` coefficients per coordinate are free), the objective `J(B0 c)` is the grid one
+    /// and every grid limit row `a·q ≤ b` becomes `(a B0)·c ≤ b`, so the limits hold at the same
+    /// `L` samples as [`Projector::new`]'s. The result is a spline of `basis` (smooth by
+    /// construction) with `K − 2` variables per coordinate instead of `L − 2`; its optimum is
+    /// the grid one's restricted to the spline space, so it moves the motion at least as far.
+    ///
+    /// `Err` when `basis` is for another horizon `L`.
+    pub fn in_spline_space(self, basis: &SplineBasis) -> Result<Self, LimitsError> {
+        let (len, d) = (self.layout.len, self.layout.dof);
+        if basis.len() != len {
+            return Err(LimitsError::ShapeMismatch {
+                what: "spline basis horizon L",
+                expected: len,
+                got: basis.len(),
+            });
+        }
+        let space = basis.space();
+        let (k, p) = (space.control_points, space.degree);
+        let positions = basis.matrix(Channel::Position).to_vec();
+        let t = basis.knots();
+        let line = (1..k - 1)
+            .map(|i| (t[i + 1..=i + p].iter().sum::<f64>() / p as f64).clamp(0.0, 1.0))
+            .collect();
+        let h = self.layout.du();
+        let compose = |op: DiffOperator| {
+            op.compose(&positions, k).ok_or(LimitsError::ShapeMismatch {
+                what: "spline basis matrix (L × K)",
+                expected: len * k,
+                got: positions.len(),
+            })
+        };
+        let ops = [
+            compose(DiffOperator::identity(len))?,
+            compose(DiffOperator::velocity(len, h))?,
+            compose(DiffOperator::acceleration(len, h))?,
+        ];
+        let nf = k - 2;
+        let idx = Indexer {
+            len: k,
+            dof: 1,
+            stride: nf,
+        };
+        let coords = (0..d)
+            .map(|j| {
+                let mut ineq = Inequalities::new(nf);
+                ineq.push_limits_in_basis(
+                    &idx,
+                    0,
+                    &self.limits.coordinate(j),
+                    h,
+                    len,
+                    &positions,
+                    false,
+                )?;
+                Ok(CoordinateQp {
+                    qp: PreparedQp::new(CscMatrix::identity(nf), ineq.matrix(), ineq.kinds()),
+                    ineq,
+                })
+            })
+            .collect::<Result<_, LimitsError>>()?;
+        let tracking = self.tracking;
+        Self {
+            coords,
+            basis: Some(CoefficientBasis {
+                k,
+                positions,
+                line,
+                ops,
+            }),
+            ..self
+        }
+        .with_tracking(tracking)
+    }
+
+    /// `true` when the variables are spline coefficients ([`Projector::in_spline_space`]).
+    pub fn is_in_spline_space(&self) -> bool {
+        self.basis.is_some()
     }
 
     /// The same projector with derivative-tracking weights (see [`StateTracking`]).
@@ -320,11 +420,24 @@ impl Projector {
         let mut q = vec![0.0; len * d];
         let (mut status, mut iterations) = (SolveStatus::Trivial, 0);
         for (j, (x, s, it)) in solved.into_iter().enumerate() {
+            match &self.basis {
+                None => {
+                    for (k, v) in x.into_iter().enumerate() {
+                        q[(k + 1) * d + j] = v;
+                    }
+                }
+                Some(sb) => {
+                    let mut c = Vec::with_capacity(sb.k);
+                    c.push(start[j]);
+                    c.extend(x);
+                    c.push(goal[j]);
+                    for (l, row) in sb.positions.chunks_exact(sb.k).enumerate() {
+                        q[l * d + j] = row.iter().zip(&c).map(|(b, c)| b * c).sum();
+                    }
+                }
+            }
             q[j] = start[j];
             q[(len - 1) * d + j] = goal[j];
-            for (k, v) in x.into_iter().enumerate() {
-                q[(k + 1) * d + j] = v;
-            }
             status = status.worst(s);
             iterations += it;
         }
@@ -362,9 +475,24 @@ impl Projector {
             stride: len - 2,
         };
         let ends = [start, goal];
+        let w = self.tracking;
+        if let Some(sb) = &self.basis {
+            let idx = Indexer {
+                len: sb.k,
+                dof: 1,
+                stride: sb.k - 2,
+            };
+            let mut objective = LeastSquares::new(sb.k - 2);
+            objective.add_operator(&idx, 0, &sb.ops[0], 1.0, Some(&t.positions), &ends);
+            if !w.is_zero() {
+                objective.add_operator(&idx, 0, &sb.ops[1], w.velocity, Some(&t.velocity), &ends);
+                let acceleration = Some(&t.acceleration[..]);
+                objective.add_operator(&idx, 0, &sb.ops[2], w.acceleration, acceleration, &ends);
+            }
+            return objective.build();
+        }
         let mut objective = LeastSquares::new(len - 2);
         objective.add_tracking(&idx, 0, 1.0, &t.positions);
-        let w = self.tracking;
         if !w.is_zero() {
             let d1 = DiffOperator::velocity(len, h);
             let d2 = DiffOperator::acceleration(len, h);
@@ -389,10 +517,22 @@ impl Projector {
         let c = &self.coords[j];
         let b = c.ineq.rhs(&[start, goal], Some(j))?;
         let len = self.layout.len;
-        let x_hat = t.positions[1..len - 1].to_vec();
         let feasible = |x: &[f64]| c.ineq.slacks(x, &b).iter().all(|&s| s >= 0.0);
-        if x_hat.is_empty() || (own_targets && feasible(&x_hat)) {
-            return Ok((x_hat, SolveStatus::Trivial, 0));
+        // The straight line from start to goal in the variables, which `polish` moves towards.
+        let line: Vec<f64> = match &self.basis {
+            None => (1..len - 1)
+                .map(|l| start + (goal - start) * l as f64 / (len - 1) as f64)
+                .collect(),
+            Some(sb) => sb.line.iter().map(|u| start + (goal - start) * u).collect(),
+        };
+        // In coefficient space q̂ is not a point of the variables, so even with its own targets
+        // the minimiser has to be solved for.
+        let own_targets = own_targets && self.basis.is_none();
+        if self.basis.is_none() {
+            let x_hat = t.positions[1..len - 1].to_vec();
+            if x_hat.is_empty() || (own_targets && feasible(&x_hat)) {
+                return Ok((x_hat, SolveStatus::Trivial, 0));
+            }
         }
         let (p, lin) = self.objective(t, start, goal);
         let mut unconstrained = None;
@@ -405,7 +545,7 @@ impl Projector {
         }
         match c.qp.solve(&lin, &b, Some(j)) {
             Ok(sol) => Ok((
-                polish(&c.ineq, sol.x, &b, start, goal),
+                polish(&c.ineq, sol.x, &b, &line),
                 sol.status,
                 sol.iterations,
             )),
@@ -417,7 +557,7 @@ impl Projector {
                     Some(x) => x,
                     None => qp::solve_unconstrained_banded(&p, &lin)?.x,
                 };
-                euclidean_fallback(c, &x_u, &b, j, start, goal)
+                euclidean_fallback(c, &x_u, &b, j, &line)
             }
             Err(e) => Err(e),
         }
@@ -556,8 +696,7 @@ fn euclidean_fallback(
     x_u: &[f64],
     b: &[f64],
     j: usize,
-    start: f64,
-    goal: f64,
+    line: &[f64],
 ) -> Result<(Vec<f64>, SolveStatus, u32), LimitsError> {
     let lin_u: Vec<f64> = x_u.iter().map(|v| -v).collect();
     let identity = CscMatrix::identity(x_u.len());
@@ -569,29 +708,25 @@ fn euclidean_fallback(
         &c.ineq.kinds(),
         Some(j),
     )?;
-    let x = polish(&c.ineq, sol.x, b, start, goal);
+    let x = polish(&c.ineq, sol.x, b, line);
     Ok((x, SolveStatus::Fallback, sol.iterations))
 }
 
 /// Makes an interior-point solution exactly feasible.
 ///
 /// clarabel stops when rows hold to ~1e-8, so a row may be exceeded by that much. The straight
-/// line `x_line` from start to goal satisfies every row with slack `σ_r ≥ 0` (constant
+/// line `x_line` from start to goal (`line`, in the variables) satisfies every row with slack `σ_r ≥ 0` (constant
 /// velocity, zero acceleration and jerk, inside the box). Moving to `(1 − θ)x + θ·x_line`
 /// makes a violated row `r` (slack `s_r < 0`) hold once `θ ≥ −s_r/(σ_r − s_r)`; the largest such
 /// `θ` is ~1e-9, so the move changes the optimum by a negligible `θ·‖x − x_line‖`. If some
 /// violated row is also tight on the line, or `θ` would exceed 1e-4, `x` is returned as is
 /// (the report's `after` violations show it).
-fn polish(ineq: &Inequalities, x: Vec<f64>, b: &[f64], start: f64, goal: f64) -> Vec<f64> {
+fn polish(ineq: &Inequalities, x: Vec<f64>, b: &[f64], line: &[f64]) -> Vec<f64> {
     let s = ineq.slacks(&x, b);
     if s.iter().all(|&v| v >= 0.0) {
         return x;
     }
-    let n = x.len();
-    let line: Vec<f64> = (1..=n)
-        .map(|l| start + (goal - start) * l as f64 / (n + 1) as f64)
-        .collect();
-    let sigma = ineq.slacks(&line, b);
+    let sigma = ineq.slacks(line, b);
     let mut theta = 0.0f64;
     for (&sr, &gr) in s.iter().zip(&sigma) {
         if sr < 0.0 {
@@ -607,7 +742,7 @@ fn polish(ineq: &Inequalities, x: Vec<f64>, b: &[f64], start: f64, goal: f64) ->
         return x;
     }
     x.iter()
-        .zip(&line)
+        .zip(line)
         .map(|(a, l)| (1.0 - theta) * a + theta * l)
         .collect()
 }
@@ -679,7 +814,10 @@ mod tests {
             "the test needs an infeasible unconstrained minimiser"
         );
 
-        let (x, status, _) = euclidean_fallback(c, &x_u, &b, 0, s, g).unwrap();
+        let line: Vec<f64> = (1..len - 1)
+            .map(|l| s + (g - s) * l as f64 / (len - 1) as f64)
+            .collect();
+        let (x, status, _) = euclidean_fallback(c, &x_u, &b, 0, &line).unwrap();
         assert_eq!(status, SolveStatus::Fallback);
         assert!(c.ineq.slacks(&x, &b).iter().all(|&r| r >= 0.0));
 

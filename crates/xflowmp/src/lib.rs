@@ -46,13 +46,13 @@ pub use planner::{
     recorded_limits, recorded_settings, Plan, PlanTiming, Planner, LIMITS_INFO_KEY,
     SAMPLER_INFO_KEY,
 };
-pub use settings::{DriftForm, SamplerSettings};
+pub use settings::{DriftForm, ProjectionSpace, SamplerSettings};
 
 /// The types most users need.
 pub mod prelude {
     pub use crate::{
         CheckerEnvironment, DriftForm, Environment, Guidance, Plan, PlanError, Planner,
-        SamplerSettings,
+        ProjectionSpace, SamplerSettings,
     };
     pub use xflowmp_eval::SampleChecker;
     pub use xflowmp_motion::Task;

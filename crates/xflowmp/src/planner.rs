@@ -16,16 +16,17 @@ use xflowmp_motion::{
 use xflowmp_nets::{FastNet, Model};
 
 use crate::guidance::{self, Smoother};
-use crate::{DriftForm, Environment, PlanError, SamplerSettings};
+use crate::{DriftForm, Environment, PlanError, ProjectionSpace, SamplerSettings};
 
 /// Wall times of the stages of one [`Planner::plan`] call, in seconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PlanTiming {
-    /// Noise → motion integration (network calls included).
+    /// Noise → motion integration (network calls and guidance included) and the decoding of
+    /// a spline model's states.
     pub integrate_s: f64,
     /// Dynamic-limit projection.
     pub project_s: f64,
-    /// Checks and repair.
+    /// Checks (the integrated samples' verdicts, then the projected ones') and repair.
     pub repair_s: f64,
     /// The whole call.
     pub total_s: f64,
@@ -153,6 +154,9 @@ pub struct Planner {
     field: FastNet,
     score: Option<FastNet>,
     projector: Projector,
+    /// The projection in a spline model's coefficient space, built on first use
+    /// ([`ProjectionSpace::Spline`]) from `projector`'s limits and tracking.
+    coefficient_projector: Option<Projector>,
     environment: Option<Box<dyn Environment>>,
     /// How to sample; may be changed between calls.
     pub settings: SamplerSettings,
@@ -186,6 +190,7 @@ impl Planner {
             field: FastNet::new(&model.field),
             score: model.score.as_ref().map(FastNet::new),
             projector: Projector::new(layout, limits)?,
+            coefficient_projector: None,
             environment: None,
             settings,
         })
@@ -236,6 +241,7 @@ impl Planner {
     /// converts physical ones).
     pub fn with_limits(mut self, limits: Limits) -> Result<Self, PlanError> {
         self.projector = Projector::new(self.layout, limits)?;
+        self.coefficient_projector = None;
         Ok(self)
     }
 
@@ -342,6 +348,11 @@ impl Planner {
         }
         let settings = self.settings.clone();
         settings.validate()?;
+        if settings.projection_space == ProjectionSpace::Spline && self.codec.is_none() {
+            return Err(PlanError::Settings(
+                "projection_space = spline needs a spline model; this one is a grid model".into(),
+            ));
+        }
         let tau = settings.prior_scale;
         let stochastic = settings.solver.is_stochastic();
         let g = self.bridge.diffusion();
@@ -529,13 +540,15 @@ impl Planner {
                 None => Ok(None),
             }
         };
+        // Judging is a function of each motion alone, so the samples are judged in parallel.
         let raw_verdicts: Vec<SampleVerdict> = rows
-            .iter()
+            .par_iter()
             .map(|m| judge(m))
             .collect::<Result<Vec<_>, _>>()?
             .into_iter()
             .flatten()
             .collect();
+        let t_judged = Instant::now();
 
         let mut motions = rows.clone();
         let mut projection = vec![None; b];
@@ -543,7 +556,23 @@ impl Planner {
             if tracking != self.projector.tracking() {
                 self.projector = self.projector.clone().with_tracking(tracking)?;
             }
-            let projected = self.projector.project_batch(&raw, &tasks)?;
+            let projector = match (settings.projection_space, &self.codec) {
+                (ProjectionSpace::Spline, Some(codec)) => {
+                    let stale = self
+                        .coefficient_projector
+                        .as_ref()
+                        .is_none_or(|p| p.tracking() != tracking);
+                    if stale {
+                        let grid = self.projector.clone();
+                        self.coefficient_projector = Some(grid.in_spline_space(codec.basis())?);
+                    }
+                    self.coefficient_projector
+                        .as_ref()
+                        .unwrap_or(&self.projector)
+                }
+                _ => &self.projector,
+            };
+            let projected = projector.project_batch(&raw, &tasks)?;
             for (i, report) in projected.reports.into_iter().enumerate() {
                 if report.is_ok() {
                     motions[i] = projected.motions.row_vec(i);
@@ -588,8 +617,8 @@ impl Planner {
             score_evals,
             timing: PlanTiming {
                 integrate_s: (t_integrated - t0).as_secs_f64(),
-                project_s: (t_projected - t_integrated).as_secs_f64(),
-                repair_s: (t_end - t_projected).as_secs_f64(),
+                project_s: (t_projected - t_judged).as_secs_f64(),
+                repair_s: (t_end - t_projected + (t_judged - t_integrated)).as_secs_f64(),
                 total_s: (t_end - t0).as_secs_f64(),
             },
             snapshots,

@@ -18,6 +18,26 @@ pub enum DriftForm {
     PaperAlgorithm1,
 }
 
+/// The variables of the dynamic-limit projection of the integrated samples.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProjectionSpace {
+    /// The `L − 2` free grid samples of each coordinate (SPEC §7).
+    #[default]
+    Grid,
+    /// A spline model's `K − 2` free coefficients of each coordinate: the same objective and
+    /// grid limits with `q = B0 c` ([`xflowmp_limits::Projector::in_spline_space`]), so the
+    /// projected motion stays a spline. Repaired motions are still projected on the grid.
+    Spline,
+}
+
+impl ProjectionSpace {
+    /// `true` for [`ProjectionSpace::Grid`].
+    pub fn is_grid(&self) -> bool {
+        *self == Self::Grid
+    }
+}
+
 /// How the planner samples and post-processes.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SamplerSettings {
@@ -69,6 +89,10 @@ pub struct SamplerSettings {
     /// paper's unguided sampler.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub guidance: Option<Guidance>,
+    /// The projection's variables ([`ProjectionSpace`]): the grid samples (the default, and
+    /// what files recorded before this field existed read) or a spline model's coefficients.
+    #[serde(default, skip_serializing_if = "ProjectionSpace::is_grid")]
+    pub projection_space: ProjectionSpace,
 }
 
 fn unit_prior_scale() -> f64 {
@@ -89,6 +113,7 @@ impl Default for SamplerSettings {
             time_grid: TimeGrid::Uniform,
             prior_scale: 1.0,
             guidance: None,
+            projection_space: ProjectionSpace::Grid,
         }
     }
 }

@@ -208,3 +208,31 @@ fn bad_guidance_is_refused_before_integrating_naming_the_setting() {
     let read: SamplerSettings = serde_json::from_value(old).unwrap();
     assert_eq!(read.guidance, None);
 }
+
+#[test]
+fn the_projection_in_coefficient_space_keeps_motions_splines_and_needs_a_spline_model() {
+    // The XFlowMP file is a spline model; the OT-CFM one a grid model.
+    let mut spline = planner(Method::XFlowMp);
+    let task = default_task(&spline);
+    spline.settings.repair = false;
+    let on_grid = spline.plan(&task, 4, 3).unwrap();
+    spline.settings.projection_space = ProjectionSpace::Spline;
+    let in_coefficients = spline.plan(&task, 4, 3).unwrap();
+    assert_eq!(in_coefficients.raw.row_vec(0), on_grid.raw.row_vec(0));
+    for (a, b) in in_coefficients.projection.iter().zip(&on_grid.projection) {
+        let (a, b) = (a.as_ref().unwrap().as_ref(), b.as_ref().unwrap().as_ref());
+        let (a, b) = (a.unwrap(), b.unwrap());
+        assert_eq!(a.after.max(), 0.0);
+        // The grid QP's optimum is over a superset of the spline motions.
+        assert!(
+            a.distance >= b.distance - 1e-6,
+            "{} < {}",
+            a.distance,
+            b.distance
+        );
+    }
+    let mut grid_model = planner(Method::OtCfm);
+    grid_model.settings.projection_space = ProjectionSpace::Spline;
+    let err = grid_model.plan(&task, 2, 0).unwrap_err();
+    assert!(err.to_string().contains("spline model"), "{err}");
+}
