@@ -727,12 +727,15 @@ fn vs_expert_cases(only: &[String], out: &mut BTreeMap<String, Value>) -> anyhow
         let v = crate::vs_expert::measure(bench, 0)?;
         println!(
             "{name}: ours {:.3} s (median per task), expert planner {:.3} s per task, ratio \
-             {:.2}; feasible: ours {:.1} %, experts {:.1} % ({} tasks × {} motions, {} threads)",
+             {:.2}; feasible: ours {:.1} %, experts {:.1} %; without the repair ours {:.3} s, \
+             {:.1} % feasible ({} tasks × {} motions, {} threads)",
             v["ours_s"].as_f64().unwrap_or(f64::NAN),
             v["expert_s"].as_f64().unwrap_or(f64::NAN),
             v["ratio"].as_f64().unwrap_or(f64::NAN),
             100.0 * v["ours_feasible"].as_f64().unwrap_or(f64::NAN),
             100.0 * v["expert_feasible"].as_f64().unwrap_or(f64::NAN),
+            v["ours_no_repair_s"].as_f64().unwrap_or(f64::NAN),
+            100.0 * v["ours_no_repair_feasible"].as_f64().unwrap_or(f64::NAN),
             v["tasks"],
             v["motions_per_task"],
             v["threads"]

@@ -11,6 +11,9 @@
 //! * `ratio = expert_s / ours_s`, and each side's share of motions that the benchmark's judge
 //!   finds feasible (collision free, within the bounds, at the goal). An expert task that
 //!   found fewer than 25 motions counts the missing ones as infeasible.
+//! * `ours_no_repair_s`, `ours_no_repair_feasible`: the same planner and tasks with the repair
+//!   off (integration, projection and checks): the network's own plan, whose motions are
+//!   then not all feasible.
 
 use std::time::Instant;
 
@@ -40,14 +43,24 @@ pub fn measure(bench: Bench, seed: u64) -> anyhow::Result<Value> {
     let tasks: Vec<Task> = data.test.tasks.clone();
     let layout = planner.layout();
 
-    let mut ours = Vec::with_capacity(tasks.len());
-    let mut ours_ok = 0usize;
-    for (k, task) in tasks.iter().enumerate() {
-        let t0 = Instant::now();
-        let plan = planner.plan(task, MOTIONS_PER_TASK, seed + k as u64)?;
-        ours.push(t0.elapsed().as_secs_f64());
-        ours_ok += plan.successes();
-    }
+    // Our median plan time over the tasks and our feasible motions, with or without repair.
+    let recorded_repair = planner.settings.repair;
+    let mut ours_side = |repair: bool| -> anyhow::Result<(f64, usize)> {
+        planner.settings.repair = repair;
+        let mut times = Vec::with_capacity(tasks.len());
+        let mut ok = 0usize;
+        for (k, task) in tasks.iter().enumerate() {
+            let t0 = Instant::now();
+            let plan = planner.plan(task, MOTIONS_PER_TASK, seed + k as u64)?;
+            times.push(t0.elapsed().as_secs_f64());
+            ok += plan.successes();
+        }
+        times.sort_by(f64::total_cmp);
+        Ok((times[times.len() / 2], ok))
+    };
+    let (ours_s, ours_ok) = ours_side(recorded_repair)?;
+    let (bare_s, bare_ok) = ours_side(false)?;
+    planner.settings.repair = recorded_repair;
 
     let env = planner
         .environment()
@@ -95,14 +108,14 @@ pub fn measure(bench: Bench, seed: u64) -> anyhow::Result<Value> {
         }
         Bench::Lasa => anyhow::bail!("LASA has no expert planner (its experts are recordings)"),
     };
-    ours.sort_by(f64::total_cmp);
-    let ours_s = ours[ours.len() / 2];
     let total = (tasks.len() * MOTIONS_PER_TASK) as f64;
     Ok(json!({
         "ours_s": ours_s,
         "expert_s": expert_s,
         "ratio": expert_s / ours_s,
         "ours_feasible": ours_ok as f64 / total,
+        "ours_no_repair_s": bare_s,
+        "ours_no_repair_feasible": bare_ok as f64 / total,
         "expert_feasible": expert_ok as f64 / total,
         "tasks": tasks.len(),
         "motions_per_task": MOTIONS_PER_TASK,
