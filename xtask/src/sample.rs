@@ -66,7 +66,9 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
         .weights
         .clone()
         .unwrap_or_else(|| shipped_weights(args.bench, args.method));
-    let mut planner = args.sampler.planner(args.bench, &weights)?;
+    let planner = args.sampler.planner(args.bench, &weights)?;
+    let s_range = planner.settings.s_range;
+    let mut planner = planner.with_progress(integration_reporter(s_range));
     let normaliser = planner
         .normaliser()
         .cloned()
@@ -195,6 +197,28 @@ pub fn best_arm_motion(
         &plan.motions.row_vec(best),
     )?;
     Ok((best, motion))
+}
+
+/// A progress observer that reports an integration running longer than two seconds on
+/// stderr, at most once a second: the flow time reached, the field evaluations and an estimate
+/// of the time left from the flow time still to go.
+fn integration_reporter(s_range: (f64, f64)) -> Box<xflowmp::ProgressFn> {
+    let start = std::time::Instant::now();
+    let mut last = 0.0f64;
+    Box::new(move |s: f64, evaluations: usize| {
+        let elapsed = start.elapsed().as_secs_f64();
+        if elapsed < 2.0 || elapsed - last < 1.0 {
+            return;
+        }
+        last = elapsed;
+        let (s0, s1) = s_range;
+        let done = ((s - s0) / (s1 - s0)).clamp(1e-9, 1.0);
+        eprintln!(
+            "integrating: flow time s = {s:.3} of {s1}, {evaluations} field evaluations, \
+             {elapsed:.1} s, about {:.0} s to go",
+            elapsed * (1.0 - done) / done
+        );
+    })
 }
 
 /// Writes `bytes` to `path` through a temporary file and a rename

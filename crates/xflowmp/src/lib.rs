@@ -43,7 +43,7 @@ pub use environment::{CheckerEnvironment, Environment, RepairRoute, REPAIR_CLEAR
 pub use error::PlanError;
 pub use guidance::{Guidance, MAX_GUIDANCE_ITERATIONS};
 pub use planner::{
-    recorded_limits, recorded_settings, Plan, PlanTiming, Planner, LIMITS_INFO_KEY,
+    recorded_limits, recorded_settings, Plan, PlanTiming, Planner, ProgressFn, LIMITS_INFO_KEY,
     SAMPLER_INFO_KEY,
 };
 pub use settings::{DriftForm, ProjectionSpace, SamplerSettings};

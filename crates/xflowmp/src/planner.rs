@@ -158,9 +158,15 @@ pub struct Planner {
     /// ([`ProjectionSpace::Spline`]) from `projector`'s limits and tracking.
     coefficient_projector: Option<Projector>,
     environment: Option<Box<dyn Environment>>,
+    /// Called before every field evaluation ([`Planner::with_progress`]).
+    progress: Option<Box<ProgressFn>>,
     /// How to sample; may be changed between calls.
     pub settings: SamplerSettings,
 }
+
+/// A progress observer of the integration: called before every field evaluation with the
+/// flow time `s` and the number of field evaluations so far in this plan (this one included).
+pub type ProgressFn = dyn FnMut(f64, usize) + Send;
 
 impl Planner {
     /// A planner over a loaded model. The projection starts with positions in `[-1, 1]` and no
@@ -192,6 +198,7 @@ impl Planner {
             projector: Projector::new(layout, limits)?,
             coefficient_projector: None,
             environment: None,
+            progress: None,
             settings,
         })
     }
@@ -235,6 +242,13 @@ impl Planner {
         }
         self.environment = Some(env);
         Ok(self)
+    }
+
+    /// Sets an observer of the integration's progress ([`ProgressFn`]), e.g. to report a long
+    /// integration; it only watches, and the plan is the same with or without it.
+    pub fn with_progress(mut self, observer: Box<ProgressFn>) -> Self {
+        self.progress = Some(observer);
+        self
     }
 
     /// Sets the limits of the projection, in normalised units ([`Limits::normalised`]
@@ -405,6 +419,8 @@ impl Planner {
         } as f32;
 
         let field_net = &mut self.field;
+        let mut progress = self.progress.as_mut();
+        let mut evaluations = 0usize;
         let (field_param, path) = (self.bridge.field_param, self.bridge.path);
         let mut score_net = self.score.as_mut();
         let mut s_rows = vec![0f32; b];
@@ -415,6 +431,10 @@ impl Planner {
         let channel_scale = self.channel_scale;
         let mut x1_hat = vec![0f32; if guide.is_some() { b * w } else { 0 }];
         let mut field = |s: f64, x: &[f32], dx: &mut [f32]| -> Result<(), FieldError> {
+            evaluations += 1;
+            if let Some(observe) = progress.as_mut() {
+                observe(s, evaluations);
+            }
             s_rows.fill(s as f32);
             let xm = MatRef::from_row_major_slice(x, b, w);
             field_net.forward(

@@ -236,3 +236,26 @@ fn the_projection_in_coefficient_space_keeps_motions_splines_and_needs_a_spline_
     let err = grid_model.plan(&task, 2, 0).unwrap_err();
     assert!(err.to_string().contains("spline model"), "{err}");
 }
+
+#[test]
+fn a_progress_observer_sees_every_field_evaluation_and_changes_nothing() {
+    let mut plain = planner(Method::Fm);
+    plain.settings.repair = false;
+    let task = default_task(&plain);
+    let reference = plain.plan(&task, 3, 5).unwrap();
+    let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let log = seen.clone();
+    let mut observed = planner(Method::Fm).with_progress(Box::new(move |s, n| {
+        log.lock().unwrap().push((s, n));
+    }));
+    observed.settings.repair = false;
+    let plan = observed.plan(&task, 3, 5).unwrap();
+    assert_eq!(plan.raw.row_vec(2), reference.raw.row_vec(2));
+    let seen = seen.lock().unwrap();
+    assert_eq!(seen.len(), plan.solver.field_evals);
+    assert!(seen.iter().enumerate().all(|(i, &(_, n))| n == i + 1));
+    assert!(
+        seen.windows(2).all(|w| w[0].0 <= w[1].0),
+        "flow time never goes back"
+    );
+}
