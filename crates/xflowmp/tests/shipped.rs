@@ -211,7 +211,7 @@ fn bad_guidance_is_refused_before_integrating_naming_the_setting() {
 
 #[test]
 fn the_projection_in_coefficient_space_keeps_motions_splines_and_needs_a_spline_model() {
-    // The XFlowMP file is a spline model; the OT-CFM one a grid model.
+    // The RobotPointMass XFlowMP file is a spline model.
     let mut spline = planner(Method::XFlowMp);
     let task = default_task(&spline);
     spline.settings.repair = false;
@@ -231,9 +231,13 @@ fn the_projection_in_coefficient_space_keeps_motions_splines_and_needs_a_spline_
             b.distance
         );
     }
-    let mut grid_model = planner(Method::OtCfm);
+    // The shipped LASA models are grid models.
+    let lasa =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/weights/lasa-fm.safetensors");
+    let mut grid_model = Planner::load_recorded(&lasa).unwrap();
     grid_model.settings.projection_space = ProjectionSpace::Spline;
-    let err = grid_model.plan(&task, 2, 0).unwrap_err();
+    let lasa_task = Task::with_class(vec![0.0, 0.0], vec![0.1, 0.1], Some(0)).unwrap();
+    let err = grid_model.plan(&lasa_task, 2, 0).unwrap_err();
     assert!(err.to_string().contains("spline model"), "{err}");
 }
 
