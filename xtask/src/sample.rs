@@ -241,6 +241,34 @@ mod tests {
     }
 
     #[test]
+    fn the_library_planner_of_the_readme_plans_what_sample_plans() {
+        // `sample`'s planner (load_planner: recorded sampler, benchmark environment and
+        // limits) against the README's and `examples/plan_one_task.rs`'s: load_recorded and
+        // the EnvDense2D world.
+        let weights = shipped_weights(Bench::Rpm, xflowmp_bridge::Method::XFlowMp);
+        let mut cli = crate::bench::load_planner(Bench::Rpm, &weights, None).unwrap();
+        let library = xflowmp::Planner::load_recorded(&weights).unwrap();
+        let normaliser = library.normaliser().cloned().unwrap();
+        let world = xflowmp::CheckerEnvironment::new(
+            xflowmp_world::Env2D::default(),
+            normaliser.clone(),
+            "EnvDense2D",
+        );
+        let mut library = library.with_environment(Box::new(world)).unwrap();
+        assert_eq!(library.settings, cli.settings);
+        let task = Task::new(
+            normaliser.normalise_position(&RPM_DEFAULT_TASK.0).unwrap(),
+            normaliser.normalise_position(&RPM_DEFAULT_TASK.1).unwrap(),
+        )
+        .unwrap();
+        let (a, b) = (cli.plan(&task, 4, 0).unwrap(), library.plan(&task, 4, 0).unwrap());
+        for i in 0..4 {
+            assert_eq!(a.motions.row_vec(i), b.motions.row_vec(i), "sample {i}");
+        }
+        assert_eq!(a.verdicts, b.verdicts);
+    }
+
+    #[test]
     fn a_failed_write_leaves_no_temporary_file() {
         let dir = std::env::temp_dir().join(format!("xflowmp-sample-{}", std::process::id()));
         // The target is a folder, so the rename over it fails after the temporary file exists.
