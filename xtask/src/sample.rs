@@ -261,7 +261,10 @@ mod tests {
             normaliser.normalise_position(&RPM_DEFAULT_TASK.1).unwrap(),
         )
         .unwrap();
-        let (a, b) = (cli.plan(&task, 4, 0).unwrap(), library.plan(&task, 4, 0).unwrap());
+        let (a, b) = (
+            cli.plan(&task, 4, 0).unwrap(),
+            library.plan(&task, 4, 0).unwrap(),
+        );
         for i in 0..4 {
             assert_eq!(a.motions.row_vec(i), b.motions.row_vec(i), "sample {i}");
         }
