@@ -146,30 +146,11 @@ impl Inequalities {
         h: f64,
         forward_velocity: bool,
     ) {
-        let len = idx.len;
-        for l in 1..len.saturating_sub(1) {
-            if limits.upper[j] < f64::INFINITY {
-                self.push(idx, [(l, j, 1.0)], limits.upper[j], LimitKind::Position);
-            }
-            if limits.lower[j] > f64::NEG_INFINITY {
-                self.push(idx, [(l, j, -1.0)], -limits.lower[j], LimitKind::Position);
-            }
-        }
-        let v = DiffOperator::velocity(len, h);
-        self.push_two_sided(idx, j, &v, limits.v_max[j], LimitKind::Velocity);
-        if forward_velocity {
-            let f = DiffOperator::forward_velocity(len, h);
-            self.push_two_sided(idx, j, &f, limits.v_max[j], LimitKind::Velocity);
-        }
-        let a = DiffOperator::acceleration(len, h);
-        self.push_two_sided(idx, j, &a, limits.a_max[j], LimitKind::Acceleration);
-        if let Some(jm) = &limits.j_max {
-            let d3 = DiffOperator::jerk(len, h);
-            self.push_two_sided(idx, j, &d3, jm[j], LimitKind::Jerk);
+        for (kind, op) in limit_operators(idx.len, h, forward_velocity, limits) {
+            self.push_limit_rows(idx, j, limits, kind, &op);
         }
     }
 
-    /// Slacks `b_r − a_r·x` of the solver rows (`≥ 0` where a row holds).
     /// [`Inequalities::push_limits`] for variables that are the `K` coefficients of a basis
     /// `B` (`L × K`, row-major; `idx` indexes the coefficients): every grid row `a·q ≤ b`
     /// becomes `(a B)·c ≤ b`, so the limits hold at the `L` samples of `q = B c`.
@@ -184,38 +165,56 @@ impl Inequalities {
         basis: &[f64],
         forward_velocity: bool,
     ) -> Result<(), LimitsError> {
-        let compose = |op: DiffOperator| {
-            op.compose(basis, idx.len)
+        for (kind, op) in limit_operators(len, h, forward_velocity, limits) {
+            let op = op
+                .compose(basis, idx.len)
                 .ok_or(LimitsError::ShapeMismatch {
                     what: "basis matrix (L × K)",
                     expected: len * idx.len,
                     got: basis.len(),
-                })
-        };
-        for stencil in compose(DiffOperator::identity(len))?.rows() {
-            let terms = |sign: f64| stencil.iter().map(move |&(k, c)| (k, j, sign * c));
-            if limits.upper[j] < f64::INFINITY {
-                self.push(idx, terms(1.0), limits.upper[j], LimitKind::Position);
-            }
-            if limits.lower[j] > f64::NEG_INFINITY {
-                self.push(idx, terms(-1.0), -limits.lower[j], LimitKind::Position);
-            }
-        }
-        let v = compose(DiffOperator::velocity(len, h))?;
-        self.push_two_sided(idx, j, &v, limits.v_max[j], LimitKind::Velocity);
-        if forward_velocity {
-            let f = compose(DiffOperator::forward_velocity(len, h))?;
-            self.push_two_sided(idx, j, &f, limits.v_max[j], LimitKind::Velocity);
-        }
-        let a = compose(DiffOperator::acceleration(len, h))?;
-        self.push_two_sided(idx, j, &a, limits.a_max[j], LimitKind::Acceleration);
-        if let Some(jm) = &limits.j_max {
-            let d3 = compose(DiffOperator::jerk(len, h))?;
-            self.push_two_sided(idx, j, &d3, jm[j], LimitKind::Jerk);
+                })?;
+            self.push_limit_rows(idx, j, limits, kind, &op);
         }
         Ok(())
     }
 
+    /// The rows of `op` bounded by coordinate `j`'s limit of `kind`: two-sided, as rows
+    /// `±op·q ≤ bound` (positions: `op·q ≤ upper`, `−op·q ≤ −lower`); none for an infinite
+    /// bound.
+    fn push_limit_rows(
+        &mut self,
+        idx: &Indexer,
+        j: usize,
+        limits: &Limits,
+        kind: LimitKind,
+        op: &DiffOperator,
+    ) {
+        let bound = match kind {
+            LimitKind::Position => {
+                for stencil in op.rows() {
+                    let terms = |sign: f64| stencil.iter().map(move |&(l, c)| (l, j, sign * c));
+                    if limits.upper[j] < f64::INFINITY {
+                        self.push(idx, terms(1.0), limits.upper[j], kind);
+                    }
+                    if limits.lower[j] > f64::NEG_INFINITY {
+                        self.push(idx, terms(-1.0), -limits.lower[j], kind);
+                    }
+                }
+                return;
+            }
+            LimitKind::Velocity => limits.v_max[j],
+            LimitKind::Acceleration => limits.a_max[j],
+            LimitKind::Jerk => match &limits.j_max {
+                Some(jm) => jm[j],
+                None => return,
+            },
+            // Half-spaces are the smoothing problem's own rows, not a limit of `limits`.
+            LimitKind::HalfSpace => return,
+        };
+        self.push_two_sided(idx, j, op, bound, kind);
+    }
+
+    /// Slacks `b_r − a_r·x` of the solver rows (`≥ 0` where a row holds).
     pub fn slacks(&self, x: &[f64], b: &[f64]) -> Vec<f64> {
         self.rows
             .iter()
@@ -264,6 +263,30 @@ impl Inequalities {
 /// check passes. Conversely, for odd `L` the central differences at the odd samples telescope
 /// to `|goal − start| ≤ v_max·T`, so there the check is exact; for even `L` the one-sided end
 /// stencils enter, and any remaining infeasibility is caught by clarabel's certificate.
+/// The grid operators whose rows the limits bound, in the order their rows are pushed:
+/// positions at the free samples `1 … L−2` (the endpoints are checked by [`check_endpoints`]),
+/// the central velocity differences, the forward ones when `forward_velocity`, acceleration, and
+/// jerk when `limits` bound it.
+fn limit_operators(
+    len: usize,
+    h: f64,
+    forward_velocity: bool,
+    limits: &Limits,
+) -> Vec<(LimitKind, DiffOperator)> {
+    let mut ops = vec![
+        (LimitKind::Position, DiffOperator::free_samples(len)),
+        (LimitKind::Velocity, DiffOperator::velocity(len, h)),
+    ];
+    if forward_velocity {
+        ops.push((LimitKind::Velocity, DiffOperator::forward_velocity(len, h)));
+    }
+    ops.push((LimitKind::Acceleration, DiffOperator::acceleration(len, h)));
+    if limits.j_max.is_some() {
+        ops.push((LimitKind::Jerk, DiffOperator::jerk(len, h)));
+    }
+    ops
+}
+
 pub(crate) fn check_endpoints(
     limits: &Limits,
     start: &[f64],

@@ -85,9 +85,16 @@ impl DiffOperator {
         Self { len, rows }
     }
 
-    /// The identity on `L` samples: `L` rows `f_l` (the position rows of the limits).
+    /// The identity on `L` samples: `L` rows `f_l`.
     pub fn identity(len: usize) -> Self {
         let rows = (0..len).map(|l| vec![(l, 1.0)]).collect();
+        Self { len, rows }
+    }
+
+    /// The rows `f_l` of the free samples `l = 1 … L−2` (the position rows of the limits; the
+    /// endpoints are fixed by the task).
+    pub fn free_samples(len: usize) -> Self {
+        let rows = (1..len.saturating_sub(1)).map(|l| vec![(l, 1.0)]).collect();
         Self { len, rows }
     }
 
