@@ -502,6 +502,19 @@ impl Projector {
         objective.build()
     }
 
+    /// The straight line from `start` to `goal` in the free variables, which `polish` moves
+    /// towards: the free samples `start + (goal − start) l/(L−1)`, or in coefficient space the
+    /// coefficients `start + (goal − start) ξ_k` at the Greville abscissae.
+    fn straight_line(&self, start: f64, goal: f64) -> Vec<f64> {
+        let len = self.layout.len;
+        match &self.basis {
+            None => (1..len - 1)
+                .map(|l| start + (goal - start) * l as f64 / (len - 1) as f64)
+                .collect(),
+            Some(sb) => sb.line.iter().map(|u| start + (goal - start) * u).collect(),
+        }
+    }
+
     /// One coordinate: `min J(x)  s.t.  Ax ≤ b(start, goal)` over the free samples. When the
     /// targets are the positions' own differences (`own_targets`), `J` vanishes at `q̂`, so a
     /// feasible `q̂` is its own projection. Otherwise the unconstrained minimiser (one linear
@@ -518,13 +531,6 @@ impl Projector {
         let b = c.ineq.rhs(&[start, goal], Some(j))?;
         let len = self.layout.len;
         let feasible = |x: &[f64]| c.ineq.slacks(x, &b).iter().all(|&s| s >= 0.0);
-        // The straight line from start to goal in the variables, which `polish` moves towards.
-        let line: Vec<f64> = match &self.basis {
-            None => (1..len - 1)
-                .map(|l| start + (goal - start) * l as f64 / (len - 1) as f64)
-                .collect(),
-            Some(sb) => sb.line.iter().map(|u| start + (goal - start) * u).collect(),
-        };
         // In coefficient space q̂ is not a point of the variables, so even with its own targets
         // the minimiser has to be solved for.
         let own_targets = own_targets && self.basis.is_none();
@@ -544,11 +550,14 @@ impl Projector {
             unconstrained = Some(free.x);
         }
         match c.qp.solve(&lin, &b, Some(j)) {
-            Ok(sol) => Ok((
-                polish(&c.ineq, sol.x, &b, &line),
-                sol.status,
-                sol.iterations,
-            )),
+            Ok(sol) => {
+                let line = self.straight_line(start, goal);
+                Ok((
+                    polish(&c.ineq, sol.x, &b, &line),
+                    sol.status,
+                    sol.iterations,
+                ))
+            }
             // Seen on L = 1000 with small β (clarabel: InsufficientProgress). The substitute
             // keeps the tracking's smoothness and is feasible: project the unconstrained
             // minimiser in the well-conditioned Euclidean metric.
@@ -557,7 +566,7 @@ impl Projector {
                     Some(x) => x,
                     None => qp::solve_unconstrained_banded(&p, &lin)?.x,
                 };
-                euclidean_fallback(c, &x_u, &b, j, &line)
+                euclidean_fallback(c, &x_u, &b, j, &self.straight_line(start, goal))
             }
             Err(e) => Err(e),
         }
@@ -715,8 +724,8 @@ fn euclidean_fallback(
 /// Makes an interior-point solution exactly feasible.
 ///
 /// clarabel stops when rows hold to ~1e-8, so a row may be exceeded by that much. The straight
-/// line `x_line` from start to goal (`line`, in the variables) satisfies every row with slack `σ_r ≥ 0` (constant
-/// velocity, zero acceleration and jerk, inside the box). Moving to `(1 − θ)x + θ·x_line`
+/// line `x_line` from start to goal (`line`, in the variables) satisfies every row with slack
+/// `σ_r ≥ 0` (constant velocity, zero acceleration and jerk, inside the box). Moving to `(1 − θ)x + θ·x_line`
 /// makes a violated row `r` (slack `s_r < 0`) hold once `θ ≥ −s_r/(σ_r − s_r)`; the largest such
 /// `θ` is ~1e-9, so the move changes the optimum by a negligible `θ·‖x − x_line‖`. If some
 /// violated row is also tight on the line, or `θ` would exceed 1e-4, `x` is returned as is
@@ -814,9 +823,7 @@ mod tests {
             "the test needs an infeasible unconstrained minimiser"
         );
 
-        let line: Vec<f64> = (1..len - 1)
-            .map(|l| s + (g - s) * l as f64 / (len - 1) as f64)
-            .collect();
+        let line = tracked.straight_line(s, g);
         let (x, status, _) = euclidean_fallback(c, &x_u, &b, 0, &line).unwrap();
         assert_eq!(status, SolveStatus::Fallback);
         assert!(c.ineq.slacks(&x, &b).iter().all(|&r| r >= 0.0));
