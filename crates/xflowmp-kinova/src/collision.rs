@@ -327,24 +327,24 @@ impl CollisionChecker {
         }
         let f = self.frames(q)?;
         let mut best: Option<(f64, Nearest)> = None;
-        let mut offer = |d: f64, what: &dyn Fn() -> Nearest| {
+        let mut offer = |d: f64, what: Nearest| {
             let better = match &best {
                 None => true,
                 Some((b, _)) => d.total_cmp(b) == std::cmp::Ordering::Less,
             };
             if d < f64::INFINITY && better {
-                best = Some((d, what()));
+                best = Some((d, what));
             }
         };
         for &i in &self.model.moving {
             let radius = self.model.spheres[i].sphere.radius;
             for b in &self.obstacles {
                 let (sd, g) = b.signed_distance_with_gradient(&f.centers[i]);
-                offer(sd - radius, &|| Nearest::Obstacle(i, g));
+                offer(sd - radius, Nearest::Obstacle(i, g));
             }
         }
         for &(a, b) in &self.model.self_pairs {
-            offer(self.self_distance(&f, a, b), &|| Nearest::Pair(a, b));
+            offer(self.self_distance(&f, a, b), Nearest::Pair(a, b));
         }
         Ok(match best {
             None => (f64::INFINITY, None),
