@@ -1,0 +1,444 @@
+//! `xflowmp.Planner` and `xflowmp.Plan`: the planner `cargo xtask sample` builds, from Python.
+
+use std::path::PathBuf;
+use std::sync::Mutex;
+
+use numpy::{IntoPyArray, PyArray1, PyArray3, PyArrayMethods, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use xflowmp::{DriftForm, Guidance, Planner};
+use xflowmp_eval::SampleVerdict;
+use xflowmp_integrate::SolverConfig;
+use xflowmp_motion::{MotionBatch, Normaliser, Task};
+use xflowmp_nets::Model;
+
+use crate::arrays::vector;
+use crate::env::{Bench, PyEnvironment};
+use crate::errors::{argument, error, motion_error, net_error, plan_error, Kind};
+use crate::normaliser::PyNormaliser;
+
+/// Metadata key of the training record, whose `bench` names the benchmark.
+const TRAINING_INFO_KEY: &str = "xflowmp.training";
+
+/// A Python value as JSON text: a string is taken as JSON itself, anything else goes through
+/// Python's `json.dumps`.
+fn json_text(obj: &Bound<'_, PyAny>, arg: &str) -> PyResult<String> {
+    if let Ok(s) = obj.extract::<String>() {
+        return Ok(s);
+    }
+    let json = obj.py().import("json")?;
+    json.call_method1("dumps", (obj,))
+        .and_then(|s| s.extract::<String>())
+        .map_err(|e| {
+            argument(
+                arg,
+                format!("not representable as JSON: {}", e.value(obj.py())),
+            )
+        })
+}
+
+/// The benchmark a model's training record names, if any.
+fn recorded_bench(model: &Model) -> PyResult<Option<Bench>> {
+    let Some(text) = model.info.get(TRAINING_INFO_KEY) else {
+        return Ok(None);
+    };
+    let record: serde_json::Value = serde_json::from_str(text).map_err(|e| {
+        error(
+            Kind::Net,
+            format!("metadata field `{TRAINING_INFO_KEY}`: not JSON: {e}"),
+        )
+    })?;
+    match record.get("bench").and_then(|b| b.as_str()) {
+        Some(key) => Bench::parse(key, "the weights' training record").map(Some),
+        None => Ok(None),
+    }
+}
+
+/// The planner of a weights file, with the sampler settings, limits and benchmark environment
+/// the file records: what `cargo xtask sample` plans with.
+#[pyclass(name = "Planner", module = "xflowmp", frozen)]
+pub struct PyPlanner {
+    planner: Mutex<Planner>,
+    bench: Bench,
+    normaliser: Normaliser,
+    seed: u64,
+    weights: PathBuf,
+    num_classes: usize,
+}
+
+impl PyPlanner {
+    fn with_planner<T>(&self, f: impl FnOnce(&mut Planner) -> T) -> T {
+        let mut guard = self
+            .planner
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        f(&mut guard)
+    }
+}
+
+#[pymethods]
+impl PyPlanner {
+    /// Loads a weights file with the settings recorded in it (solver, guidance, projection,
+    /// repair, limits) and the environment of the benchmark it records, exactly as
+    /// `cargo xtask sample` does; keyword arguments replace one recorded setting each.
+    ///
+    /// - `solver`: a dict or JSON text, e.g. `{"solver": "rk4", "steps": 50}`; the drift form
+    ///   becomes the SDE for a stochastic solver, else the probability flow (as `--solver`).
+    /// - `guidance`: `"off"` (or `False`) for the unguided sampler, or a dict / JSON text with
+    ///   `start`, `strength`, `clearance`, `smoothing`, `iterations` (optionally `stride`).
+    /// - `tracking`: β of the state-tracking projection (0 projects the positions alone).
+    /// - `seed`: the noise seed `plan` uses when it is given none.
+    /// - `bench`: `"rpm"`, `"lasa"` or `"kinova"`, for a file that records no benchmark (it
+    ///   must agree with one that does).
+    #[staticmethod]
+    #[pyo3(signature = (path, *, solver = None, guidance = None, tracking = None, seed = 0, bench = None))]
+    fn from_weights(
+        py: Python<'_>,
+        path: PathBuf,
+        solver: Option<&Bound<'_, PyAny>>,
+        guidance: Option<&Bound<'_, PyAny>>,
+        tracking: Option<f64>,
+        seed: u64,
+        bench: Option<&str>,
+    ) -> PyResult<Self> {
+        if !path.is_file() {
+            return Err(error(
+                Kind::WeightsNotFound,
+                format!("path: no weights file at {}", path.display()),
+            ));
+        }
+        let solver = solver.map(|s| json_text(s, "solver")).transpose()?;
+        let guidance = match guidance {
+            None => None,
+            Some(g) if g.extract::<bool>().is_ok_and(|b| !b) => Some(None),
+            Some(g) if g.extract::<String>().is_ok_and(|s| s.trim() == "off") => Some(None),
+            Some(g) => Some(Some(json_text(g, "guidance")?)),
+        };
+        let weights = path.clone();
+        let model = py.detach(move || Model::load(&path)).map_err(net_error)?;
+        let bench = match (
+            bench.map(|b| Bench::parse(b, "bench")).transpose()?,
+            recorded_bench(&model)?,
+        ) {
+            (Some(given), Some(trained)) if given != trained => {
+                return Err(argument(
+                    "bench",
+                    format!(
+                        "the weights were trained on '{}', not '{}'",
+                        trained.key(),
+                        given.key()
+                    ),
+                ))
+            }
+            (Some(b), _) | (None, Some(b)) => b,
+            (None, None) => {
+                return Err(argument(
+                    "bench",
+                    "the weights record no benchmark; give bench='rpm', 'lasa' or 'kinova'",
+                ))
+            }
+        };
+        let recorded = xflowmp::recorded_limits(&model).map_err(plan_error)?;
+        let num_classes = model.field.unet().config().num_classes;
+        let mut planner = Planner::from_model_recorded(model).map_err(plan_error)?;
+        if let Some(text) = solver {
+            let config: SolverConfig = serde_json::from_str(&text)
+                .map_err(|e| argument("solver", format!("{text}: {e}")))?;
+            planner.settings.form = if config.is_stochastic() {
+                DriftForm::Sde
+            } else {
+                DriftForm::ProbabilityFlow
+            };
+            planner.settings.solver = config;
+        }
+        if let Some(g) = guidance {
+            planner.settings.guidance = match g {
+                None => None,
+                Some(text) => {
+                    let g: Guidance = serde_json::from_str(&text).map_err(|e| {
+                        argument(
+                            "guidance",
+                            format!(
+                                "{text}: {e}; expected 'off' or start, strength, clearance, \
+                                 smoothing, iterations (and optionally stride)"
+                            ),
+                        )
+                    })?;
+                    Some(g)
+                }
+            };
+        }
+        if let Some(beta) = tracking {
+            planner.settings.derivative_tracking = beta;
+        }
+        planner.settings.validate().map_err(plan_error)?;
+        let normaliser = planner
+            .normaliser()
+            .cloned()
+            .ok_or_else(|| error(Kind::Net, "the weights file records no normaliser"))?;
+        let mut planner = planner
+            .with_environment(bench.environment(&normaliser)?)
+            .map_err(plan_error)?;
+        if let Some(limits) = bench.limits(&normaliser, recorded.as_ref())? {
+            planner = planner.with_limits(limits).map_err(plan_error)?;
+        }
+        Ok(Self {
+            planner: Mutex::new(planner),
+            bench,
+            normaliser,
+            seed,
+            weights,
+            num_classes,
+        })
+    }
+
+    /// Plans `n` motions from `start` to `goal` (physical units, `(d,)` each) with noise drawn
+    /// from `seed` (default: the planner's, `from_weights(..., seed=)`); `shape` is LASA's
+    /// shape id. The GIL is released while it plans.
+    #[pyo3(signature = (start, goal, n = 25, seed = None, shape = None))]
+    fn plan(
+        &self,
+        py: Python<'_>,
+        start: &Bound<'_, PyAny>,
+        goal: &Bound<'_, PyAny>,
+        n: usize,
+        seed: Option<u64>,
+        shape: Option<usize>,
+    ) -> PyResult<PyPlan> {
+        let d = self.normaliser.dof();
+        let start = vector(start, "start", Some(d))?;
+        let goal = vector(goal, "goal", Some(d))?;
+        if n == 0 {
+            return Err(argument("n", "0 samples; plan at least one"));
+        }
+        match (self.num_classes, shape) {
+            (0, Some(s)) => {
+                return Err(argument(
+                    "shape",
+                    format!("{s} given, but the model is not class-conditioned"),
+                ))
+            }
+            (k, None) if k > 0 => {
+                return Err(argument(
+                    "shape",
+                    format!("the model needs a shape id in 0..{k}"),
+                ))
+            }
+            (k, Some(s)) if s >= k => {
+                return Err(argument("shape", format!("{s} is outside 0..{k}")))
+            }
+            _ => {}
+        }
+        let seed = seed.unwrap_or(self.seed);
+        let task = Task::with_class(
+            self.normaliser
+                .normalise_position(&start)
+                .map_err(motion_error)?,
+            self.normaliser
+                .normalise_position(&goal)
+                .map_err(motion_error)?,
+            shape,
+        )
+        .map_err(motion_error)?;
+        let plan = py
+            .detach(|| self.with_planner(|p| p.plan(&task, n, seed)))
+            .map_err(plan_error)?;
+        let physical = |b: &MotionBatch| -> PyResult<Bound<'_, PyArray3<f32>>> {
+            let rows = xflowmp::Plan::to_physical(b, &self.normaliser).map_err(plan_error)?;
+            let layout = b.layout();
+            let flat: Vec<f32> = rows.into_iter().flatten().collect();
+            flat.into_pyarray(py)
+                .reshape([b.batch(), layout.len, layout.width() / layout.len])
+        };
+        let timing = PyDict::new(py);
+        timing.set_item("integrate_s", plan.timing.integrate_s)?;
+        timing.set_item("project_s", plan.timing.project_s)?;
+        timing.set_item("repair_s", plan.timing.repair_s)?;
+        timing.set_item("total_s", plan.timing.total_s)?;
+        Ok(PyPlan {
+            motions: physical(&plan.motions)?.unbind(),
+            projected: physical(&plan.projected)?.unbind(),
+            raw: physical(&plan.raw)?.unbind(),
+            verdicts: verdicts(py, &plan.verdicts)?.unbind(),
+            projected_verdicts: verdicts(py, &plan.projected_verdicts)?.unbind(),
+            raw_verdicts: verdicts(py, &plan.raw_verdicts)?.unbind(),
+            feasible: plan
+                .verdicts
+                .iter()
+                .map(SampleVerdict::success)
+                .collect::<Vec<_>>()
+                .into_pyarray(py)
+                .unbind(),
+            repaired: plan.repaired.clone().into_pyarray(py).unbind(),
+            timing: timing.unbind(),
+            field_evaluations: plan.solver.field_evals,
+            score_evaluations: plan.score_evals,
+            seed,
+            duration_s: self.normaliser.duration,
+        })
+    }
+
+    /// The benchmark whose environment judges the plans: `"rpm"`, `"lasa"` or `"kinova"`.
+    #[getter]
+    fn bench(&self) -> &'static str {
+        self.bench.key()
+    }
+
+    /// The weights file.
+    #[getter]
+    fn weights(&self) -> PathBuf {
+        self.weights.clone()
+    }
+
+    /// The seed `plan` uses when given none.
+    #[getter]
+    fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// Degrees of freedom `d`.
+    #[getter]
+    fn dof(&self) -> usize {
+        self.normaliser.dof()
+    }
+
+    /// Horizon `L` of the motions.
+    #[getter]
+    fn horizon(&self) -> usize {
+        self.with_planner(|p| p.layout().len)
+    }
+
+    /// Number of task classes (LASA shapes; 0 when the model is not class-conditioned).
+    #[getter]
+    fn num_classes(&self) -> usize {
+        self.num_classes
+    }
+
+    /// The sampler settings in force, as a dict (the JSON of `SamplerSettings`).
+    #[getter]
+    fn settings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let text = self.with_planner(|p| serde_json::to_string(&p.settings));
+        let text = text.map_err(|e| error(Kind::Settings, e.to_string()))?;
+        py.import("json")?.call_method1("loads", (text,))
+    }
+
+    /// The data normaliser of the weights (physical ↔ normalised units).
+    #[getter]
+    fn normaliser(&self) -> PyNormaliser {
+        PyNormaliser {
+            inner: self.normaliser.clone(),
+        }
+    }
+
+    /// The benchmark's collision checker in physical units (the plans' judge).
+    #[getter]
+    fn environment(&self) -> PyResult<PyEnvironment> {
+        Ok(PyEnvironment {
+            world: self.bench.world(&self.normaliser)?,
+        })
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Planner({}, bench = {}, d = {}, L = {})",
+            self.weights.display(),
+            self.bench.key(),
+            self.dof(),
+            self.horizon()
+        )
+    }
+}
+
+/// The verdicts of a plan stage as a dict of arrays `(n,)`: `collision_free`,
+/// `within_limits`, `goal_error`, `start_error` (normalised units) and `success`.
+fn verdicts<'py>(py: Python<'py>, v: &[SampleVerdict]) -> PyResult<Bound<'py, PyDict>> {
+    let out = PyDict::new(py);
+    let bools = |f: fn(&SampleVerdict) -> bool| -> Bound<'py, PyArray1<bool>> {
+        v.iter().map(f).collect::<Vec<_>>().into_pyarray(py)
+    };
+    out.set_item("collision_free", bools(|s| s.collision_free))?;
+    out.set_item("within_limits", bools(|s| s.within_limits))?;
+    out.set_item("success", bools(SampleVerdict::success))?;
+    out.set_item(
+        "goal_error",
+        v.iter()
+            .map(|s| s.goal_error)
+            .collect::<Vec<_>>()
+            .into_pyarray(py),
+    )?;
+    out.set_item(
+        "start_error",
+        v.iter()
+            .map(|s| s.start_error)
+            .collect::<Vec<_>>()
+            .into_pyarray(py),
+    )?;
+    Ok(out)
+}
+
+/// The samples of one task and what became of them, physical units (positions as the data
+/// set's, velocities and accelerations per second). Motions are float32 arrays `[n, L, 3d]`,
+/// channels last: `[..., :d]` positions, `[..., d:2d]` velocities, `[..., 2d:]` accelerations.
+#[pyclass(name = "Plan", module = "xflowmp", frozen)]
+pub struct PyPlan {
+    /// Final motions: projected, and repaired where a sample still collided.
+    #[pyo3(get)]
+    motions: Py<PyArray3<f32>>,
+    /// The motions after the dynamic-limit projection, before any repair.
+    #[pyo3(get)]
+    projected: Py<PyArray3<f32>>,
+    /// The motions as the integration produced them, endpoints set to the task.
+    #[pyo3(get)]
+    raw: Py<PyArray3<f32>>,
+    /// Verdicts on `motions`: a dict of arrays `(n,)` (`collision_free`, `within_limits`,
+    /// `success`, `goal_error`, `start_error`; errors in normalised units).
+    #[pyo3(get)]
+    verdicts: Py<PyDict>,
+    /// Verdicts on `projected`.
+    #[pyo3(get)]
+    projected_verdicts: Py<PyDict>,
+    /// Verdicts on `raw`.
+    #[pyo3(get)]
+    raw_verdicts: Py<PyDict>,
+    /// `verdicts["success"]`: collision free, within limits and at the goal, `(n,)`.
+    #[pyo3(get)]
+    feasible: Py<PyArray1<bool>>,
+    /// Whether the repair replaced each sample, `(n,)`.
+    #[pyo3(get)]
+    repaired: Py<PyArray1<bool>>,
+    /// Stage times in seconds: `integrate_s`, `project_s`, `repair_s`, `total_s`.
+    #[pyo3(get)]
+    timing: Py<PyDict>,
+    /// Field-network passes of the integration.
+    #[pyo3(get)]
+    field_evaluations: usize,
+    /// Score-network passes.
+    #[pyo3(get)]
+    score_evaluations: usize,
+    /// The noise seed.
+    #[pyo3(get)]
+    seed: u64,
+    /// Duration `T` of every motion in seconds (the time axis is `linspace(0, T, L)`).
+    #[pyo3(get)]
+    duration_s: f64,
+}
+
+#[pymethods]
+impl PyPlan {
+    /// Number of feasible final motions.
+    #[getter]
+    fn successes(&self, py: Python<'_>) -> PyResult<usize> {
+        let f = self.feasible.bind(py).try_readonly()?;
+        Ok(f.as_slice()?.iter().filter(|s| **s).count())
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        let shape = self.motions.bind(py).shape().to_vec();
+        Ok(format!(
+            "Plan({} of {} feasible, motions {:?})",
+            self.successes(py)?,
+            shape[0],
+            shape
+        ))
+    }
+}
