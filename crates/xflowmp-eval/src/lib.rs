@@ -10,7 +10,9 @@
 //!   ends within a tolerance of the goal) and per-task feasibility (at least one success);
 //! * [`consistency_error`]: how far the generated `q̇` channel is from the finite differences
 //!   of `q`;
-//! * [`Stats`]: mean, standard deviation, median and range of a set of numbers (timings).
+//! * [`Stats`]: mean, standard deviation, median and range of a set of numbers (timings);
+//! * [`paired_t`], [`critical_t`], [`welch_t`], [`pearson`]: the tests and correlation the
+//!   reports compare methods, samplers and runs with.
 //!
 //! Nothing here knows how a motion was made: it judges motions, and takes the environment
 //! through the [`SampleChecker`] trait.
@@ -26,7 +28,7 @@ pub use feasibility::{judge_sample, SampleChecker, SampleVerdict, TaskVerdict, G
 pub use metrics::{
     consistency_error, energy, jerkiness, mmd, mmd_terms, positions, MmdTerms, MMD_BANDWIDTHS,
 };
-pub use stats::Stats;
+pub use stats::{critical_t, paired_t, pearson, welch_t, Stats, Welch};
 
 /// The types most users need.
 pub mod prelude {
