@@ -169,3 +169,28 @@ pub fn motions(obj: &Bound<'_, PyAny>, arg: &str, dof: Option<usize>) -> PyResul
         single,
     })
 }
+
+/// Reads `obj` as an integer named `arg` in `0..=max`: a Python or numpy integer. Other types
+/// raise `DtypeError`, values out of range `ArgumentError`, both naming the argument.
+pub fn count(obj: &Bound<'_, PyAny>, arg: &str, max: u64) -> PyResult<u64> {
+    let value: i128 = obj.extract().map_err(|_| {
+        error(
+            Kind::Dtype,
+            format!(
+                "{arg}: expected an integer, got {}",
+                obj.get_type()
+                    .name()
+                    .map_or_else(|_| "?".into(), |n| n.to_string())
+            ),
+        )
+    })?;
+    u64::try_from(value)
+        .ok()
+        .filter(|v| *v <= max)
+        .ok_or_else(|| {
+            error(
+                Kind::Argument,
+                format!("{arg}: {value} is outside 0..={max}"),
+            )
+        })
+}

@@ -7,7 +7,7 @@ use xflowmp_kinova::nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, Unit
 use xflowmp_kinova::{Chain, IkConfig, JointMotion, JointTrajectory, GEN3_HOME};
 use xflowmp_motion::MotionLayout;
 
-use crate::arrays::{floats, motions, shape_error, vector};
+use crate::arrays::{count, floats, motions, shape_error, vector};
 use crate::errors::{argument, error, kin_error, motion_error, Kind};
 
 /// A pose as a row-major homogeneous matrix `4 × 4`.
@@ -158,21 +158,27 @@ impl PyGen3 {
     }
 
     /// Inverse kinematics of the end effector: damped least squares within the joint limits
-    /// from `initial` (default: the home configuration), then seeded random restarts. Returns
+    /// from `initial` (default: the home configuration), then random restarts drawn from
+    /// `seed` (default 0), `max_seeds` (default 30) tries in all. Returns
     /// a dict `q` `(7,)`, `position_error` (m), `rotation_error` (rad), `iterations`,
     /// `seeds_tried`; raises `KinematicsError` when no seed reaches the pose.
     #[allow(clippy::too_many_arguments)] // the keyword arguments of the Python method
-    #[pyo3(signature = (target, initial = None, *, seed = 0, max_seeds = 30, position_tolerance = 1e-4, rotation_tolerance = 1e-3))]
+    #[pyo3(signature = (target, initial = None, *, seed = None, max_seeds = None, position_tolerance = 1e-4, rotation_tolerance = 1e-3))]
+    #[pyo3(
+        text_signature = "(self, target, initial=None, *, seed=0, max_seeds=30, position_tolerance=1e-4, rotation_tolerance=1e-3)"
+    )]
     fn ik<'py>(
         &self,
         py: Python<'py>,
         target: &Bound<'py, PyAny>,
         initial: Option<&Bound<'py, PyAny>>,
-        seed: u64,
-        max_seeds: usize,
+        seed: Option<&Bound<'py, PyAny>>,
+        max_seeds: Option<&Bound<'py, PyAny>>,
         position_tolerance: f64,
         rotation_tolerance: f64,
     ) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+        let seed = seed.map_or(Ok(0), |s| count(s, "seed", u64::MAX))?;
+        let max_seeds = max_seeds.map_or(Ok(30), |s| count(s, "max_seeds", 1 << 16))? as usize;
         let target = pose(target, "target")?;
         let initial = match initial {
             Some(q) => self.configuration(q, "initial")?,

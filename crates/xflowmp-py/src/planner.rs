@@ -12,10 +12,13 @@ use xflowmp_integrate::SolverConfig;
 use xflowmp_motion::{MotionBatch, Normaliser, Task};
 use xflowmp_nets::Model;
 
-use crate::arrays::vector;
+use crate::arrays::{count, vector};
 use crate::env::{Bench, PyEnvironment};
 use crate::errors::{argument, error, motion_error, net_error, plan_error, Kind};
 use crate::normaliser::PyNormaliser;
+
+/// The most samples one plan may ask for (a bound on the memory a typo can claim).
+const MAX_SAMPLES: u64 = 1 << 20;
 
 /// Metadata key of the training record, whose `bench` names the benchmark.
 const TRAINING_INFO_KEY: &str = "xflowmp.training";
@@ -87,20 +90,24 @@ impl PyPlanner {
     /// - `guidance`: `"off"` (or `False`) for the unguided sampler, or a dict / JSON text with
     ///   `start`, `strength`, `clearance`, `smoothing`, `iterations` (optionally `stride`).
     /// - `tracking`: β of the state-tracking projection (0 projects the positions alone).
-    /// - `seed`: the noise seed `plan` uses when it is given none.
+    /// - `seed`: the noise seed `plan` uses when it is given none (default 0).
     /// - `bench`: `"rpm"`, `"lasa"` or `"kinova"`, for a file that records no benchmark (it
     ///   must agree with one that does).
     #[staticmethod]
-    #[pyo3(signature = (path, *, solver = None, guidance = None, tracking = None, seed = 0, bench = None))]
+    #[pyo3(signature = (path, *, solver = None, guidance = None, tracking = None, seed = None, bench = None))]
+    #[pyo3(
+        text_signature = "(path, *, solver=None, guidance=None, tracking=None, seed=0, bench=None)"
+    )]
     fn from_weights(
         py: Python<'_>,
         path: PathBuf,
         solver: Option<&Bound<'_, PyAny>>,
         guidance: Option<&Bound<'_, PyAny>>,
         tracking: Option<f64>,
-        seed: u64,
+        seed: Option<&Bound<'_, PyAny>>,
         bench: Option<&str>,
     ) -> PyResult<Self> {
+        let seed = seed.map_or(Ok(0), |s| count(s, "seed", u64::MAX))?;
         if !path.is_file() {
             return Err(error(
                 Kind::WeightsNotFound,
@@ -192,19 +199,25 @@ impl PyPlanner {
         })
     }
 
-    /// Plans `n` motions from `start` to `goal` (physical units, `(d,)` each) with noise drawn
+    /// Plans `n` motions (default 25) from `start` to `goal` (physical units, `(d,)` each) with noise drawn
     /// from `seed` (default: the planner's, `from_weights(..., seed=)`); `shape` is LASA's
     /// shape id. The GIL is released while it plans.
-    #[pyo3(signature = (start, goal, n = 25, seed = None, shape = None))]
+    #[pyo3(signature = (start, goal, n = None, seed = None, shape = None))]
+    #[pyo3(text_signature = "(self, start, goal, n=25, seed=None, shape=None)")]
     fn plan(
         &self,
         py: Python<'_>,
         start: &Bound<'_, PyAny>,
         goal: &Bound<'_, PyAny>,
-        n: usize,
-        seed: Option<u64>,
-        shape: Option<usize>,
+        n: Option<&Bound<'_, PyAny>>,
+        seed: Option<&Bound<'_, PyAny>>,
+        shape: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PyPlan> {
+        let n = n.map_or(Ok(25), |n| count(n, "n", MAX_SAMPLES))? as usize;
+        let seed = seed.map(|s| count(s, "seed", u64::MAX)).transpose()?;
+        let shape = shape
+            .map(|s| count(s, "shape", u32::MAX.into()).map(|s| s as usize))
+            .transpose()?;
         let d = self.normaliser.dof();
         let start = vector(start, "start", Some(d))?;
         let goal = vector(goal, "goal", Some(d))?;

@@ -57,8 +57,16 @@ def test_a_bad_start_or_goal_names_the_argument(rpm, start, goal, cls, message):
 def test_bad_counts_and_endpoints(rpm):
     with pytest.raises(xflowmp.ArgumentError, match="^n: 0 samples"):
         rpm.plan(RPM_START, RPM_GOAL, n=0)
-    with pytest.raises(OverflowError):
+    with pytest.raises(xflowmp.ArgumentError, match="^n: -1 is outside"):
         rpm.plan(RPM_START, RPM_GOAL, n=-1)
+    with pytest.raises(xflowmp.DtypeError, match="^n: expected an integer, got str"):
+        rpm.plan(RPM_START, RPM_GOAL, n="3")
+    with pytest.raises(xflowmp.ArgumentError, match="^seed: -2 is outside"):
+        rpm.plan(RPM_START, RPM_GOAL, n=1, seed=-2)
+    with pytest.raises(xflowmp.ArgumentError, match="^shape: -1 is outside"):
+        rpm.plan(RPM_START, RPM_GOAL, n=1, shape=-1)
+    # numpy integers are integers.
+    assert rpm.plan(RPM_START, RPM_GOAL, n=np.int64(1), seed=np.uint8(2)).motions.shape[0] == 1
     with pytest.raises(xflowmp.ArgumentError, match="^shape: 1 given, but the model is not class-conditioned"):
         rpm.plan(RPM_START, RPM_GOAL, n=1, shape=1)
     # The Rust message of PlanError::InvalidEndpoint: the circle at (0.11545, -0.12676).
@@ -74,6 +82,14 @@ def test_a_missing_weights_file_names_the_path(tmp_path):
         xflowmp.Planner.from_weights(missing)
     with pytest.raises(FileNotFoundError):
         xflowmp.Planner.from_weights(str(missing))
+
+
+def test_a_scalar_of_the_wrong_type_is_a_type_error_noting_the_argument(rpm_weights):
+    with pytest.raises(TypeError) as info:
+        xflowmp.Planner.from_weights(rpm_weights, tracking="high")
+    assert any("tracking" in note for note in getattr(info.value, "__notes__", [])), info.value
+    with pytest.raises(xflowmp.ArgumentError, match="^seed: -1 is outside"):
+        xflowmp.Planner.from_weights(rpm_weights, seed=-1)
 
 
 def test_a_file_that_is_not_a_weights_file_raises_the_nets_error(tmp_path):
