@@ -476,34 +476,14 @@ impl Dataset {
     }
 }
 
-/// Writes `bytes` to `path` atomically: a temporary sibling file, flushed, then renamed over
-/// the target, so a reader never sees a half-written file.
+/// Writes `bytes` to `path` atomically ([`xflowmp_io::write_atomic`]: a temporary sibling
+/// file, flushed, then renamed over the target, so a reader never sees a half-written file),
+/// creating the parent directory first.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DataError> {
-    use std::io::Write;
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty());
-    if let Some(d) = dir {
+    if let Some(d) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(d).map_err(|e| DataError::io(d, e))?;
     }
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "data".into());
-    // One temporary name per write, not per process: two threads caching the same data set at
-    // once (parallel tests on a fresh cache) must not rename each other's file away.
-    static SERIAL: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-    let serial = SERIAL.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let tmp = path.with_file_name(format!(".{name}.tmp{}-{serial}", std::process::id()));
-    let written = (|| {
-        let mut f = std::fs::File::create(&tmp).map_err(|e| DataError::io(&tmp, e))?;
-        f.write_all(bytes).map_err(|e| DataError::io(&tmp, e))?;
-        f.sync_all().map_err(|e| DataError::io(&tmp, e))?;
-        drop(f);
-        std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
-    })();
-    if written.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    written
+    xflowmp_io::write_atomic(path, bytes).map_err(|e| DataError::io(path, e))
 }
 
 /// The cache directory: `$XFLOWMP_CACHE` when set, else `target/xflowmp-cache` of the

@@ -16,7 +16,7 @@
 //! tensors' channels, and a normaliser of the layout's `d`.
 
 use std::collections::{BTreeMap, HashMap};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use sha2::{Digest, Sha256};
@@ -297,60 +297,16 @@ fn with_sorted_header(buf: &[u8]) -> Result<Vec<u8>, String> {
     Ok(out)
 }
 
-/// Writes `bytes` to `path` via `path.<pid>.tmp` + fsync + rename.
+/// Writes `bytes` to `path` atomically ([`xflowmp_io::write_atomic`]: a temporary sibling
+/// file, fsync, rename).
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), NetError> {
-    use std::io::Write;
-    let tmp = tmp_path(path);
-    let res = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = res {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(NetError::io(path, e));
-    }
-    Ok(())
+    xflowmp_io::write_atomic(path, bytes).map_err(|e| NetError::io(path, e))
 }
 
-/// Removes `<name>.<pid>.tmp` files beside `path` that a killed process left (any pid but this
-/// process's: its own temporary file is in use). Best effort: failures are ignored.
+/// Removes the temporary files beside `path` that a killed process left
+/// ([`xflowmp_io::remove_orphaned_temps`]). Best effort.
 pub(crate) fn remove_orphaned_tmp(path: &Path) {
-    let (Some(dir), Some(name)) = (path.parent(), path.file_name().and_then(|n| n.to_str())) else {
-        return;
-    };
-    let dir = if dir.as_os_str().is_empty() {
-        Path::new(".")
-    } else {
-        dir
-    };
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return;
-    };
-    let own = std::process::id().to_string();
-    for e in entries.flatten() {
-        let file = e.file_name();
-        let Some(f) = file.to_str() else { continue };
-        let pid = f
-            .strip_prefix(name)
-            .and_then(|r| r.strip_prefix('.'))
-            .and_then(|r| r.strip_suffix(".tmp"));
-        if let Some(pid) = pid {
-            if !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()) && pid != own {
-                let _ = std::fs::remove_file(e.path());
-            }
-        }
-    }
-}
-
-fn tmp_path(path: &Path) -> PathBuf {
-    let mut name = path
-        .file_name()
-        .map(|n| n.to_os_string())
-        .unwrap_or_default();
-    name.push(format!(".{}.tmp", std::process::id()));
-    path.with_file_name(name)
+    xflowmp_io::remove_orphaned_temps(path);
 }
 
 /// A parsed safetensors file.

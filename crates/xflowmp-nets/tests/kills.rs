@@ -57,11 +57,14 @@ fn a_kill_between_log_and_checkpoint_loses_no_row() {
     let mut a = trainer(layout);
     a.train_until(&mut src, 4, Some(&ckpt)).unwrap();
     a.train_until(&mut src, 5, None).unwrap();
-    // The checkpoint's temporary file cannot be created: the write dies after the log.
-    let blocker = tmp(&format!("run.ckpt.safetensors.{}.tmp", std::process::id()));
-    std::fs::create_dir_all(&blocker).unwrap();
+    // The checkpoint cannot be replaced (a non-empty directory in its place, the step-4 file
+    // set aside): the write dies after the log.
+    let aside = tmp("run.ckpt.safetensors.aside");
+    std::fs::rename(&ckpt, &aside).unwrap();
+    std::fs::create_dir_all(ckpt.join("blocker")).unwrap();
     assert!(a.save_checkpoint(&ckpt).is_err());
-    std::fs::remove_dir_all(&blocker).unwrap();
+    std::fs::remove_dir_all(&ckpt).unwrap();
+    std::fs::rename(&aside, &ckpt).unwrap();
     let csv = std::fs::read_to_string(Trainer::log_path(&ckpt)).unwrap();
     assert_eq!(csv.lines().count(), 1 + 5, "the log was committed first");
     drop(a);
@@ -82,8 +85,8 @@ fn orphaned_temporary_files_are_removed_and_a_missing_checkpoint_is_named() {
     let ckpt = tmp("orphans.ckpt.safetensors");
     let log = Trainer::log_path(&ckpt);
     let orphans = [
-        tmp("orphans.ckpt.safetensors.4194305.tmp"),
-        tmp("orphans.ckpt.safetensors.loss.csv.4194306.tmp"),
+        tmp(".orphans.ckpt.safetensors.4194305-0.tmp"),
+        tmp(".orphans.ckpt.safetensors.loss.csv.4194306-3.tmp"),
     ];
     let keep = tmp("orphans.ckpt.safetensors.notes.txt");
     for p in orphans.iter().chain([&keep]) {

@@ -240,7 +240,7 @@ fn save_load_round_trip_is_bit_exact() {
         .filter_map(|e| e.ok())
         .filter(|e| {
             let name = e.file_name().to_string_lossy().into_owned();
-            name.starts_with("model.safetensors") && name.ends_with(".tmp")
+            name.starts_with(".model.safetensors") && name.ends_with(".tmp")
         })
         .collect();
     assert!(leftovers.is_empty());
