@@ -133,7 +133,7 @@ pub struct Contact {
 
 /// A chain, its sphere model and a set of box obstacles: clearance queries for any serial robot.
 #[derive(Debug, Clone)]
-pub struct CollisionChecker {
+pub struct ChainCollisionChecker {
     chain: Chain,
     model: SphereModel,
     obstacles: Vec<OrientedBox>,
@@ -145,7 +145,7 @@ struct Frames {
     centers: Vec<Point3<f64>>,
 }
 
-impl CollisionChecker {
+impl ChainCollisionChecker {
     /// A checker of `chain` (its URDF spheres) against `obstacles`; `self_collision` as in
     /// [`SphereModel::from_chain`].
     pub fn new(
@@ -317,7 +317,7 @@ impl CollisionChecker {
     /// The clearance and its gradient `∂d/∂q` at the minimising pair (a subgradient where two
     /// pairs tie). `None` for the gradient when nothing is checked.
     ///
-    /// The same as the least of [`CollisionChecker::contacts`]`(q, ∞)` (the first of equals),
+    /// The same as the least of [`ChainCollisionChecker::contacts`]`(q, ∞)` (the first of equals),
     /// but only the minimising pair's gradient is computed: one Jacobian pass instead of one
     /// per checked pair.
     pub fn clearance_with_gradient(&self, q: &[f64]) -> Result<(f64, Option<Vec<f64>>)> {

@@ -35,7 +35,7 @@ pub mod trajectory;
 pub mod urdf;
 
 pub use chain::Chain;
-pub use collision::{BodySphere, CollisionChecker, Contact, ContactKind, SphereModel};
+pub use collision::{BodySphere, ChainCollisionChecker, Contact, ContactKind, SphereModel};
 pub use errors::{KinError, Result};
 pub use geometry::OrientedBox;
 pub use ik::{IkConfig, IkSolution};
@@ -54,7 +54,7 @@ pub use urdf_rs;
 /// Everything a typical user needs.
 pub mod prelude {
     pub use crate::{
-        Chain, CollisionChecker, Contact, ContactKind, IkConfig, IkSolution, JointMotion,
+        Chain, ChainCollisionChecker, Contact, ContactKind, IkConfig, IkSolution, JointMotion,
         JointTrajectory, KinError, OrientedBox, Scene, ShelfConfig, SphereModel, GEN3_HOME,
         GEN3_URDF,
     };

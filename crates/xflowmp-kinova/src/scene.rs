@@ -14,7 +14,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::chain::Chain;
-use crate::collision::CollisionChecker;
+use crate::collision::ChainCollisionChecker;
 use crate::errors::{KinError, Result};
 use crate::geometry::OrientedBox;
 use crate::ik::IkConfig;
@@ -96,7 +96,7 @@ pub struct ShelfCell {
 /// The shelf scene: the robot, the shelf boxes and blocks, the cells and the collision checker.
 #[derive(Debug, Clone)]
 pub struct Scene {
-    checker: CollisionChecker,
+    checker: ChainCollisionChecker,
     config: ShelfConfig,
     cells: Vec<ShelfCell>,
     home: Vec<f64>,
@@ -124,7 +124,7 @@ impl Scene {
             });
         }
         let (boxes, cells) = build_shelf(&config)?;
-        let checker = CollisionChecker::new(chain, boxes, config.self_collision)?;
+        let checker = ChainCollisionChecker::new(chain, boxes, config.self_collision)?;
         Ok(Self {
             checker,
             config,
@@ -139,7 +139,7 @@ impl Scene {
     }
 
     /// The collision checker (contacts and gradients for repair and linearised constraints).
-    pub fn checker(&self) -> &CollisionChecker {
+    pub fn checker(&self) -> &ChainCollisionChecker {
         &self.checker
     }
 
