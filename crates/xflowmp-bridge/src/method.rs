@@ -105,7 +105,8 @@ pub(crate) fn preset_parts(method: Method) -> (Coupling, MeanPath, NoiseSchedule
 
 /// Which rows a method's coupling may pair: XFlowMP's entropic OT pairs within a task, so the
 /// noise each task trains with stays `N(0, I)` as at sampling time (validation split, 2000 steps,
-/// raw MMD 1.358 batch-wide against 1.272 within tasks: docs/results-history.md). The baselines keep
+/// raw MMD 1.358 batch-wide against 1.272 within tasks:
+/// docs/decisions/2026-12-13-coupling-within-tasks.md). The baselines keep
 /// the published batch-wide form.
 pub(crate) fn preset_scope(method: Method) -> CouplingScope {
     match method {

@@ -374,7 +374,7 @@ fn main() -> anyhow::Result<()> {
                     &projected,
                     planner.settings.repair_weight,
                 ) {
-                    Some((r, route)) => {
+                    Ok((r, route)) => {
                         if tj > 1000.0 {
                             print_acceleration_peak(&layout, &r);
                             println!(
@@ -386,7 +386,7 @@ fn main() -> anyhow::Result<()> {
                         }
                         format!("{route:?}")
                     }
-                    None => "(re-run found none)".into(),
+                    Err(e) => format!("(re-run found none: {e})"),
                 };
                 tj_by_route.entry(route).or_default().push(tj);
             } else {
@@ -408,8 +408,8 @@ fn main() -> anyhow::Result<()> {
                 continue;
             }
             match env.repair(&layout, &projected, planner.settings.repair_weight) {
-                None => println!("    repair     none found"),
-                Some(r) => {
+                Err(e) => println!("    repair     none found: {e}"),
+                Ok(r) => {
                     let rv = judge_sample(&env, &layout, &plan.task, &r)?;
                     println!("    repair     {} (rejected)", verdict_str(Some(&rv)));
                     print_detail("      ", &detail(&checker, &layout, &normaliser, &r)?);

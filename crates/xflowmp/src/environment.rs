@@ -1,12 +1,14 @@
+use std::sync::Arc;
 use xflowmp_eval::SampleChecker;
-use xflowmp_motion::{diff, Channel, MotionLayout, Normaliser};
+
+use xflowmp_motion::{diff, Channel, MotionError, MotionLayout, Normaliser};
 use xflowmp_world::checker::{check_endpoint, first_collision, CollisionChecker};
 use xflowmp_world::cost::{clearance_cost, clearance_push};
 use xflowmp_world::repair::repair_by_detour;
 use xflowmp_world::sqp::{repair_sqp, repair_sqp_within_velocity, smooth_sqp_within_velocity};
 use xflowmp_world::RepairConfig;
 
-use crate::PlanError;
+use crate::{PlanError, RepairError, SettingsError};
 
 /// What the planner needs to know about the world a motion lives in. Motions and
 /// configurations are in normalised units; an implementation converts as it needs.
@@ -23,8 +25,13 @@ pub trait Environment: SampleChecker + Send + Sync {
     /// `Ok` when `q` (normalised) is a valid start or goal: inside the bounds, free.
     fn check_endpoint(&self, which: &'static str, q: &[f32]) -> Result<(), PlanError>;
     /// Tries to move a colliding motion out of collision, keeping its endpoints; `weight` is the
-    /// pull toward the motion itself. `None` when no repair was found.
-    fn repair(&self, layout: &MotionLayout, motion: &[f32], weight: f64) -> Option<Vec<f32>>;
+    /// pull toward the motion itself. An error says why no repair was found.
+    fn repair(
+        &self,
+        layout: &MotionLayout,
+        motion: &[f32],
+        weight: f64,
+    ) -> Result<Vec<f32>, RepairError>;
 
     /// The clearance cost `C = Σ_l ½ (δ + c − φ(q_l))₊²` of a motion's positions
     /// (`xflowmp_world::cost::clearance_cost`) and, with `grad` (`L × d`), its gradient with
@@ -66,7 +73,8 @@ pub trait Environment: SampleChecker + Send + Sync {
 /// `b` closes the narrow gaps of EnvDense2D to them, so the routes get longer. Measured when it
 /// was chosen (on the validation split with the RobotPointMass XFlowMP shipped then,
 /// RK4 × 5, repair weight 1e-3): MMD, TJ and EC 1.565 / 2.7e3 / 7.00 at b = 0.015,
-/// 1.384 / 2.4e3 / 5.31 at 0.005 and 1.411 / 2.0e3 / 5.04 at 0.002 (`docs/results-history.md`).
+/// 1.384 / 2.4e3 / 5.31 at 0.005 and 1.411 / 2.0e3 / 5.04 at 0.002
+/// (`docs/decisions/2026-12-12-repair.md`).
 pub const REPAIR_CLEARANCE_BUFFER: f64 = 0.005;
 
 /// RRT seeds the repair tries when a detour's SQP fails.
@@ -120,10 +128,11 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
     /// normalised velocity channel converted back).
     pub fn with_velocity_limits(mut self, v_max: Vec<f64>) -> Result<Self, PlanError> {
         if v_max.len() != self.checker.dof() || v_max.iter().any(|v| v.is_nan() || *v <= 0.0) {
-            return Err(PlanError::Settings(format!(
-                "velocity limits {v_max:?}: need {} values > 0",
-                self.checker.dof()
-            )));
+            return Err(SettingsError::VelocityLimits {
+                given: v_max,
+                dof: self.checker.dof(),
+            }
+            .into());
         }
         self.velocity_limits = Some(v_max);
         Ok(self)
@@ -181,7 +190,7 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
 
     /// The normalised motion (positions, and derivatives by `xflowmp_motion::diff`) of
     /// physical positions `L × d`.
-    fn motion_of(&self, layout: &MotionLayout, q: &[f64]) -> Option<Vec<f32>> {
+    fn motion_of(&self, layout: &MotionLayout, q: &[f64]) -> Result<Vec<f32>, MotionError> {
         let mut out = vec![0.0f32; layout.width()];
         for l in 0..layout.len {
             for j in 0..layout.dof {
@@ -190,8 +199,8 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
                 out[layout.index(l, Channel::Position, j)] = v as f32;
             }
         }
-        diff::fill_derivatives(layout, &mut out).ok()?;
-        Some(out)
+        diff::fill_derivatives(layout, &mut out)?;
+        Ok(out)
     }
 }
 
@@ -248,7 +257,12 @@ impl<C: CollisionChecker + Send + Sync> Environment for CheckerEnvironment<C> {
         })
     }
 
-    fn repair(&self, layout: &MotionLayout, motion: &[f32], weight: f64) -> Option<Vec<f32>> {
+    fn repair(
+        &self,
+        layout: &MotionLayout,
+        motion: &[f32],
+        weight: f64,
+    ) -> Result<Vec<f32>, RepairError> {
         self.repair_with_route(layout, motion, weight)
             .map(|(m, _)| m)
     }
@@ -337,7 +351,7 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
         layout: &MotionLayout,
         motion: &[f32],
         weight: f64,
-    ) -> Option<(Vec<f32>, RepairRoute)> {
+    ) -> Result<(Vec<f32>, RepairRoute), RepairError> {
         let q_ref = self.physical_positions(layout, motion);
         let mut cfg = self.repair_config.clone();
         cfg.smoothing_weight = weight;
@@ -349,9 +363,10 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
         // seeds: the repair is a function of the motion.
         let (q, route) = match repair_sqp(&self.checker, &q_ref, &cfg) {
             Ok((q, _)) => (q, RepairRoute::Sqp),
-            Err(_) => {
+            Err(sqp_error) => {
                 let mut polyline = None;
                 let mut smoothed = None;
+                let mut detour_error = None;
                 for seed in 0..DETOUR_SEEDS {
                     match repair_by_detour(&self.checker, &q_ref, &cfg, seed) {
                         Ok((q, 0)) => {
@@ -361,22 +376,28 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
                             smoothed = Some(q);
                             break;
                         }
-                        Err(_) => {}
+                        Err(e) => detour_error = Some(e),
                     }
                 }
-                match (smoothed, polyline) {
-                    (Some(q), _) => (q, RepairRoute::Detour { smoothed: true }),
-                    (None, Some(q)) => (q, RepairRoute::Detour { smoothed: false }),
-                    (None, None) => return None,
+                match (smoothed, polyline, detour_error) {
+                    (Some(q), _, _) => (q, RepairRoute::Detour { smoothed: true }),
+                    (None, Some(q), _) => (q, RepairRoute::Detour { smoothed: false }),
+                    (None, None, detour) => {
+                        return Err(RepairError::NoRoute {
+                            sqp: Arc::new(sqp_error),
+                            detour: detour.map(Arc::new),
+                            seeds: DETOUR_SEEDS,
+                        })
+                    }
                 }
             }
         };
         let repaired = self.motion_of(layout, &q)?;
         let Some(v_u) = self.repair_velocity_bound() else {
-            return Some((repaired, route));
+            return Ok((repaired, route));
         };
         if self.is_within_limits(layout, &repaired) {
-            return Some((repaired, route));
+            return Ok((repaired, route));
         }
         // Too fast: a repair that pushes an arm clear of the shelf over a few samples can exceed
         // a joint's velocity limit (on the Gen3 up to 2× the elbow's; 2–4 % of samples stayed
@@ -406,19 +427,19 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
                     repair_sqp_within_velocity(&self.checker, start, &cfg, &v_u)
                 };
                 if let Ok((q, _)) = attempt {
-                    if let Some(m) = self.motion_of(layout, &q) {
+                    if let Ok(m) = self.motion_of(layout, &q) {
                         if self.is_within_limits(layout, &m) {
                             let route = RepairRoute::VelocityLimited {
                                 weight_factor: factor,
                                 from_fast_repair,
                             };
-                            return Some((m, route));
+                            return Ok((m, route));
                         }
                     }
                 }
             }
         }
-        Some((repaired, RepairRoute::TooFast))
+        Ok((repaired, RepairRoute::TooFast))
     }
 }
 
@@ -505,6 +526,41 @@ mod tests {
         }
         diff::fill_derivatives(&layout, &mut motion).unwrap();
         (layout, n, motion)
+    }
+
+    #[test]
+    fn a_repair_that_no_route_can_make_says_why() {
+        // A wall across the whole workspace at x = 0: neither the SQP from a line through it
+        // nor an RRT detour around it can clear it.
+        let mut wall = xflowmp_world::EnvKind::Simple.build();
+        wall.obstacles = vec![xflowmp_world::Obstacle::cuboid(&[0.0, 0.0], &[0.2, 2.5])];
+        let n = Normaliser::from_bounds(&wall.lower, &wall.upper, 1.0).unwrap();
+        let layout = MotionLayout::new(64, 2).unwrap();
+        let mut motion = vec![0.0f32; layout.width()];
+        for l in 0..layout.len {
+            let x = -0.5 + l as f64 / (layout.len - 1) as f64;
+            motion[layout.index(l, Channel::Position, 0)] =
+                ((x - n.center[0]) / n.radius[0]) as f32;
+        }
+        diff::fill_derivatives(&layout, &mut motion).unwrap();
+        let env = CheckerEnvironment::new(wall, n, "wall");
+        assert!(!env.is_collision_free(&layout, &motion));
+        let e = env.repair(&layout, &motion, 1e-4).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                RepairError::NoRoute {
+                    seeds: DETOUR_SEEDS,
+                    detour: Some(_),
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        assert!(
+            e.to_string().contains("no RRT detour was found in 3 seeds"),
+            "{e}"
+        );
     }
 
     fn top_speed(layout: &MotionLayout, n: &Normaliser, m: &[f32]) -> f64 {

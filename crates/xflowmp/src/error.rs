@@ -1,4 +1,10 @@
+use std::sync::Arc;
+
 use thiserror::Error;
+use xflowmp_eval::SampleVerdict;
+use xflowmp_world::WorldError;
+
+use crate::DriftForm;
 
 /// Why a plan could not be made. Each variant says what is wrong with which input.
 #[derive(Debug, Error)]
@@ -14,9 +20,10 @@ pub enum PlanError {
         /// What the environment said.
         reason: String,
     },
-    /// A setting that cannot work (zero samples, a stochastic solver without a score net, …).
+    /// Settings that cannot work together (zero samples, an SDE without a stochastic solver,
+    /// an environment of another dimension, …).
     #[error("invalid settings: {0}")]
-    Settings(String),
+    Settings(#[from] SettingsError),
     /// A sampler setting outside its range, named as in [`crate::SamplerSettings`].
     #[error("invalid setting {name} = {value}: {why}")]
     InvalidSetting {
@@ -48,4 +55,94 @@ pub enum PlanError {
     /// An evaluation error (non-finite samples).
     #[error(transparent)]
     Eval(#[from] xflowmp_eval::EvalError),
+}
+
+/// Settings of a planner that cannot work together, or a record in a weights file that does
+/// not parse ([`PlanError::Settings`]).
+#[derive(Debug, Error)]
+pub enum SettingsError {
+    /// A JSON record of the weights file's metadata (sampler settings, limits) is malformed.
+    #[error("{key} in the weights file: {source}")]
+    BadRecord {
+        /// The metadata key.
+        key: String,
+        /// What the JSON parser said.
+        #[source]
+        source: serde_json::Error,
+    },
+    /// The environment's dimension is not the model's.
+    #[error("environment '{environment}' has d = {environment_dof}, the model d = {model_dof}")]
+    DimensionMismatch {
+        /// The environment's name.
+        environment: String,
+        /// Its dimension.
+        environment_dof: usize,
+        /// The model's dimension.
+        model_dof: usize,
+    },
+    /// A plan of zero samples was asked for.
+    #[error("n_samples = 0")]
+    NoSamples,
+    /// `projection_space = spline` on a model over grid motions.
+    #[error("projection_space = spline needs a spline model; this one is a grid model")]
+    SplineProjectionOfGridModel,
+    /// The SDE form with a deterministic solver.
+    #[error("the SDE form needs a stochastic solver (euler_maruyama, stochastic_heun)")]
+    SdeNeedsStochasticSolver,
+    /// A stochastic solver with a deterministic form.
+    #[error("a stochastic solver needs the SDE form")]
+    StochasticSolverNeedsSde,
+    /// A form whose drift `v_θ ± ½g² s_θ` needs the score, on a model without a score network
+    /// and a bridge with diffusion `g ≠ 0`.
+    #[error(
+        "the {form:?} form needs a score network at diffusion g = {diffusion}; this model has none"
+    )]
+    NoScoreNetwork {
+        /// The drift form asked for.
+        form: DriftForm,
+        /// The bridge's diffusion `g`.
+        diffusion: f64,
+    },
+    /// Velocity limits of the wrong length, or not all positive.
+    #[error("velocity limits {given:?}: need {dof} values > 0")]
+    VelocityLimits {
+        /// The limits given.
+        given: Vec<f64>,
+        /// The environment's dimension.
+        dof: usize,
+    },
+}
+
+/// Why the repair of a colliding sample failed ([`crate::Environment::repair`],
+/// [`crate::Plan::repair_errors`]).
+#[derive(Debug, Clone, Error)]
+pub enum RepairError {
+    /// The SQP from the sample stalled, and no RRT detour of its colliding stretches was found
+    /// from any of the seeds tried.
+    #[error(
+        "the SQP from the sample failed ({sqp}) and no RRT detour was found in {seeds} seeds{}",
+        detour.as_ref().map_or(String::new(), |e| format!(" (the last: {e})"))
+    )]
+    NoRoute {
+        /// Why the SQP from the sample failed.
+        #[source]
+        sqp: Arc<WorldError>,
+        /// Why the last detour failed (`None` when no seed was tried).
+        detour: Option<Arc<WorldError>>,
+        /// How many detour seeds were tried.
+        seeds: u64,
+    },
+    /// The repaired positions do not make a motion (the finite differences of `q̇, q̈` failed).
+    #[error("the repaired positions do not make a motion: {0}")]
+    Motion(#[from] xflowmp_motion::MotionError),
+    /// A repair was found but fails the checks (still in collision, or outside the limits,
+    /// e.g. too fast where no velocity-limited repair cleared it).
+    #[error(
+        "the repair fails the checks (collision free: {}, within limits: {}, goal error {:.2e})",
+        verdict.collision_free, verdict.within_limits, verdict.goal_error
+    )]
+    Rejected {
+        /// The repaired motion's verdict.
+        verdict: SampleVerdict,
+    },
 }

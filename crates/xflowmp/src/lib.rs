@@ -40,7 +40,7 @@ mod settings;
 
 pub use denoising::{denoising_errors, DenoisingError};
 pub use environment::{CheckerEnvironment, Environment, RepairRoute, REPAIR_CLEARANCE_BUFFER};
-pub use error::PlanError;
+pub use error::{PlanError, RepairError, SettingsError};
 pub use guidance::{Guidance, MAX_GUIDANCE_ITERATIONS};
 pub use planner::{
     recorded_limits, recorded_settings, Plan, PlanTiming, Planner, ProgressFn, LIMITS_INFO_KEY,
@@ -52,7 +52,7 @@ pub use settings::{DriftForm, ProjectionSpace, SamplerSettings};
 pub mod prelude {
     pub use crate::{
         CheckerEnvironment, DriftForm, Environment, Guidance, Plan, PlanError, Planner,
-        ProjectionSpace, SamplerSettings,
+        ProjectionSpace, RepairError, SamplerSettings, SettingsError,
     };
     pub use xflowmp_eval::SampleChecker;
     pub use xflowmp_motion::Task;

@@ -9,14 +9,16 @@ use rayon::prelude::*;
 use xflowmp_bridge::{Bridge, DATA_PARAM_GAP};
 use xflowmp_eval::{judge_sample, SampleVerdict};
 use xflowmp_integrate::{integrate, FieldError, RunOptions, ScalarDiffusion, Snapshot, SolveStats};
-use xflowmp_limits::{Limits, ProjectionReport, Projector, StateTracking};
+use xflowmp_limits::{Limits, LimitsError, ProjectionReport, Projector, StateTracking};
 use xflowmp_motion::{
     Channel, ChannelScale, MotionBatch, MotionLayout, MotionSpace, Normaliser, SplineCodec, Task,
 };
 use xflowmp_nets::{FastNet, Model};
 
 use crate::guidance::{self, Smoother};
-use crate::{DriftForm, Environment, PlanError, ProjectionSpace, SamplerSettings};
+use crate::{
+    DriftForm, Environment, PlanError, ProjectionSpace, RepairError, SamplerSettings, SettingsError,
+};
 
 /// Wall times of the stages of one [`Planner::plan`] call, in seconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -52,9 +54,12 @@ pub struct Plan {
     /// Verdicts on `motions` (empty without an environment).
     pub verdicts: Vec<SampleVerdict>,
     /// Per sample: the projection report, or why projection failed (`None`: not projected).
-    pub projection: Vec<Option<Result<ProjectionReport, String>>>,
+    pub projection: Vec<Option<Result<ProjectionReport, LimitsError>>>,
     /// Per sample: whether the SQP repair replaced it.
     pub repaired: Vec<bool>,
+    /// Per sample: why its repair failed (`None`: no repair was needed or tried, or it
+    /// succeeded; empty without an environment).
+    pub repair_errors: Vec<Option<RepairError>>,
     /// Solver counters (`field_evals` counts drift calls: one field-network pass each, plus a
     /// score-network pass when [`Plan::score_evals`] says so).
     pub solver: SolveStats,
@@ -129,8 +134,12 @@ fn recorded<T: serde::de::DeserializeOwned>(
         .info
         .get(key)
         .map(|text| {
-            serde_json::from_str(text)
-                .map_err(|e| PlanError::Settings(format!("{key} in the weights file: {e}")))
+            serde_json::from_str(text).map_err(|source| {
+                PlanError::from(SettingsError::BadRecord {
+                    key: key.to_owned(),
+                    source,
+                })
+            })
         })
         .transpose()
 }
@@ -233,12 +242,12 @@ impl Planner {
     /// Sets the environment used for task checks, verdicts and repair.
     pub fn with_environment(mut self, env: Box<dyn Environment>) -> Result<Self, PlanError> {
         if env.dof() != self.layout.dof {
-            return Err(PlanError::Settings(format!(
-                "environment '{}' has d = {}, the model d = {}",
-                env.name(),
-                env.dof(),
-                self.layout.dof
-            )));
+            return Err(SettingsError::DimensionMismatch {
+                environment: env.name(),
+                environment_dof: env.dof(),
+                model_dof: self.layout.dof,
+            }
+            .into());
         }
         self.environment = Some(env);
         Ok(self)
@@ -358,38 +367,32 @@ impl Planner {
         let t0 = Instant::now();
         self.validate_task(task)?;
         if n == 0 {
-            return Err(PlanError::Settings("n_samples = 0".into()));
+            return Err(SettingsError::NoSamples.into());
         }
         let settings = self.settings.clone();
         settings.validate()?;
         if settings.projection_space == ProjectionSpace::Spline && self.codec.is_none() {
-            return Err(PlanError::Settings(
-                "projection_space = spline needs a spline model; this one is a grid model".into(),
-            ));
+            return Err(SettingsError::SplineProjectionOfGridModel.into());
         }
         let tau = settings.prior_scale;
         let stochastic = settings.solver.is_stochastic();
         let g = self.bridge.diffusion();
         match settings.form {
             DriftForm::Sde if !stochastic => {
-                return Err(PlanError::Settings(
-                    "the SDE form needs a stochastic solver (euler_maruyama, stochastic_heun)"
-                        .into(),
-                ))
+                return Err(SettingsError::SdeNeedsStochasticSolver.into())
             }
             DriftForm::ProbabilityFlow | DriftForm::PaperAlgorithm1 if stochastic => {
-                return Err(PlanError::Settings(
-                    "a stochastic solver needs the SDE form".into(),
-                ))
+                return Err(SettingsError::StochasticSolverNeedsSde.into())
             }
             // With g = 0 (the baselines' deterministic paths) the score term ½g² s_θ vanishes
             // and the SDE is the ODE, so a model without a score can run it: the harness gives
             // every method of a benchmark the same sampler, stochastic or not.
             DriftForm::Sde | DriftForm::PaperAlgorithm1 if self.score.is_none() && g != 0.0 => {
-                return Err(PlanError::Settings(format!(
-                    "the {:?} form needs a score network at diffusion g = {g}; this model has none",
-                    settings.form
-                )))
+                return Err(SettingsError::NoScoreNetwork {
+                    form: settings.form,
+                    diffusion: g,
+                }
+                .into())
             }
             _ => {}
         }
@@ -597,7 +600,7 @@ impl Planner {
                 if report.is_ok() {
                     motions[i] = projected.motions.row_vec(i);
                 }
-                projection[i] = Some(report.map_err(|e| e.to_string()));
+                projection[i] = Some(report);
             }
         }
         let t_projected = Instant::now();
@@ -614,11 +617,13 @@ impl Planner {
         let mut repaired = vec![false; b];
         let mut verdicts = Vec::with_capacity(b);
         let mut projected_verdicts = Vec::with_capacity(b);
+        let mut repair_errors = Vec::with_capacity(b);
         for (i, outcome) in outcomes.into_iter().enumerate() {
             if let Some(o) = outcome {
                 projected_verdicts.push(o.projected);
                 verdicts.push(o.verdict);
                 repaired[i] = o.repaired;
+                repair_errors.push(o.error);
             }
         }
         let motions = MotionBatch::from_rows(layout, &motions)?;
@@ -633,6 +638,7 @@ impl Planner {
             verdicts,
             projection,
             repaired,
+            repair_errors,
             solver: solution.stats,
             score_evals,
             timing: PlanTiming {
@@ -670,6 +676,8 @@ struct RepairOutcome {
     verdict: SampleVerdict,
     /// Whether the motion returned is a repair.
     repaired: bool,
+    /// Why the repair failed, when one was tried and failed.
+    error: Option<RepairError>,
 }
 
 /// Judges one projected motion and, when it collides and `settings.repair` is on, replaces it
@@ -692,15 +700,23 @@ fn repair_sample(
         projected,
         verdict: projected,
         repaired: false,
+        error: None,
     };
     if !settings.repair || projected.collision_free {
         return Ok(Some(outcome));
     }
-    let Some(fixed) = env.repair(layout, m, settings.repair_weight) else {
-        return Ok(Some(outcome));
+    let fixed = match env.repair(layout, m, settings.repair_weight) {
+        Ok(fixed) => fixed,
+        Err(e) => {
+            outcome.error = Some(e);
+            return Ok(Some(outcome));
+        }
     };
     let fixed_verdict = judge(&fixed)?;
     if !fixed_verdict.success() {
+        outcome.error = Some(RepairError::Rejected {
+            verdict: fixed_verdict,
+        });
         return Ok(Some(outcome));
     }
     *m = fixed;
@@ -721,7 +737,7 @@ fn repair_sample(
                 outcome.verdict = limited_verdict;
                 break;
             }
-            let Some(again) = env.repair(layout, &limited, settings.repair_weight) else {
+            let Ok(again) = env.repair(layout, &limited, settings.repair_weight) else {
                 break;
             };
             candidate = again;

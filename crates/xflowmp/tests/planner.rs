@@ -104,6 +104,7 @@ fn plans_hit_the_task_stay_in_bounds_and_every_sample_is_reported() {
     assert_eq!(plan.verdicts.len(), 12, "every sample drawn gets a verdict");
     assert_eq!(plan.raw_verdicts.len(), 12);
     assert_eq!(plan.projected_verdicts.len(), 12);
+    assert_eq!(plan.repair_errors.len(), 12);
     for i in 0..12 {
         let m = plan.motions.row_vec(i);
         assert_eq!(position(&layout, &m, 0), [task.start[0], task.start[1]]);
@@ -120,6 +121,17 @@ fn plans_hit_the_task_stay_in_bounds_and_every_sample_is_reported() {
             "projection of sample {i}: {:?}",
             plan.projection[i]
         );
+        if let Some(e) = &plan.repair_errors[i] {
+            assert!(
+                !plan.repaired[i],
+                "sample {i}: a failed repair replaces nothing"
+            );
+            assert!(
+                !plan.projected_verdicts[i].collision_free,
+                "only collisions are repaired"
+            );
+            assert!(!e.to_string().is_empty());
+        }
         if plan.repaired[i] {
             assert!(
                 plan.verdicts[i].success(),
@@ -223,12 +235,50 @@ fn bad_tasks_and_settings_are_typed_errors() {
         p.plan(&outside, 2, 0),
         Err(PlanError::InvalidEndpoint { which: "goal", .. })
     ));
-    assert!(matches!(p.plan(&good, 0, 0), Err(PlanError::Settings(_))));
+    assert!(matches!(
+        p.plan(&good, 0, 0),
+        Err(PlanError::Settings(SettingsError::NoSamples))
+    ));
     p.settings.form = DriftForm::Sde; // with the default ODE solver
-    assert!(matches!(p.plan(&good, 2, 0), Err(PlanError::Settings(_))));
+    assert!(matches!(
+        p.plan(&good, 2, 0),
+        Err(PlanError::Settings(SettingsError::SdeNeedsStochasticSolver))
+    ));
     p.settings.form = DriftForm::ProbabilityFlow;
     p.settings.solver = SolverConfig::EulerMaruyama { steps: 4 };
-    assert!(matches!(p.plan(&good, 2, 0), Err(PlanError::Settings(_))));
+    assert!(matches!(
+        p.plan(&good, 2, 0),
+        Err(PlanError::Settings(SettingsError::StochasticSolverNeedsSde))
+    ));
+    p.settings.projection_space = ProjectionSpace::Spline;
+    p.settings.solver = SolverConfig::Rk4 { steps: 2 };
+    assert!(matches!(
+        p.plan(&good, 2, 0),
+        Err(PlanError::Settings(
+            SettingsError::SplineProjectionOfGridModel
+        ))
+    ));
+    p.settings.projection_space = ProjectionSpace::Grid;
+    let three_dof = CheckerEnvironment::new(
+        xflowmp_world::ShelfChecker::gen3().unwrap(),
+        Normaliser::from_bounds(&[-1.0; 7], &[1.0; 7], 1.0).unwrap(),
+        "seven joints",
+    );
+    let e = planner(SamplerSettings::default())
+        .with_environment(Box::new(three_dof))
+        .err()
+        .expect("a 7-dof world for a 2-dof model");
+    assert!(
+        matches!(
+            e,
+            PlanError::Settings(SettingsError::DimensionMismatch {
+                environment_dof: 7,
+                model_dof: 2,
+                ..
+            })
+        ),
+        "{e}"
+    );
     p.settings.solver = SolverConfig::Rk4 { steps: 0 };
     assert!(matches!(p.plan(&good, 2, 0), Err(PlanError::Integrate(_))));
     assert!(Planner::load(
@@ -254,7 +304,7 @@ fn a_model_without_score_cannot_use_the_sde() {
     .unwrap();
     assert!(matches!(
         p.plan(&f.tasks[0], 2, 0),
-        Err(PlanError::Settings(_))
+        Err(PlanError::Settings(SettingsError::NoScoreNetwork { .. }))
     ));
 }
 
