@@ -1,4 +1,4 @@
-//! Couplings of noise and data minibatches: which `x0` is paired with which `x1` (SPEC §3).
+//! Couplings of noise and data minibatches: which `x0` is paired with which `x1` (design §3).
 //!
 //! * independent: `(x0_i, x1_i)` as drawn;
 //! * exact minibatch OT (Tong et al. 2023): the assignment minimising `Σ_i ‖x0_i − x1_σ(i)‖²`,

@@ -1,7 +1,7 @@
 //! # xflowmp-bridge
 //!
 //! The bridge mathematics of XFlowMP and of the three flow-matching baselines it is compared
-//! with (SPEC §3). A bridge is
+//! with (design §3). A bridge is
 //!
 //! * a [`Coupling`] of noise and data minibatches `(x0, x1)`, over the whole batch or only
 //!   within each task ([`CouplingScope`]),

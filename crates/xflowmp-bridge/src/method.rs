@@ -1,11 +1,11 @@
-//! The four planners of SPEC §3 as named presets of coupling, mean path and noise schedule.
+//! The four planners of design §3 as named presets of coupling, mean path and noise schedule.
 
 use std::fmt;
 use std::str::FromStr;
 
 use crate::{BridgeError, Coupling, CouplingScope, MeanPath, NoiseSchedule, FM_SIGMA_MIN};
 
-/// XFlowMP's default bridge diffusion σ (SPEC §3; tuned later on validation data).
+/// XFlowMP's default bridge diffusion σ (design §3; tuned later on validation data).
 pub const XFLOWMP_DEFAULT_SIGMA: f64 = 1.0;
 /// XFlowMP's default interpolant order k (the paper's Eq. 13 uses all three noise parts).
 pub const XFLOWMP_DEFAULT_ORDER: u8 = 3;
@@ -76,7 +76,7 @@ impl FromStr for Method {
     }
 }
 
-/// The parts of a bridge for a method, with the SPEC's defaults.
+/// The parts of a bridge for a method, with the defaults of design §3.
 pub(crate) fn preset_parts(method: Method) -> (Coupling, MeanPath, NoiseSchedule, bool) {
     match method {
         Method::Fm => (

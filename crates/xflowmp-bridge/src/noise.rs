@@ -1,4 +1,4 @@
-//! Noise schedules `σ_s` of the bridges (SPEC §3).
+//! Noise schedules `σ_s` of the bridges (design §3).
 
 use crate::BridgeError;
 
@@ -69,7 +69,7 @@ impl NoiseSchedule {
         }
     }
 
-    /// The diffusion `g` of the sampling SDE `dx = [v + ½ g² s_θ] ds + g dW` (SPEC §3): `σ` for
+    /// The diffusion `g` of the sampling SDE `dx = [v + ½ g² s_θ] ds + g dW` (design §3): `σ` for
     /// the Brownian bridge and the constant schedule, `0` for none.
     pub fn diffusion(&self) -> f64 {
         match *self {

@@ -1,4 +1,4 @@
-//! Mean paths `μ_s(x0, x1)` with `μ_0 = x0`, `μ_1 = x1` (SPEC §3).
+//! Mean paths `μ_s(x0, x1)` with `μ_0 = x0`, `μ_1 = x1` (design §3).
 //!
 //! Every path here is linear in its inputs, so it is described, per channel, by four
 //! coefficients: `μ = a(s)·x0 + b(s)·x1 + e(s)·x0_q̇ + f(s)·x0_q̈`, where the last two read the
@@ -10,7 +10,7 @@ use xflowmp_motion::{Channel, MotionLayout};
 
 use crate::{BridgeError, Real};
 
-/// `σ_min` of flow matching (Lipman et al. 2022), the SPEC's default.
+/// `σ_min` of flow matching (Lipman et al. 2022), the default of design §3.
 pub const FM_SIGMA_MIN: f64 = 1e-4;
 
 /// A mean path between noise `x0` (at `s = 0`) and data `x1` (at `s = 1`).

@@ -1,6 +1,6 @@
 //! What the motion-field network outputs, and how that output becomes the drift `v_θ`.
 //!
-//! The loss is always the velocity loss `‖v_θ − u‖²` of SPEC §3; only the *parameterisation*
+//! The loss is always the velocity loss `‖v_θ − u‖²` of design §3; only the *parameterisation*
 //! of `v_θ` changes. With [`FieldParam::Data`] the network predicts the data end point `x̂1`
 //! and the drift is the affine map
 //!
@@ -29,7 +29,7 @@ pub const DATA_PARAM_GAP: f64 = 0.05;
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum FieldParam {
-    /// The output is the drift `v_θ` itself (SPEC §3's letter).
+    /// The output is the drift `v_θ` itself (design §3's letter).
     #[default]
     Velocity,
     /// The output is `x̂1`; `v_θ = A(s') x_s + B(s') x̂1` with `s' = min(s, 1 − gap)`.

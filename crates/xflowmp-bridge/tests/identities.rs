@@ -1,4 +1,4 @@
-//! The identities of SPEC §3, for every method, as property tests, plus hand-computed values.
+//! The identities of design §3, for every method, as property tests, plus hand-computed values.
 
 use approx::assert_relative_eq;
 use proptest::prelude::*;

@@ -1,4 +1,4 @@
-//! Which sampling SDE keeps the bridge's marginals (SPEC §3)?
+//! Which sampling SDE keeps the bridge's marginals (design §3)?
 //!
 //! A linear-Gaussian case: x0 ~ N(0, 1), x1 ~ N(m1, v1), independent coupling, linear mean path,
 //! Brownian-bridge noise σ_s = g √(s(1−s)). The marginals p_s are Gaussian, so the marginal drift

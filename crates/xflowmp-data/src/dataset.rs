@@ -2,7 +2,7 @@
 //! stored as one safetensors file.
 //!
 //! Tensors (row-major, little-endian), for each split `s ∈ {train, test}`:
-//! * `s.motions` f32 `[N, L, 3d]`: motions `[q, q̇, q̈]` in normalised units (SPEC §2);
+//! * `s.motions` f32 `[N, L, 3d]`: motions `[q, q̇, q̈]` in normalised units (design §2);
 //! * `s.task_of` i64 `[N]`: the task index of each motion;
 //! * `s.route` i64 `[N]`: the route class of each motion within its task (experts of one task
 //!   with the same number took the same way around the obstacles);

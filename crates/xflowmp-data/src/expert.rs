@@ -15,7 +15,7 @@
 //!    ([`parametrise`]) and smoothed by SQP ([`smooth_sqp`]): minimum acceleration
 //!    `Σ‖Δ²q‖² + w‖q − q_ref‖²`, endpoints fixed, workspace bounds, and linearised obstacle
 //!    half-spaces `∇φ(q̄_l)·q_l ≥ δ + b − φ(q̄_l) + ∇φ(q̄_l)·q̄_l` added round after round until
-//!    the trajectory passes the collision check of SPEC §8.
+//!    the trajectory passes the collision check of design §8.
 
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -1,4 +1,4 @@
-//! The Kinova Gen3 shelf benchmark data (SPEC §8): experts in joint space (7-D), from
+//! The Kinova Gen3 shelf benchmark data (design §8): experts in joint space (7-D), from
 //! configurations near the home posture to the pre-grasp configuration of a shelf cell.
 //!
 //! * The experts are planned in the world's [`ShelfChecker`] (`xflowmp-world`: the shelf
@@ -15,7 +15,7 @@
 //!   of the stored positions, the same rule as the stored velocity channel). The dataset's `T`
 //!   is the configured duration, lengthened to `T*` (rounded up to 0.1 s) when that is larger,
 //!   and an error when `T*` exceeds the configured maximum. Stored normalised motions do not
-//!   depend on `T` (SPEC §2: `q̃' = T q̇/r = dq̃/du`); only the normaliser's duration does.
+//!   depend on `T` (design §2: `q̃' = T q̇/r = dq̃/du`); only the normaliser's duration does.
 
 use std::path::PathBuf;
 
@@ -46,7 +46,7 @@ pub const DURATION_STEP: f64 = 0.1;
 /// The Gen3's links reach at most about 1.1 m from a joint axis, so a joint-space step of
 /// `0.02` rad moves no collision sphere more than about 2 cm: with the smoother's 1 cm buffer
 /// above the 1 cm margin this resolution does not miss a box corner in practice (the final
-/// check of SPEC §8 is done on every expert anyway). Routes whose Hausdorff distance is below
+/// check of design §8 is done on every expert anyway). Routes whose Hausdorff distance is below
 /// `0.35` rad (≈ 20°) go the same way around the boards.
 pub fn shelf_expert_config() -> ExpertConfig {
     ExpertConfig {
@@ -325,7 +325,7 @@ impl KinovaShelfConfig {
 
     /// Generates the dataset in `checker`'s scene (parallel over tasks with rayon;
     /// deterministic, see the [module docs](self)). Every stored expert passes, after
-    /// rounding to `f32` and denormalising, the collision check of SPEC §8 and the joint
+    /// rounding to `f32` and denormalising, the collision check of design §8 and the joint
     /// limits, and respects the velocity limits for the dataset's `T`.
     pub fn generate_with(&self, checker: &ShelfChecker) -> Result<Dataset, DataError> {
         let scene = checker.scene();
@@ -397,7 +397,7 @@ impl KinovaShelfConfig {
         Ok(t)
     }
 
-    /// The check of SPEC §8 and the joint limits on what is actually stored: normalised `f32`
+    /// The check of design §8 and the joint limits on what is actually stored: normalised `f32`
     /// positions `q` (as `f64`), denormalised.
     fn check_stored(
         &self,

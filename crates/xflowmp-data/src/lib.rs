@@ -1,6 +1,6 @@
 //! # xflowmp-data
 //!
-//! The demonstrations every xflowmp planner learns from and is judged against (SPEC §8). The
+//! The demonstrations every xflowmp planner learns from and is judged against (design §8). The
 //! worlds they are planned in (environments, collision checking, RRT-Connect, timing, SQP
 //! smoothing) are `xflowmp-world`'s; this crate makes the data sets.
 //!
@@ -20,7 +20,7 @@
 //! * SHA-256 digests of files and configurations ([`hash`]): the LASA wheel's check, the
 //!   weights an ablation row was measured on, the cache's file names.
 //!
-//! All motions are stored in the normalised units of SPEC §2: positions `q̃ = (q − c)/r`,
+//! All motions are stored in the normalised units of design §2: positions `q̃ = (q − c)/r`,
 //! derivatives with respect to normalised time `u = t/T`, computed as finite differences of the
 //! position channel (step `Δu = 1/(L−1)`), so `q̇` and `q̈` are consistent with `q`.
 

@@ -41,7 +41,7 @@ pub struct PointMassConfig {
     pub experts_per_task: usize,
     /// Duration `T` of a motion in seconds (metadata for converting back to physical time).
     pub duration: f64,
-    /// Minimum start–goal distance (SPEC §8: more than 1.0).
+    /// Minimum start–goal distance (design §8: more than 1.0).
     pub min_distance: f64,
     /// Extra clearance beyond the margin asked of sampled starts and goals, so the smoother has
     /// room to keep its buffer near the endpoints.

@@ -1,4 +1,4 @@
-//! The Kinova Gen3 shelf data: every stored expert passes the checks of SPEC §8 in physical
+//! The Kinova Gen3 shelf data: every stored expert passes the checks of design §8 in physical
 //! units, the duration respects the Gen3 velocity limits (and is the shortest that does, on
 //! the 0.1 s grid), generation is byte-reproducible, the checker's gradient is exact.
 
@@ -13,7 +13,7 @@ use xflowmp_motion::{Channel, MotionLayout, Normaliser};
 use xflowmp_world::checker::first_collision;
 use xflowmp_world::prelude::*;
 
-/// Gen3 velocity limits of SPEC §8 (rad/s), written out so the test does not trust the URDF.
+/// Gen3 velocity limits of design §8 (rad/s), written out so the test does not trust the URDF.
 const V_MAX: [f64; 7] = [1.3963, 1.3963, 1.3963, 1.3963, 1.2218, 1.2218, 1.2218];
 
 fn checker() -> &'static ShelfChecker {
@@ -62,7 +62,7 @@ fn checker_matches_the_scene() {
     assert_eq!(c.dof(), 7);
     assert_eq!(c.margin(), scene.config().margin);
     let tau = std::f64::consts::TAU;
-    // Continuous joints 1, 3, 5, 7 are planned within ±2π; SPEC §8's ranges for the others.
+    // Continuous joints 1, 3, 5, 7 are planned within ±2π; design §8's ranges for the others.
     let expect = [tau, 2.24, tau, 2.57, tau, 2.09, tau];
     for (j, e) in expect.iter().enumerate() {
         assert!((c.upper()[j] - e).abs() < 1e-9, "joint {j}");
@@ -209,7 +209,7 @@ fn every_expert_is_free_within_limits_and_hits_its_task() {
             // Exactly the task's endpoints (the same f32 numbers).
             assert_eq!(positions(&lay, &m, 0), task.start);
             assert_eq!(positions(&lay, &m, lay.len - 1), task.goal);
-            // SPEC §8's check (5 interpolated points per segment, clearance > margin, inside
+            // design §8's check (5 interpolated points per segment, clearance > margin, inside
             // the joint limits) on the physical joint positions.
             let q: Vec<f64> = (0..lay.len)
                 .flat_map(|l| norm.denormalise_position(&positions(&lay, &m, l)).unwrap())

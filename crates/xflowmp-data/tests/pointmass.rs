@@ -39,7 +39,7 @@ fn twenty_random_tasks_give_valid_diverse_experts() {
         assert_eq!(experts.len(), 5, "task {k}");
         for e in experts {
             assert_eq!(e.positions.len(), cfg.len * 2);
-            // SPEC §8 check, independently of the planner's own verdict.
+            // design §8 check, independently of the planner's own verdict.
             assert!(
                 trajectory_is_free(&env, &e.positions).unwrap(),
                 "task {k} collides"

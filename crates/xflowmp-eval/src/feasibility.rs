@@ -3,7 +3,7 @@ use xflowmp_motion::{Channel, MotionLayout, Task};
 use crate::EvalError;
 
 /// A motion succeeds only when its last position is within this distance (normalised units)
-/// of the goal (SPEC §9: the paper's 10/10 criterion).
+/// of the goal (design §9: the paper's 10/10 criterion).
 pub const GOAL_TOLERANCE: f64 = 0.01;
 
 /// What an environment must answer about a motion (flat, normalised units). It is the

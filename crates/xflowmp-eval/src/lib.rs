@@ -1,6 +1,6 @@
 //! # xflowmp-eval
 //!
-//! The metrics of SPEC §9, computed in the normalised units of SPEC §2 (positions in `[-1, 1]`,
+//! The metrics of design §9, computed in the normalised units of design §2 (positions in `[-1, 1]`,
 //! time `u ∈ [0, 1]`): every report built on these must say so.
 //!
 //! * [`mmd`]: maximum mean discrepancy (paper Eq. 14, biased estimator) with a Gaussian kernel

@@ -2,7 +2,7 @@ use xflowmp_motion::{diff, Channel, MotionLayout};
 
 use crate::EvalError;
 
-/// Bandwidths `a` of the Gaussian kernel mixture of the MMD (SPEC §9).
+/// Bandwidths `a` of the Gaussian kernel mixture of the MMD (design §9).
 pub const MMD_BANDWIDTHS: [f64; 5] = [0.01, 0.1, 1.0, 10.0, 100.0];
 
 /// The flattened position channel `(q_0, …, q_{L−1})` (`L·d` numbers) of a flat motion.

@@ -46,7 +46,7 @@ pub trait Diffusion<T: Real> {
 
 /// Additive noise with one scale for every component: `g(s, x) = σ(s)`.
 ///
-/// For XFlowMP's sampling SDE `dx = [v_θ + ½σ² s_θ] ds + σ dW` (SPEC §3) this is
+/// For XFlowMP's sampling SDE `dx = [v_θ + ½σ² s_θ] ds + σ dW` (design §3) this is
 /// `ScalarDiffusion(|_| σ)`.
 #[derive(Debug, Clone, Copy)]
 pub struct ScalarDiffusion<G>(pub G);

@@ -1,6 +1,6 @@
 //! # xflowmp-integrate
 //!
-//! The solvers that carry noise to motions along a learned field (SPEC §3, §6). They know nothing
+//! The solvers that carry noise to motions along a learned field (design §3, §6). They know nothing
 //! of networks: they integrate a batched [`VectorField`] `f(s, x) = dx/ds` over flow time
 //! `s ∈ [s0, s1]` (noise at 0, data at 1), and for SDEs a [`Diffusion`] `g`, over one flat state
 //! holding the whole batch (`B × L·3d` numbers for a motion batch).

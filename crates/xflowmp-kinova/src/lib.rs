@@ -1,6 +1,6 @@
 //! # xflowmp-kinova
 //!
-//! The Kinova Gen3 7-DoF benchmark of xflowmp (SPEC §8), in the style of openrr's `k`:
+//! The Kinova Gen3 7-DoF benchmark of xflowmp (design §8), in the style of openrr's `k`:
 //!
 //! * [`urdf`]: a serial [`Chain`] read from any URDF with `urdf-rs` (the Gen3 is embedded as
 //!   [`GEN3_URDF`]); continuous joints are planned within `±2π`;

@@ -1,4 +1,4 @@
-//! The Kinova Gen3 shelf benchmark (SPEC §8): a shelf of boxes in front of the robot, a small
+//! The Kinova Gen3 shelf benchmark (design §8): a shelf of boxes in front of the robot, a small
 //! block in every cell, planning modes = shelf cells, pre-grasp goals by IK.
 //!
 //! World frame = robot base frame: x forward, z up, floor at `z = 0`. The shelf stands at

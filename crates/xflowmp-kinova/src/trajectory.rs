@@ -112,7 +112,7 @@ impl JointMotion {
         )
     }
 
-    /// From a flat motion in normalised units (SPEC §2): denormalised with `normaliser`, whose
+    /// From a flat motion in normalised units (design §2): denormalised with `normaliser`, whose
     /// duration `T` gives the time axis.
     pub fn from_normalised(
         normaliser: &Normaliser,

@@ -1,4 +1,4 @@
-//! Forward kinematics and Jacobian of the Kinova Gen3 against SPEC §8 and finite differences.
+//! Forward kinematics and Jacobian of the Kinova Gen3 against design §8 and finite differences.
 
 use approx::assert_abs_diff_eq;
 use proptest::prelude::*;
@@ -13,7 +13,7 @@ fn gen3() -> Chain {
 fn fk_at_zero_matches_kinova_table() {
     let pose = gen3().end_pose(&[0.0; 7]).unwrap();
     let p = pose.translation.vector;
-    // SPEC §8: (0, −0.02486, 1.18738) m, given to 1e-5 m.
+    // design §8: (0, −0.02486, 1.18738) m, given to 1e-5 m.
     assert_abs_diff_eq!(p.x, 0.0, epsilon = 1e-5);
     assert_abs_diff_eq!(p.y, -0.02486, epsilon = 1e-5);
     assert_abs_diff_eq!(p.z, 1.18738, epsilon = 1e-5);
@@ -26,10 +26,10 @@ fn fk_at_zero_matches_kinova_table() {
 }
 
 #[test]
-#[allow(clippy::approx_constant)] // 0.4342 is the SPEC's coordinate, not log10(e)
+#[allow(clippy::approx_constant)] // 0.4342 is design §8.3's coordinate, not log10(e)
 fn fk_at_home_matches_kinova_table() {
     let p = gen3().end_pose(&GEN3_HOME).unwrap().translation.vector;
-    // SPEC §8: "about (0.4561, 0.0020, 0.4342)", four decimals; we get (0.456100, 0.001987,
+    // design §8: "about (0.4561, 0.0020, 0.4342)", four decimals; we get (0.456100, 0.001987,
     // 0.434190).
     assert_abs_diff_eq!(p.x, 0.4561, epsilon = 1e-4);
     assert_abs_diff_eq!(p.y, 0.0020, epsilon = 1e-4);

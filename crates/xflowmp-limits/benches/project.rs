@@ -1,4 +1,4 @@
-//! Projection cost per motion and for a batch of 25, and one smoothing (SQP) solve (SPEC §7 targets: L = 256, d = 2 < 10 ms;
+//! Projection cost per motion and for a batch of 25, and one smoothing (SQP) solve (design §7 targets: L = 256, d = 2 < 10 ms;
 //! d = 7 < 30 ms; L = 1000, d = 2 < 60 ms).
 //!
 //! The motions are noisy curves in normalised units (a straight line plus a slow wiggle plus

@@ -1,10 +1,10 @@
 //! # xflowmp-limits
 //!
-//! The post-hoc dynamic-limit step of xflowmp (SPEC §7), and the general smoothing QP the
+//! The post-hoc dynamic-limit step of xflowmp (design §7), and the general smoothing QP the
 //! expert planner reuses.
 //!
 //! * [`Limits`]: per-coordinate position bounds, `v_max`, `a_max`, optional `j_max`, with
-//!   [`Limits::normalised`] the one conversion from physical to normalised units (SPEC §2).
+//!   [`Limits::normalised`] the one conversion from physical to normalised units (design §2).
 //! * [`Projector`]: the post-hoc projection of generated motions (normalised units, step
 //!   `Δu`): `q = argmin ‖q − q̂‖²` subject to `q_0 = start`, `q_{L−1} = goal`, the position
 //!   bounds and `|D₁q| ≤ v_max`, `|D₂q| ≤ a_max` (optionally `|D₃q| ≤ j_max`), each coordinate a

@@ -11,7 +11,7 @@ use crate::LimitsError;
 ///   `|q⃛_j| ≤ j_max_j` (each `> 0`; `+∞` means no limit).
 ///
 /// The units are those of the positions and of the time step the limits are used with: physical
-/// units (metres or radians, seconds) for a robot description, normalised units (SPEC §2) inside
+/// units (metres or radians, seconds) for a robot description, normalised units (design §2) inside
 /// the [`Projector`](crate::Projector). [`Limits::normalised`] is the one place that converts.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Limits {
@@ -217,7 +217,7 @@ impl Limits {
         Ok(limits)
     }
 
-    /// The same limits in the normalised units of SPEC §2, given the normaliser `(c, r, T)`:
+    /// The same limits in the normalised units of design §2, given the normaliser `(c, r, T)`:
     ///
     /// `lower' = (lower − c)/r`, `upper' = (upper − c)/r`, `v' = T·v_max/r`,
     /// `a' = T²·a_max/r`, `j' = T³·j_max/r`,

@@ -15,7 +15,7 @@ use crate::{DiffOperator, Limits, LimitsError, SolveStatus, Violations};
 /// J(q) = ‖q − q̂‖² + w_v ‖D₁q − q̂'‖² + w_a ‖D₂q − q̂''‖²
 /// ```
 ///
-/// With both weights zero (the default) the projection is the Euclidean one of SPEC §7. With
+/// With both weights zero (the default) the projection is the Euclidean one of design §7. With
 /// positive weights and the generated `q̂', q̂''` channels as targets it finds the dynamically
 /// consistent motion closest to the whole generated state `[q̂, q̂', q̂'']`: where each channel's
 /// error is independent Gaussian with standard deviation `σ_c`, the weights `σ_q²/σ_c²` make it
@@ -119,7 +119,7 @@ struct CoordinateTargets {
     acceleration: Vec<f64>,
 }
 
-/// A prepared projector for motions of one layout `(L, d)` in normalised units (SPEC §2,
+/// A prepared projector for motions of one layout `(L, d)` in normalised units (design §2,
 /// step `Δu = 1/(L−1)`):
 ///
 /// ```text

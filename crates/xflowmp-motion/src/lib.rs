@@ -1,6 +1,6 @@
 //! # xflowmp-motion
 //!
-//! The shared vocabulary of every xflowmp layer (SPEC §2):
+//! The shared vocabulary of every xflowmp layer (design §2):
 //!
 //! * a **motion** is `x = [q, q̇, q̈]`, an `L × 3d` array stored *channels last*: row `l` of the
 //!   horizon holds `q_l` (d numbers), then `q̇_l`, then `q̈_l`; flattened row-major it is a

@@ -1,6 +1,6 @@
 use crate::{Channel, MotionError, MotionLayout};
 
-/// The normaliser of SPEC §2: per coordinate a centre `c` and radius `r`, and a duration `T`.
+/// The normaliser of design §2: per coordinate a centre `c` and radius `r`, and a duration `T`.
 ///
 /// * positions `q̃ = (q − c)/r`, into `[-1, 1]` for `q` inside the bounds `[c − r, c + r]`;
 /// * velocities with respect to normalised time `u = t/T`: `q̃' = T q̇ / r`;

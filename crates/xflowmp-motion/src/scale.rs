@@ -2,7 +2,7 @@ use crate::{Channel, MotionBatch, MotionError, MotionLayout};
 
 /// Per-channel scales of the model space: the networks see `[q, q̇/s_v, q̈/s_a]`.
 ///
-/// In the normalised units of SPEC §2 expert accelerations are one to two orders of magnitude
+/// In the normalised units of design §2 expert accelerations are one to two orders of magnitude
 /// larger than positions (a rest-to-rest motion over `u ∈ [0, 1]` has `|q̈| ~ 20`), so an
 /// unweighted regression loss spends itself on the acceleration channel and leaves the
 /// position field unlearned. Dividing each derivative channel by its RMS over the training set

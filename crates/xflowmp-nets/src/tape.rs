@@ -3,7 +3,7 @@
 //! dfdx provides the tape ([`OwnedTape`]), the gradient store ([`Gradients`]) and
 //! `backward()`; the forward and backward arithmetic of each layer are the explicit kernels of
 //! [`crate::kernels`]. Each op records one backward closure that takes the input gradients out of
-//! the store, *adds* its contribution (never overwrites: SPEC §5's slice trap) and puts them back.
+//! the store, *adds* its contribution (never overwrites: design §5's slice trap) and puts them back.
 //!
 //! Why not dfdx modules: dfdx 0.13 parameters must have compile-time shapes
 //! (`TensorOptions` is `#[non_exhaustive]` with `ConstShape`-only constructors), which rules out
@@ -218,7 +218,7 @@ where
         )
     }
 
-    /// Mean-squared loss of SPEC §3 in its stable form:
+    /// Mean-squared loss of design §3 in its stable form:
     /// `𝓛 = mean_{i,k} (v_ik − u_ik)² + mean_{i,k} (σ_i ŝ_ik + ε_ik)²`; either term may be absent
     /// (the motion field and the score network share no weights, so each can be
     /// back-propagated on its own tape). Returns the loss act (one element) and the two terms.

@@ -1,6 +1,6 @@
 //! The collision-checker abstraction every planner of xflowmp is generic over (the expert
 //! planner, the learned planner's checks, guidance and repair), and the trajectory check of
-//! SPEC §8.
+//! design §8.
 //!
 //! A checker knows its dimension `d`, box bounds `[lower, upper]` (workspace or joint limits), a
 //! margin `δ`, and a clearance `φ(q)` (signed distance to the nearest obstacle, in whatever
@@ -12,7 +12,7 @@
 use crate::WorldError;
 
 /// Number of points interpolated strictly inside each segment of a trajectory by the collision
-/// check of SPEC §8 (MPD's protocol).
+/// check of design §8 (MPD's protocol).
 pub const INTERPOLATED_POINTS: usize = 5;
 
 /// What the planner needs to know about a robot among obstacles.
@@ -123,7 +123,7 @@ pub fn segment_is_free<C: CollisionChecker + ?Sized>(
     })
 }
 
-/// The trajectory check of SPEC §8 on positions stored row by row (`L × d`, flat): every
+/// The trajectory check of design §8 on positions stored row by row (`L × d`, flat): every
 /// waypoint and [`INTERPOLATED_POINTS`] equally spaced points strictly inside every segment must
 /// be free (inside the bounds, clearance above the margin). Returns the index of the first
 /// segment (or final waypoint) in collision, `None` when the trajectory is free.

@@ -1,4 +1,4 @@
-//! The three RobotPointMass environments of SPEC §8 (from MPD / torch_robotics): a point robot
+//! The three RobotPointMass environments of design §8 (from MPD / torch_robotics): a point robot
 //! in the workspace `[-1, 1]²` among circles (radius 0.125) and boxes (0.2 × 0.2), margin 0.01.
 
 use serde::{Deserialize, Serialize};
@@ -9,7 +9,7 @@ use crate::{CollisionChecker, Obstacle, WorldError};
 pub const CIRCLE_RADIUS: f64 = 0.125;
 /// Full side of every RobotPointMass box.
 pub const BOX_SIDE: f64 = 0.2;
-/// Collision margin of SPEC §8.
+/// Collision margin of design §8.
 pub const MARGIN: f64 = 0.01;
 
 const DENSE_CIRCLES: [[f64; 2]; 16] = [

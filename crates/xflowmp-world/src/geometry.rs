@@ -1,4 +1,4 @@
-//! Exact signed distances of the obstacle primitives of RobotPointMass (SPEC §8): balls
+//! Exact signed distances of the obstacle primitives of RobotPointMass (design §8): balls
 //! (circles in 2-D) and axis-aligned boxes, in any dimension.
 //!
 //! Signed distance `φ(p)`: positive outside, zero on the surface, negative inside (minus the

@@ -5,7 +5,7 @@
 //! the data sets (`xflowmp-data`) and the learned planner (`xflowmp`) build on it.
 //!
 //! * One collision-checking trait ([`CollisionChecker`]): dimension, box bounds, margin `δ`,
-//!   clearance `φ(q)` and its gradient; the trajectory check of SPEC §8 and the endpoint check
+//!   clearance `φ(q)` and its gradient; the trajectory check of design §8 and the endpoint check
 //!   over any checker ([`checker`]).
 //! * **RobotPointMass**: the three 2-D environments ([`EnvKind`], [`Env2D`]) with exact signed
 //!   distances ([`Obstacle`]).

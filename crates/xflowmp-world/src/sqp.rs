@@ -5,7 +5,7 @@
 //! smoother) or minimum change of shape `Σ‖Δ²(q − q_ref)‖² + w‖q − q_ref‖²` ([`repair_sqp`]),
 //! within the bounds and linearised obstacle half-spaces
 //! `∇φ(q̄_l)·q_l ≥ δ + b − φ(q̄_l) + ∇φ(q̄_l)·q̄_l` added round after round until the motion
-//! passes the collision check of SPEC §8. The `_within_velocity` variants also hold velocity
+//! passes the collision check of design §8. The `_within_velocity` variants also hold velocity
 //! limits in every QP. Settings: [`RepairConfig`].
 
 use xflowmp_limits::{Endpoints, HalfSpace, Limits, SmoothingProblem, Smoothness};
@@ -15,7 +15,7 @@ use crate::{CollisionChecker, RepairConfig, WorldError};
 
 /// SQP smoothing of a collision-free reference `q_ref` (`L × d` flat) with endpoints fixed
 /// (formulas in the [module docs](self)). Returns the first iterate that passes the collision
-/// check of SPEC §8, or an error after `cfg.sqp_rounds` rounds.
+/// check of design §8, or an error after `cfg.sqp_rounds` rounds.
 ///
 /// Half-spaces accumulate over rounds. Each linearises the signed distance of the nearest
 /// obstacle, which is convex for a convex obstacle, so a half-space never cuts away a point

@@ -1,6 +1,6 @@
 //! Diagnostic: how far do RobotPointMass samples go into obstacles, at each stage? For the first
 //! tasks of the training or the test split, the shipped weights plan 25 samples with their
-//! recorded settings; per sample, the deepest penetration `min_l φ(q_l) − δ` (SPEC §8's signed
+//! recorded settings; per sample, the deepest penetration `min_l φ(q_l) − δ` (design §8's signed
 //! distance less the margin; negative = in collision) of the raw motion, of the raw motion
 //! low-passed by a moving average (its white noise removed), of the projected motion, and of the
 //! experts. Separates "the network's routes cut through obstacles" from "the projection pushes

@@ -8,7 +8,7 @@
 //! sample whose final verdict is not a success it prints
 //!
 //! * the verdicts of the raw, projected and final motion, and whether the repair replaced it;
-//! * the deepest `φ − δ` (m; negative: in collision) over SPEC §8's check points (waypoints and
+//! * the deepest `φ − δ` (m; negative: in collision) over design §8's check points (waypoints and
 //!   `INTERPOLATED_POINTS` per segment) with the link sphere and the obstacle box, or the
 //!   self-collision pair, there; the number of colliding segments (and final waypoint);
 //! * the largest joint-limit excess (rad) and velocity ratio `max |q̇_j|/v_j` (joint, sample);

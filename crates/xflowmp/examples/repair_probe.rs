@@ -2,7 +2,7 @@
 //! JSON (RobotPointMass, physical units) and, for each sample as it left the projection
 //! (`projected_motions`, else `motions`), runs the experts' SQP from the sample, the
 //! deviation-smoothing repair SQP and the detour repair, and prints the rounds and the
-//! jerkiness TJ of SPEC §9 of each result (the point mass's positions are already normalised).
+//! jerkiness TJ of design §9 of each result (the point mass's positions are already normalised).
 //!
 //! `cargo run --release -p xflowmp --example repair_probe -- plan.json [weight] [rounds]`
 use xflowmp_motion::{Channel, MotionLayout};

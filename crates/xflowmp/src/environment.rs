@@ -14,7 +14,7 @@ use crate::{PlanError, RepairError, SettingsError};
 /// configurations are in normalised units; an implementation converts as it needs.
 ///
 /// The motion-level checks are the evaluation layer's [`SampleChecker`]
-/// ([`SampleChecker::is_collision_free`]: SPEC §8's check of the whole motion;
+/// ([`SampleChecker::is_collision_free`]: design §8's check of the whole motion;
 /// [`SampleChecker::is_within_limits`]: the position and any dynamic limits), so an environment
 /// is judged directly: `judge_sample(env, …)` with `env: &dyn Environment`.
 pub trait Environment: SampleChecker + Send + Sync {
@@ -124,7 +124,7 @@ impl<C: CollisionChecker + Send + Sync> CheckerEnvironment<C> {
         self
     }
 
-    /// Also judges physical velocities `|q̇_{l,j}| = |q̃'_{l,j}|·r_j/T ≤ v_max_j` (SPEC §2's
+    /// Also judges physical velocities `|q̇_{l,j}| = |q̃'_{l,j}|·r_j/T ≤ v_max_j` (design §2's
     /// normalised velocity channel converted back).
     pub fn with_velocity_limits(mut self, v_max: Vec<f64>) -> Result<Self, PlanError> {
         if v_max.len() != self.checker.dof() || v_max.iter().any(|v| v.is_nan() || *v <= 0.0) {

@@ -3,7 +3,7 @@ use xflowmp_integrate::{SolverConfig, TimeGrid};
 pub use crate::guidance::Guidance;
 use crate::PlanError;
 
-/// Which drift the sampler integrates (SPEC §3).
+/// Which drift the sampler integrates (design §3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DriftForm {
@@ -22,7 +22,7 @@ pub enum DriftForm {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ProjectionSpace {
-    /// The `L − 2` free grid samples of each coordinate (SPEC §7).
+    /// The `L − 2` free grid samples of each coordinate (design §7).
     #[default]
     Grid,
     /// A spline model's `K − 2` free coefficients of each coordinate: the same objective and
@@ -62,7 +62,7 @@ pub struct SamplerSettings {
     /// `‖q − q̂‖² + β‖D₁q − q̂'‖²/s_v² + β‖D₂q − q̂''‖²/s_a²` with the generated velocity and
     /// acceleration channels as targets and the model's channel scales `s_v, s_a`
     /// ([`xflowmp_limits::StateTracking::from_channel_scales`]). `0` projects the positions
-    /// alone (SPEC §7). The default is 1: on the RobotPointMass validation split (Tsit45) it
+    /// alone (design §7). The default is 1: on the RobotPointMass validation split (Tsit45) it
     /// gave MMD 1.447, TJ 7.6e3 against 1.590, 2.3e4 for β = 0 (`docs/ablation-rpm-xflowmp.md`;
     /// β = 0.1 and 10 were worse on MMD). Files recorded before this field existed read it as `0`.
     #[serde(default)]

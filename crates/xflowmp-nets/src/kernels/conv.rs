@@ -5,7 +5,7 @@
 //! `cols[(b,o), κ·C_in + ci] = x[b, o·stride + κ − pad, ci]` of shape `(B·L_out) × (K·C_in)`.
 //! Backward: `∂W += colsᵀ ∂Y`, `∂bias += 1ᵀ ∂Y`, `∂cols = ∂Y Wᵀ`, and col2im scatters (adds)
 //! `∂cols` back into `∂X`. Hand-written because dfdx 0.13 has no Conv1D on stable and building
-//! one from overlapping slices gets the input gradient wrong (SPEC §5).
+//! one from overlapping slices gets the input gradient wrong (design §5).
 
 use super::matmul::{matmul, View};
 use super::Par;

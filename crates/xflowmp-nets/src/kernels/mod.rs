@@ -3,7 +3,7 @@
 //!
 //! Every array is row-major and channels last: an activation is `(B, L, C)` with flat index
 //! `(b·L + l)·C + c`. Backward functions *add* into their gradient buffers (several consumers of
-//! one tensor accumulate; overwriting is the dfdx slice trap of SPEC §5).
+//! one tensor accumulate; overwriting is the dfdx slice trap of design §5).
 
 pub mod conv;
 pub mod elementwise;
