@@ -10,7 +10,7 @@ use crate::{
     BridgeError, Coupling, CouplingScope, FieldParam, MeanPath, Method, NoiseSchedule, Real,
 };
 
-/// How far flow time is kept from 0 and 1 where a term divides by `s(1−s)` (SPEC §3).
+/// How far flow time is kept from 0 and 1 where a term divides by `s(1−s)` (design §3).
 pub const S_CLAMP: f64 = 1e-5;
 
 /// A bridge between noise (`s = 0`) and data (`s = 1`).
@@ -86,7 +86,7 @@ fn check_finite<T: Real>(what: &'static str, v: &[T]) -> Result<(), BridgeError>
 }
 
 impl Bridge {
-    /// The SPEC §3 preset of a method. The baselines couple batch-wide, as published;
+    /// The design §3 preset of a method. The baselines couple batch-wide, as published;
     /// XFlowMP couples within each task (see [`CouplingScope`] for why).
     pub fn preset(method: Method) -> Self {
         let (coupling, path, noise, score_head) = preset_parts(method);
@@ -436,6 +436,54 @@ impl Bridge {
                 self.coupling.pair(&x0, x1.mat(), rng)?
             }
         };
+        self.batch_of_pairs(layout, &x0, x1.mat(), pairs, rng)
+    }
+
+    /// A training minibatch of given pairs: row `i` of `x0` (noise, or the start of a flow)
+    /// goes with row `i` of `x1`, no coupling. For reflow (Liu et al. 2023): the pairs
+    /// `(z0, z1)` are a trained flow's own start and end states, and a field trained on their
+    /// interpolants is straighter, so fewer solver steps reach the same end points. Draws
+    /// `s ~ U[S_CLAMP, 1 − S_CLAMP]` and `ε ~ N(0, I)` per pair as
+    /// [`Bridge::training_batch_in_tasks`] does.
+    pub fn training_batch_from_pairs<R: Rng + ?Sized>(
+        &self,
+        x0: &MotionBatch,
+        x1: &MotionBatch,
+        rng: &mut R,
+    ) -> Result<TrainingBatch, BridgeError> {
+        self.validate()?;
+        let (b, layout) = (x1.batch(), x1.layout());
+        if b == 0 {
+            return Err(BridgeError::EmptyBatch("training data"));
+        }
+        if x0.layout() != layout || x0.batch() != b {
+            return Err(BridgeError::ShapeMismatch {
+                what: "the starts paired with the training data",
+                expected: b * layout.width(),
+                got: x0.batch() * x0.layout().width(),
+            });
+        }
+        x0.check_finite("paired starts x0")?;
+        x1.check_finite("training data x1")?;
+        self.batch_of_pairs(
+            layout,
+            x0.mat(),
+            x1.mat(),
+            (0..b).map(|i| (i, i)).collect(),
+            rng,
+        )
+    }
+
+    /// The training batch of `pairs` `(i, j)`: noise row `i` of `x0` with data row `j` of `x1`.
+    fn batch_of_pairs<R: Rng + ?Sized>(
+        &self,
+        layout: MotionLayout,
+        x0: &Mat<f32>,
+        x1: &Mat<f32>,
+        pairs: Vec<(usize, usize)>,
+        rng: &mut R,
+    ) -> Result<TrainingBatch, BridgeError> {
+        let (b, w) = (pairs.len(), layout.width());
         let mut out = TrainingBatch {
             data_index: Vec::with_capacity(b),
             s: Vec::with_capacity(b),
@@ -451,7 +499,7 @@ impl Bridge {
             let s = rng.gen_range(S_CLAMP..=1.0 - S_CLAMP);
             for col in 0..w {
                 a[col] = x0[(i, col)];
-                c[col] = x1.mat()[(j, col)];
+                c[col] = x1[(j, col)];
                 e[col] = rng.sample(StandardNormal);
             }
             let (sigma, lambda) = self.fill(&layout, s, &a, &c, &e, &mut xs, &mut u, None);

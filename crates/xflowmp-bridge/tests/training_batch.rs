@@ -193,3 +193,57 @@ fn batch_wide_ot_skews_the_noise_a_task_trains_with() {
     // 320 draws of N(0, 1): the mean has sd 0.056.
     assert!(task.abs() < 0.25, "task-scoped shift {task}");
 }
+
+#[test]
+fn given_pairs_are_interpolated_row_by_row_without_a_coupling() {
+    // FM's path with x0 given: x_s = (1 − (1 − σ_min)s) x0 + s x1, drift x1 − (1 − σ_min) x0
+    // (σ_s = 0, so ε does not enter), for row i of x0 with row i of x1.
+    let x1 = data(6);
+    let lay = x1.layout();
+    let rows: Vec<Vec<f32>> = (0..6)
+        .map(|i| {
+            (0..lay.width())
+                .map(|k| ((i + 2 * k) % 5) as f32 - 2.0)
+                .collect()
+        })
+        .collect();
+    let x0 = MotionBatch::from_rows(lay, &rows).unwrap();
+    let b = Bridge::preset(Method::Fm);
+    let t = b
+        .training_batch_from_pairs(&x0, &x1, &mut ChaCha8Rng::seed_from_u64(5))
+        .unwrap();
+    assert_eq!(t.data_index, [0, 1, 2, 3, 4, 5]);
+    let sigma_min = 1e-4f64;
+    for i in 0..6 {
+        let s = f64::from(t.s[i]);
+        for k in 0..lay.width() {
+            let (a, c) = (f64::from(x0.mat()[(i, k)]), f64::from(x1.mat()[(i, k)]));
+            let xs = (1.0 - (1.0 - sigma_min) * s) * a + s * c;
+            let u = c - (1.0 - sigma_min) * a;
+            assert!(
+                (f64::from(t.x_s[(i, k)]) - xs).abs() < 1e-5,
+                "x_s row {i} col {k}"
+            );
+            assert!(
+                (f64::from(t.drift[(i, k)]) - u).abs() < 1e-5,
+                "drift row {i} col {k}"
+            );
+        }
+    }
+    // The same seed, the same batch; starts of another shape are refused.
+    let again = b
+        .training_batch_from_pairs(&x0, &x1, &mut ChaCha8Rng::seed_from_u64(5))
+        .unwrap();
+    assert_eq!(again.x_s, t.x_s);
+    let short = MotionBatch::from_rows(lay, &rows[..5]).unwrap();
+    assert!(matches!(
+        b.training_batch_from_pairs(&short, &x1, &mut ChaCha8Rng::seed_from_u64(5)),
+        Err(BridgeError::ShapeMismatch { .. })
+    ));
+    let mut nan = rows.clone();
+    nan[2][3] = f32::NAN;
+    let nan = MotionBatch::from_rows(lay, &nan).unwrap();
+    assert!(b
+        .training_batch_from_pairs(&nan, &x1, &mut ChaCha8Rng::seed_from_u64(5))
+        .is_err());
+}

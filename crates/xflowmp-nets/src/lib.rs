@@ -1,9 +1,9 @@
 //! # xflowmp-nets
 //!
-//! The neural networks of XFlowMP (SPEC §4–5): a FiLM-conditioned temporal U-Net over
+//! The neural networks of XFlowMP (design §4–5): a FiLM-conditioned temporal U-Net over
 //! channels-last motions `(B, L, 3d)`, used both as motion field `v_θ(x_s, s | 𝒯)` and as score
 //! network `s_θ(x_s, s | 𝒯)`; its training on bridge batches with the loss
-//! `𝓛 = mean ‖v_θ − u‖² + mean ‖σ_s s_θ + ε‖²` (SPEC §3), Adam, gradient clipping, an EMA of the
+//! `𝓛 = mean ‖v_θ − u‖² + mean ‖σ_s s_θ + ε‖²` (design §3), Adam, gradient clipping, an EMA of the
 //! weights and resumable checkpoints; self-describing safetensors files; and [`FastNet`], the
 //! tape-free forward pass the sampler calls.
 //!
@@ -34,14 +34,14 @@ pub use io::{Model, CHECKSUM_KEY, MAX_LEN};
 pub use network::Network;
 pub use optim::{AdamConfig, LrSchedule};
 pub use real::Real;
-pub use source::{task_ids, BatchSource, MemorySource};
+pub use source::{task_ids, BatchSource, MemorySource, PairedSource};
 pub use train::{StepStats, TrainConfig, Trainer};
 
 /// The types most users need.
 pub mod prelude {
     pub use crate::{
         Activation, ArchPreset, BatchSource, FastNet, LrSchedule, MemorySource, Model, NetError,
-        Network, StepStats, TrainConfig, Trainer, UNetConfig,
+        Network, PairedSource, StepStats, TrainConfig, Trainer, UNetConfig,
     };
 }
 #[cfg(test)]

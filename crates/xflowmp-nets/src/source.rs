@@ -18,6 +18,18 @@ pub trait BatchSource {
         size: usize,
         rng: &mut dyn RngCore,
     ) -> Result<(MotionBatch, Vec<Task>), NetError>;
+
+    /// A minibatch of `size` motions `x1`, their tasks, and the starts `x0` each must be
+    /// interpolated from: `None` (the default) lets the bridge draw noise and couple it by its
+    /// method; a [`PairedSource`] gives them (reflow).
+    fn paired_batch(
+        &mut self,
+        size: usize,
+        rng: &mut dyn RngCore,
+    ) -> Result<(Option<MotionBatch>, MotionBatch, Vec<Task>), NetError> {
+        let (x1, tasks) = self.batch(size, rng)?;
+        Ok((None, x1, tasks))
+    }
 }
 
 /// Group ids of tasks: `ids[i] == ids[j]` exactly when `tasks[i]` and `tasks[j]` are the same
@@ -150,6 +162,97 @@ impl BatchSource for MemorySource {
             tasks.push(self.tasks[j].clone());
         }
         Ok((out, tasks))
+    }
+}
+
+/// Pairs `(z0, z1)` and their tasks, drawn uniformly with replacement: the start and end
+/// states of a trained flow's own integrations, for reflow (Liu et al. 2023), where the bridge
+/// interpolates each `z1` from its own `z0` instead of from fresh, coupled noise.
+#[derive(Debug, Clone)]
+pub struct PairedSource {
+    starts: MotionBatch,
+    ends: MotionBatch,
+    tasks: Vec<Task>,
+}
+
+impl PairedSource {
+    /// A source of the pairs `(starts[i], ends[i])` of task `tasks[i]`.
+    pub fn new(starts: MotionBatch, ends: MotionBatch, tasks: Vec<Task>) -> Result<Self, NetError> {
+        if ends.is_empty() {
+            return Err(NetError::Source("no pairs".into()));
+        }
+        if starts.layout() != ends.layout() || starts.batch() != ends.batch() {
+            return Err(NetError::shape(
+                "pair starts (one per end, same layout)",
+                ends.batch() * ends.layout().width(),
+                starts.batch() * starts.layout().width(),
+            ));
+        }
+        if tasks.len() != ends.batch() {
+            return Err(NetError::shape(
+                "tasks (one per pair)",
+                ends.batch(),
+                tasks.len(),
+            ));
+        }
+        for (batch, what) in [(&starts, "pair starts"), (&ends, "pair ends")] {
+            batch
+                .check_finite(what)
+                .map_err(|e| NetError::Source(e.to_string()))?;
+        }
+        Ok(Self {
+            starts,
+            ends,
+            tasks,
+        })
+    }
+
+    /// Number of pairs.
+    pub fn len(&self) -> usize {
+        self.tasks.len()
+    }
+
+    /// Whether the source is empty (never, by construction).
+    pub fn is_empty(&self) -> bool {
+        self.tasks.is_empty()
+    }
+}
+
+impl BatchSource for PairedSource {
+    fn layout(&self) -> MotionLayout {
+        self.ends.layout()
+    }
+
+    fn batch(
+        &mut self,
+        size: usize,
+        rng: &mut dyn RngCore,
+    ) -> Result<(MotionBatch, Vec<Task>), NetError> {
+        let (_, ends, tasks) = self.paired_batch(size, rng)?;
+        Ok((ends, tasks))
+    }
+
+    fn paired_batch(
+        &mut self,
+        size: usize,
+        rng: &mut dyn RngCore,
+    ) -> Result<(Option<MotionBatch>, MotionBatch, Vec<Task>), NetError> {
+        if size == 0 {
+            return Err(NetError::Source("batch size 0".into()));
+        }
+        let layout = self.ends.layout();
+        let mut starts = MotionBatch::zeros(layout, size);
+        let mut ends = MotionBatch::zeros(layout, size);
+        let mut tasks = Vec::with_capacity(size);
+        for i in 0..size {
+            let j = rng.gen_range(0..self.tasks.len());
+            for k in 0..layout.width() {
+                starts.mat_mut()[(i, k)] = self.starts.mat()[(j, k)];
+                ends.mat_mut()[(i, k)] = self.ends.mat()[(j, k)];
+            }
+            tasks.push(self.tasks[j].clone());
+        }
+        Ok((Some(starts), ends, tasks))
     }
 }
 

@@ -227,6 +227,30 @@ impl Trainer {
         Ok(self)
     }
 
+    /// Starts the field network from `field`'s weights instead of the seed's initialisation,
+    /// e.g. a reflow student from its teacher's field (the EMA starts there too, and the
+    /// optimiser afresh). `field` must have this trainer's architecture. Only before the first
+    /// step: a trainer that has stepped keeps its weights.
+    pub fn with_field_weights(mut self, field: &Network<f32>) -> Result<Self, NetError> {
+        if self.step > 0 {
+            return Err(NetError::Config(format!(
+                "the field's starting weights can only be set before training (at step {})",
+                self.step
+            )));
+        }
+        if field.config() != self.field.config() {
+            return Err(NetError::Config(format!(
+                "starting weights of another architecture: {:?}, the trainer's {:?}",
+                field.config(),
+                self.field.config()
+            )));
+        }
+        self.field = Network::from_params(self.field.unet().clone(), field.params().to_vec())?;
+        self.ema_field = self.field.params().to_vec();
+        self.adam_field = Adam::new(self.cfg.adam, self.field.params());
+        Ok(self)
+    }
+
     /// The space of the training states.
     pub fn space(&self) -> MotionSpace {
         self.space
@@ -356,7 +380,7 @@ impl Trainer {
                 self.layout
             )));
         }
-        let (x1, tasks) = source.batch(self.cfg.batch_size, &mut self.rng)?;
+        let (x0, x1, tasks) = source.paired_batch(self.cfg.batch_size, &mut self.rng)?;
         if x1.layout() != self.layout {
             return Err(NetError::Source(format!(
                 "batch layout {:?} differs from the trainer's {:?}",
@@ -371,11 +395,17 @@ impl Trainer {
                 tasks.len(),
             ));
         }
-        let ids = crate::source::task_ids(&tasks);
-        let tb = self
-            .bridge
-            .training_batch_in_tasks(&x1, Some(&ids), &mut self.rng)
-            .map_err(|e| NetError::Bridge(e.to_string()))?;
+        let tb = match &x0 {
+            Some(x0) => self
+                .bridge
+                .training_batch_from_pairs(x0, &x1, &mut self.rng),
+            None => {
+                let ids = crate::source::task_ids(&tasks);
+                self.bridge
+                    .training_batch_in_tasks(&x1, Some(&ids), &mut self.rng)
+            }
+        }
+        .map_err(|e| NetError::Bridge(e.to_string()))?;
         let tb_tasks: Vec<Task> = tb.data_index.iter().map(|&j| tasks[j].clone()).collect();
         let xs = rows(&tb.x_s);
         // Data parameterisation: v_θ = A x_s + B x̂1, so the loss ‖v_θ − u‖² regresses B x̂1

@@ -448,3 +448,123 @@ fn score_term_only_where_the_method_has_one() {
         .loss
         .is_finite());
 }
+
+#[test]
+fn reflow_pairs_are_learned_where_fresh_noise_leaves_a_floor() {
+    // The same 8 motions as ends, once with fixed starts (a PairedSource: each end is a
+    // function of its start, so the field can fit the pairs' straight lines) and once from
+    // fresh noise (a MemorySource: the drift target x1 − x0 keeps the noise's variance).
+    let layout = MotionLayout::new(16, 2).unwrap();
+    let (ends, tasks) = dataset(layout, 8, 3.0)
+        .batch(
+            8,
+            &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(2),
+        )
+        .unwrap();
+    let starts = MotionBatch::from_mat(
+        layout,
+        Mat::from_fn(8, layout.width(), |i, k| {
+            (((i * 31 + k * 17) % 23) as f32 / 11.5 - 1.0) * 1.7
+        }),
+    )
+    .unwrap();
+    let arch = UNetConfig::preset(ArchPreset::Tiny, layout, 0);
+    let last_loss = |source: &mut dyn BatchSource| {
+        let mut tr = Trainer::new(
+            &arch,
+            Bridge::preset(Method::Fm),
+            layout,
+            None,
+            quiet(3, 32, 1e-2),
+        )
+        .unwrap();
+        tr.train_until(source, 600, None).unwrap();
+        let log = tr.log();
+        log[log.len() - 50..].iter().map(|x| x.loss).sum::<f64>() / 50.0
+    };
+    let mut paired = PairedSource::new(starts.clone(), ends.clone(), tasks.clone()).unwrap();
+    // A student started from a trained field begins where that field is, and only before it
+    // has stepped; weights of another architecture are refused.
+    let mut teacher = Trainer::new(
+        &arch,
+        Bridge::preset(Method::Fm),
+        layout,
+        None,
+        quiet(4, 8, 1e-2),
+    )
+    .unwrap();
+    teacher.train_until(&mut paired, 5, None).unwrap();
+    let student = Trainer::new(
+        &arch,
+        Bridge::preset(Method::Fm),
+        layout,
+        None,
+        quiet(5, 8, 1e-2),
+    )
+    .unwrap()
+    .with_field_weights(&teacher.model().field)
+    .unwrap();
+    assert_eq!(
+        student.model().field.params(),
+        teacher.model().field.params()
+    );
+    assert_eq!(
+        student.ema_model().unwrap().field.params(),
+        teacher.model().field.params()
+    );
+    assert!(
+        teacher.with_field_weights(&student.model().field).is_err(),
+        "after training"
+    );
+    let other = UNetConfig::preset(ArchPreset::Default, layout, 0);
+    assert_ne!(other, arch);
+    let wider = Trainer::new(
+        &other,
+        Bridge::preset(Method::Fm),
+        layout,
+        None,
+        quiet(6, 8, 1e-2),
+    )
+    .unwrap();
+    let fresh = Trainer::new(
+        &arch,
+        Bridge::preset(Method::Fm),
+        layout,
+        None,
+        quiet(6, 8, 1e-2),
+    )
+    .unwrap();
+    assert!(fresh.with_field_weights(&wider.model().field).is_err());
+    let mut fresh = MemorySource::new(ends.clone(), tasks.clone()).unwrap();
+    let (paired_loss, fresh_loss) = (last_loss(&mut paired), last_loss(&mut fresh));
+    eprintln!("reflow: paired {paired_loss:.4}, fresh noise {fresh_loss:.4}");
+    assert!(
+        paired_loss * 4.0 < fresh_loss,
+        "paired {paired_loss}, fresh {fresh_loss}"
+    );
+
+    // Every drawn pair is a stored one, with its task.
+    let (x0, x1, drawn) = paired
+        .paired_batch(
+            16,
+            &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(7),
+        )
+        .unwrap();
+    let x0 = x0.expect("a paired source gives the starts");
+    for (i, task) in drawn.iter().enumerate() {
+        assert!(
+            (0..8).any(|j| starts.row_vec(j) == x0.row_vec(i)
+                && ends.row_vec(j) == x1.row_vec(i)
+                && tasks[j] == *task),
+            "drawn pair {i} is not a stored (start, end, task)"
+        );
+    }
+    // Mismatched inputs are typed errors.
+    assert!(PairedSource::new(starts.clone(), ends.clone(), tasks[..7].to_vec()).is_err());
+    let seven = MotionBatch::from_rows(
+        layout,
+        &(0..7).map(|i| starts.row_vec(i)).collect::<Vec<_>>(),
+    )
+    .unwrap();
+    assert!(PairedSource::new(seven, ends, tasks).is_err());
+}

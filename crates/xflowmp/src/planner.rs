@@ -8,7 +8,9 @@ use rand_distr::StandardNormal;
 use rayon::prelude::*;
 use xflowmp_bridge::{Bridge, DATA_PARAM_GAP};
 use xflowmp_eval::{judge_sample, SampleVerdict};
-use xflowmp_integrate::{integrate, FieldError, RunOptions, ScalarDiffusion, Snapshot, SolveStats};
+use xflowmp_integrate::{
+    integrate, FieldError, RunOptions, ScalarDiffusion, Snapshot, Solution, SolveStats,
+};
 use xflowmp_limits::{Limits, LimitsError, ProjectionReport, Projector, StateTracking};
 use xflowmp_motion::{
     Channel, ChannelScale, MotionBatch, MotionLayout, MotionSpace, Normaliser, SplineCodec, Task,
@@ -148,7 +150,7 @@ fn recorded<T: serde::de::DeserializeOwned>(
 /// (Euclidean or tracking the generated `q̇, q̈`: [`SamplerSettings::derivative_tracking`]) →
 /// checks → SQP repair of samples still in collision (from an RRT detour when the SQP from the
 /// sample stalls) → projection of the repaired motion, alternating with repair up to three
-/// times, so that it also keeps the rate limits (SPEC §3, §4, §7). A repaired motion is kept
+/// times, so that it also keeps the rate limits (design §3, §4, §7). A repaired motion is kept
 /// only when it is feasible.
 pub struct Planner {
     bridge: Bridge,
@@ -355,6 +357,29 @@ impl Planner {
         self.plan_recording(task, n, seed, &[])
     }
 
+    /// Reflow pairs (Liu et al. 2023) of this planner's flow for `task`: `n` starting states
+    /// `z0 = τ z`, `z ~ N(0, I)`, drawn from `seed` as [`Planner::plan`] draws them, and the
+    /// states `z1` the settings' sampler (solver, form, guidance) integrates them to. Both are
+    /// in the networks' model space (`[q, q̇/s_v, q̈/s_a]` on the grid, or a spline model's
+    /// states), taken before anything the planner does after integration (endpoints,
+    /// decoding, projection, repair). A field trained on their straight interpolants
+    /// (`xflowmp_nets::PairedSource`) carries each `z0` to its `z1` along straighter paths, so
+    /// a solver of fewer steps gets there; with guidance on, it also learns the guided ends.
+    pub fn flow_pairs(
+        &mut self,
+        task: &Task,
+        n: usize,
+        seed: u64,
+    ) -> Result<(MotionBatch, MotionBatch), PlanError> {
+        let settings = self.checked_settings(task, n)?;
+        let (x0, solution) = self.integrate_states(task, n, seed, &[], &settings)?;
+        let (layout, w) = (self.state_layout, self.state_layout.width());
+        let batch = |v: &[f32]| {
+            MotionBatch::from_mat(layout, faer::Mat::from_fn(n, w, |i, k| v[i * w + k]))
+        };
+        Ok((batch(&x0)?, batch(&solution.state)?))
+    }
+
     /// [`Planner::plan`], also keeping the integration state at the flow times `snapshots_at`
     /// (for pictures of the evolution from noise to motion).
     pub fn plan_recording(
@@ -365,6 +390,132 @@ impl Planner {
         snapshots_at: &[f64],
     ) -> Result<Plan, PlanError> {
         let t0 = Instant::now();
+        let settings = self.checked_settings(task, n)?;
+        let tracking = self.state_tracking(&settings);
+        let (layout, state_layout) = (self.layout, self.state_layout);
+        let (_, solution) = self.integrate_states(task, n, seed, snapshots_at, &settings)?;
+        let b = n;
+        let tasks = vec![task.clone(); b];
+        let t_integrated = Instant::now();
+        let score_evals = if self.evaluates_score() {
+            solution.stats.field_evals
+        } else {
+            0
+        };
+
+        // The networks work in model space [q, q̇/s_v, q̈/s_a]; everything after is normalised,
+        // and a spline model's states are decoded to grid motions here.
+        let mut state = solution.state;
+        self.channel_scale.from_model(&state_layout, &mut state);
+        set_endpoints(&state_layout, task, &mut state);
+        let state = self.decode_states(state)?;
+        let mut snapshots = solution.snapshots;
+        for snap in &mut snapshots {
+            self.channel_scale
+                .from_model(&state_layout, &mut snap.state);
+            snap.state = self.decode_states(std::mem::take(&mut snap.state))?;
+        }
+        let w = layout.width();
+        let rows: Vec<Vec<f32>> = state.chunks(w).map(<[f32]>::to_vec).collect();
+        let raw = MotionBatch::from_rows(layout, &rows)?;
+        let judge = |m: &[f32]| -> Result<Option<SampleVerdict>, PlanError> {
+            match &self.environment {
+                Some(env) => Ok(Some(judge_sample(env.as_ref(), &layout, task, m)?)),
+                None => Ok(None),
+            }
+        };
+        // Judging is a function of each motion alone, so the samples are judged in parallel.
+        let raw_verdicts: Vec<SampleVerdict> = rows
+            .par_iter()
+            .map(|m| judge(m))
+            .collect::<Result<Vec<_>, _>>()?
+            .into_iter()
+            .flatten()
+            .collect();
+        let t_judged = Instant::now();
+
+        let mut motions = rows.clone();
+        let mut projection = vec![None; b];
+        if settings.project {
+            if tracking != self.projector.tracking() {
+                self.projector = self.projector.clone().with_tracking(tracking)?;
+            }
+            let projector = match (settings.projection_space, &self.codec) {
+                (ProjectionSpace::Spline, Some(codec)) => {
+                    let stale = self
+                        .coefficient_projector
+                        .as_ref()
+                        .is_none_or(|p| p.tracking() != tracking);
+                    if stale {
+                        let grid = self.projector.clone();
+                        self.coefficient_projector = Some(grid.in_spline_space(codec.basis())?);
+                    }
+                    self.coefficient_projector
+                        .as_ref()
+                        .unwrap_or(&self.projector)
+                }
+                _ => &self.projector,
+            };
+            let projected = projector.project_batch(&raw, &tasks)?;
+            for (i, report) in projected.reports.into_iter().enumerate() {
+                if report.is_ok() {
+                    motions[i] = projected.motions.row_vec(i);
+                }
+                projection[i] = Some(report);
+            }
+        }
+        let t_projected = Instant::now();
+        let projected = MotionBatch::from_rows(layout, &motions)?;
+
+        // Samples are repaired independently and the repair is a deterministic function of
+        // the motion (fixed RRT seeds), so running them in parallel changes no result.
+        let environment = self.environment.as_deref();
+        let projector = &self.projector;
+        let outcomes = motions
+            .par_iter_mut()
+            .map(|m| repair_sample(projector, environment, &layout, task, &settings, m))
+            .collect::<Result<Vec<_>, PlanError>>()?;
+        let mut repaired = vec![false; b];
+        let mut verdicts = Vec::with_capacity(b);
+        let mut projected_verdicts = Vec::with_capacity(b);
+        let mut repair_errors = Vec::with_capacity(b);
+        for (i, outcome) in outcomes.into_iter().enumerate() {
+            if let Some(o) = outcome {
+                projected_verdicts.push(o.projected);
+                verdicts.push(o.verdict);
+                repaired[i] = o.repaired;
+                repair_errors.push(o.error);
+            }
+        }
+        let motions = MotionBatch::from_rows(layout, &motions)?;
+        let t_end = Instant::now();
+        Ok(Plan {
+            task: task.clone(),
+            motions,
+            raw,
+            raw_verdicts,
+            projected,
+            projected_verdicts,
+            verdicts,
+            projection,
+            repaired,
+            repair_errors,
+            solver: solution.stats,
+            score_evals,
+            timing: PlanTiming {
+                integrate_s: (t_integrated - t0).as_secs_f64(),
+                project_s: (t_projected - t_judged).as_secs_f64(),
+                repair_s: (t_end - t_projected + (t_judged - t_integrated)).as_secs_f64(),
+                total_s: (t_end - t0).as_secs_f64(),
+            },
+            snapshots,
+        })
+    }
+}
+
+impl Planner {
+    /// The sampler settings, checked against the task, the sample count and the model.
+    fn checked_settings(&self, task: &Task, n: usize) -> Result<SamplerSettings, PlanError> {
         self.validate_task(task)?;
         if n == 0 {
             return Err(SettingsError::NoSamples.into());
@@ -374,7 +525,6 @@ impl Planner {
         if settings.projection_space == ProjectionSpace::Spline && self.codec.is_none() {
             return Err(SettingsError::SplineProjectionOfGridModel.into());
         }
-        let tau = settings.prior_scale;
         let stochastic = settings.solver.is_stochastic();
         let g = self.bridge.diffusion();
         match settings.form {
@@ -396,11 +546,33 @@ impl Planner {
             }
             _ => {}
         }
+        Ok(settings)
+    }
 
+    /// The derivative tracking of the projection and of a spline model's decoding, from the
+    /// settings' weight and the model's channel scales.
+    fn state_tracking(&self, settings: &SamplerSettings) -> StateTracking {
+        let [_, s_v, s_a] = self.channel_scale.scale.map(f64::from);
+        StateTracking::from_channel_scales(settings.derivative_tracking, s_v, s_a)
+    }
+
+    /// Draws the `n` starting states `x0 = τ z`, `z ~ N(0, I)` (seeded by `seed`), and
+    /// integrates the field from them with `settings`' solver, form and guidance: the starts
+    /// and the solution, in the networks' model space (row-major, `n × state width`).
+    fn integrate_states(
+        &mut self,
+        task: &Task,
+        n: usize,
+        seed: u64,
+        snapshots_at: &[f64],
+        settings: &SamplerSettings,
+    ) -> Result<(Vec<f32>, Solution<f32>), PlanError> {
+        let tau = settings.prior_scale;
+        let stochastic = settings.solver.is_stochastic();
+        let g = self.bridge.diffusion();
         // A spline model's states are decoded with the projection's derivative tracking: the
         // control points that also follow the generated derivative channels.
-        let [_, s_v, s_a] = self.channel_scale.scale.map(f64::from);
-        let tracking = StateTracking::from_channel_scales(settings.derivative_tracking, s_v, s_a);
+        let tracking = self.state_tracking(settings);
         let want = [tracking.velocity, tracking.acceleration];
         if let Some(codec) = self.codec.as_ref().filter(|c| c.tracking() != want) {
             self.codec = Some(codec.clone().with_tracking(want[0], want[1])?);
@@ -535,124 +707,9 @@ impl Planner {
             seed,
             opts,
         )?;
-        let t_integrated = Instant::now();
-        let score_evals = if self.evaluates_score() {
-            solution.stats.field_evals
-        } else {
-            0
-        };
-
-        // The networks work in model space [q, q̇/s_v, q̈/s_a]; everything after is normalised,
-        // and a spline model's states are decoded to grid motions here.
-        let mut state = solution.state;
-        self.channel_scale.from_model(&state_layout, &mut state);
-        set_endpoints(&state_layout, task, &mut state);
-        let state = self.decode_states(state)?;
-        let mut snapshots = solution.snapshots;
-        for snap in &mut snapshots {
-            self.channel_scale
-                .from_model(&state_layout, &mut snap.state);
-            snap.state = self.decode_states(std::mem::take(&mut snap.state))?;
-        }
-        let w = layout.width();
-        let rows: Vec<Vec<f32>> = state.chunks(w).map(<[f32]>::to_vec).collect();
-        let raw = MotionBatch::from_rows(layout, &rows)?;
-        let judge = |m: &[f32]| -> Result<Option<SampleVerdict>, PlanError> {
-            match &self.environment {
-                Some(env) => Ok(Some(judge_sample(env.as_ref(), &layout, task, m)?)),
-                None => Ok(None),
-            }
-        };
-        // Judging is a function of each motion alone, so the samples are judged in parallel.
-        let raw_verdicts: Vec<SampleVerdict> = rows
-            .par_iter()
-            .map(|m| judge(m))
-            .collect::<Result<Vec<_>, _>>()?
-            .into_iter()
-            .flatten()
-            .collect();
-        let t_judged = Instant::now();
-
-        let mut motions = rows.clone();
-        let mut projection = vec![None; b];
-        if settings.project {
-            if tracking != self.projector.tracking() {
-                self.projector = self.projector.clone().with_tracking(tracking)?;
-            }
-            let projector = match (settings.projection_space, &self.codec) {
-                (ProjectionSpace::Spline, Some(codec)) => {
-                    let stale = self
-                        .coefficient_projector
-                        .as_ref()
-                        .is_none_or(|p| p.tracking() != tracking);
-                    if stale {
-                        let grid = self.projector.clone();
-                        self.coefficient_projector = Some(grid.in_spline_space(codec.basis())?);
-                    }
-                    self.coefficient_projector
-                        .as_ref()
-                        .unwrap_or(&self.projector)
-                }
-                _ => &self.projector,
-            };
-            let projected = projector.project_batch(&raw, &tasks)?;
-            for (i, report) in projected.reports.into_iter().enumerate() {
-                if report.is_ok() {
-                    motions[i] = projected.motions.row_vec(i);
-                }
-                projection[i] = Some(report);
-            }
-        }
-        let t_projected = Instant::now();
-        let projected = MotionBatch::from_rows(layout, &motions)?;
-
-        // Samples are repaired independently and the repair is a deterministic function of
-        // the motion (fixed RRT seeds), so running them in parallel changes no result.
-        let environment = self.environment.as_deref();
-        let projector = &self.projector;
-        let outcomes = motions
-            .par_iter_mut()
-            .map(|m| repair_sample(projector, environment, &layout, task, &settings, m))
-            .collect::<Result<Vec<_>, PlanError>>()?;
-        let mut repaired = vec![false; b];
-        let mut verdicts = Vec::with_capacity(b);
-        let mut projected_verdicts = Vec::with_capacity(b);
-        let mut repair_errors = Vec::with_capacity(b);
-        for (i, outcome) in outcomes.into_iter().enumerate() {
-            if let Some(o) = outcome {
-                projected_verdicts.push(o.projected);
-                verdicts.push(o.verdict);
-                repaired[i] = o.repaired;
-                repair_errors.push(o.error);
-            }
-        }
-        let motions = MotionBatch::from_rows(layout, &motions)?;
-        let t_end = Instant::now();
-        Ok(Plan {
-            task: task.clone(),
-            motions,
-            raw,
-            raw_verdicts,
-            projected,
-            projected_verdicts,
-            verdicts,
-            projection,
-            repaired,
-            repair_errors,
-            solver: solution.stats,
-            score_evals,
-            timing: PlanTiming {
-                integrate_s: (t_integrated - t0).as_secs_f64(),
-                project_s: (t_projected - t_judged).as_secs_f64(),
-                repair_s: (t_end - t_projected + (t_judged - t_integrated)).as_secs_f64(),
-                total_s: (t_end - t0).as_secs_f64(),
-            },
-            snapshots,
-        })
+        Ok((x0, solution))
     }
-}
 
-impl Planner {
     /// Row-major states (normalised units) as grid motions: themselves for a grid model, the
     /// decoded splines of a spline model (whose endpoints are its end control points).
     fn decode_states(&self, states: Vec<f32>) -> Result<Vec<f32>, PlanError> {

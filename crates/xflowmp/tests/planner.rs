@@ -524,3 +524,47 @@ fn the_prior_scale_scales_the_starting_noise_and_old_records_read_as_one() {
     let read: SamplerSettings = serde_json::from_value(old).unwrap();
     assert_eq!(read.prior_scale, 1.0);
 }
+
+#[test]
+fn flow_pairs_are_the_plans_own_starts_and_integrated_ends() {
+    let f = fixture();
+    let mut p = planner(SamplerSettings::default());
+    let task = &f.tasks[1];
+    let (z0, z1) = p.flow_pairs(task, 6, 11).unwrap();
+    assert_eq!((z0.batch(), z1.batch()), (6, 6));
+    assert_eq!(
+        z0.layout(),
+        p.layout(),
+        "a grid model's states are grid motions"
+    );
+    // The same seed, the same pairs; the plan of that seed ends where they end. The position
+    // channel's model scale is 1 and the plan sets only the endpoints after integration, so
+    // the interior positions agree exactly.
+    let (again0, again1) = p.flow_pairs(task, 6, 11).unwrap();
+    assert!(again0.mat() == z0.mat() && again1.mat() == z1.mat());
+    let plan = p.plan(task, 6, 11).unwrap();
+    let layout = p.layout();
+    for i in 0..6 {
+        let (end, raw) = (z1.row_vec(i), plan.raw.row_vec(i));
+        for l in 1..LEN - 1 {
+            assert_eq!(
+                position(&layout, &end, l),
+                position(&layout, &raw, l),
+                "sample {i}, l {l}"
+            );
+        }
+    }
+    // The starts are the prior's draws: τ z with z standard normal.
+    let tau = p.settings.prior_scale as f32;
+    let draws: Vec<f32> = (0..6).flat_map(|i| z0.row_vec(i)).collect();
+    let mean = draws.iter().sum::<f32>() / draws.len() as f32;
+    let var = draws.iter().map(|x| (x - mean).powi(2)).sum::<f32>() / draws.len() as f32;
+    assert!(
+        mean.abs() < 0.05 * tau && (var / (tau * tau) - 1.0).abs() < 0.1,
+        "{mean} {var}"
+    );
+    assert!(matches!(
+        p.flow_pairs(task, 0, 0),
+        Err(PlanError::Settings(SettingsError::NoSamples))
+    ));
+}

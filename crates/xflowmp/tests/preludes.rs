@@ -29,7 +29,7 @@ use all::{
     JointMotion, JointTrajectory, KinError, KinovaShelfConfig, LasaConfig, LasaShape, Layer,
     LimitKind, Limits, LimitsError, LrSchedule, MeanPath, MemorySource, Method, Model, MotionBatch,
     MotionError, MotionLayout, MotionSpace, NetError, Network, NoiseSchedule, Normaliser, Obstacle,
-    OrientedBox, Plan, PlanError, Planner, Point3, PointMassConfig, ProjectionReport,
+    OrientedBox, PairedSource, Plan, PlanError, Planner, Point3, PointMassConfig, ProjectionReport,
     ProjectionSpace, Projector, Real, RepairConfig, RrtConfig, RunOptions, SampleChecker,
     SampleVerdict, SamplerSettings, ScalarDiffusion, Scene, ShelfChecker, ShelfConfig,
     SmoothingProblem, SmoothingSolution, Smoothness, Snapshot, Solution, SolveStats, SolveStatus,
