@@ -10,7 +10,7 @@ use pyo3::exceptions::{PyException, PyFileNotFoundError, PyTypeError, PyValueErr
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyTuple, PyType};
-use xflowmp::PlanError;
+use xflowmp::{PlanError, SettingsError};
 
 /// The exception classes, in the order they are made (a base before its subclasses).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -29,8 +29,24 @@ pub enum Kind {
     InvalidTask,
     /// `PlanError::InvalidEndpoint`.
     InvalidEndpoint,
-    /// `PlanError::Settings`.
+    /// `PlanError::Settings`: the base of the `SettingsError` variants below.
     Settings,
+    /// `SettingsError::BadRecord`.
+    BadRecord,
+    /// `SettingsError::DimensionMismatch`.
+    DimensionMismatch,
+    /// `SettingsError::NoSamples`.
+    NoSamples,
+    /// `SettingsError::SplineProjectionOfGridModel`.
+    SplineProjectionOfGridModel,
+    /// `SettingsError::SdeNeedsStochasticSolver`.
+    SdeNeedsStochasticSolver,
+    /// `SettingsError::StochasticSolverNeedsSde`.
+    StochasticSolverNeedsSde,
+    /// `SettingsError::NoScoreNetwork`.
+    NoScoreNetwork,
+    /// `SettingsError::VelocityLimits`.
+    VelocityLimits,
     /// `PlanError::InvalidSetting`.
     InvalidSetting,
     /// `xflowmp_world::WorldError` (`PlanError::World`).
@@ -64,7 +80,7 @@ enum Base {
 
 impl Kind {
     /// Every class, bases first.
-    pub const ALL: [Kind; 18] = [
+    pub const ALL: [Kind; 26] = [
         Kind::Xflowmp,
         Kind::Argument,
         Kind::Shape,
@@ -73,6 +89,14 @@ impl Kind {
         Kind::InvalidTask,
         Kind::InvalidEndpoint,
         Kind::Settings,
+        Kind::BadRecord,
+        Kind::DimensionMismatch,
+        Kind::NoSamples,
+        Kind::SplineProjectionOfGridModel,
+        Kind::SdeNeedsStochasticSolver,
+        Kind::StochasticSolverNeedsSde,
+        Kind::NoScoreNetwork,
+        Kind::VelocityLimits,
         Kind::InvalidSetting,
         Kind::World,
         Kind::Bridge,
@@ -127,7 +151,47 @@ impl Kind {
             Kind::Settings => (
                 "SettingsError",
                 &[Own(Kind::Xflowmp), Value],
-                "A setting that cannot work (zero samples, a solver the model cannot run): PlanError::Settings.",
+                "Settings that cannot work together, or a bad record in the weights: PlanError::Settings (xflowmp::SettingsError).",
+            ),
+            Kind::BadRecord => (
+                "BadRecordError",
+                &[Own(Kind::Settings)],
+                "A JSON record of the weights file (sampler settings, limits) does not parse: SettingsError::BadRecord.",
+            ),
+            Kind::DimensionMismatch => (
+                "DimensionMismatchError",
+                &[Own(Kind::Settings)],
+                "The environment's dimension is not the model's: SettingsError::DimensionMismatch.",
+            ),
+            Kind::NoSamples => (
+                "NoSamplesError",
+                &[Own(Kind::Settings)],
+                "A plan of zero samples: SettingsError::NoSamples.",
+            ),
+            Kind::SplineProjectionOfGridModel => (
+                "SplineProjectionOfGridModelError",
+                &[Own(Kind::Settings)],
+                "projection_space = spline on a grid model: SettingsError::SplineProjectionOfGridModel.",
+            ),
+            Kind::SdeNeedsStochasticSolver => (
+                "SdeNeedsStochasticSolverError",
+                &[Own(Kind::Settings)],
+                "The SDE form with a deterministic solver: SettingsError::SdeNeedsStochasticSolver.",
+            ),
+            Kind::StochasticSolverNeedsSde => (
+                "StochasticSolverNeedsSdeError",
+                &[Own(Kind::Settings)],
+                "A stochastic solver with a deterministic form: SettingsError::StochasticSolverNeedsSde.",
+            ),
+            Kind::NoScoreNetwork => (
+                "NoScoreNetworkError",
+                &[Own(Kind::Settings)],
+                "A drift with a score term on a model without a score network: SettingsError::NoScoreNetwork.",
+            ),
+            Kind::VelocityLimits => (
+                "VelocityLimitsError",
+                &[Own(Kind::Settings)],
+                "Velocity limits of the wrong length or not all positive: SettingsError::VelocityLimits.",
             ),
             Kind::InvalidSetting => (
                 "InvalidSettingError",
@@ -247,7 +311,7 @@ pub fn plan_kind(e: &PlanError) -> Kind {
     match e {
         PlanError::InvalidTask(_) => Kind::InvalidTask,
         PlanError::InvalidEndpoint { .. } => Kind::InvalidEndpoint,
-        PlanError::Settings(_) => Kind::Settings,
+        PlanError::Settings(s) => settings_kind(s),
         PlanError::InvalidSetting { .. } => Kind::InvalidSetting,
         PlanError::World(_) => Kind::World,
         PlanError::Bridge(_) => Kind::Bridge,
@@ -256,6 +320,20 @@ pub fn plan_kind(e: &PlanError) -> Kind {
         PlanError::Limits(_) => Kind::Limits,
         PlanError::Motion(_) => Kind::Motion,
         PlanError::Eval(_) => Kind::Eval,
+    }
+}
+
+/// The class of a settings error: one per variant, each a `SettingsError`.
+pub fn settings_kind(e: &SettingsError) -> Kind {
+    match e {
+        SettingsError::BadRecord { .. } => Kind::BadRecord,
+        SettingsError::DimensionMismatch { .. } => Kind::DimensionMismatch,
+        SettingsError::NoSamples => Kind::NoSamples,
+        SettingsError::SplineProjectionOfGridModel => Kind::SplineProjectionOfGridModel,
+        SettingsError::SdeNeedsStochasticSolver => Kind::SdeNeedsStochasticSolver,
+        SettingsError::StochasticSolverNeedsSde => Kind::StochasticSolverNeedsSde,
+        SettingsError::NoScoreNetwork { .. } => Kind::NoScoreNetwork,
+        SettingsError::VelocityLimits { .. } => Kind::VelocityLimits,
     }
 }
 

@@ -283,6 +283,20 @@ impl PyPlanner {
                 .into_pyarray(py)
                 .unbind(),
             repaired: plan.repaired.clone().into_pyarray(py).unbind(),
+            repair_errors: plan
+                .repair_errors
+                .iter()
+                .map(|e| e.as_ref().map(ToString::to_string))
+                .collect(),
+            projection_errors: plan
+                .projection
+                .iter()
+                .map(|p| {
+                    p.as_ref()
+                        .and_then(|r| r.as_ref().err())
+                        .map(ToString::to_string)
+                })
+                .collect(),
             timing: timing.unbind(),
             field_evaluations: plan.solver.field_evals,
             score_evaluations: plan.score_evals,
@@ -419,6 +433,12 @@ pub struct PyPlan {
     /// Whether the repair replaced each sample, `(n,)`.
     #[pyo3(get)]
     repaired: Py<PyArray1<bool>>,
+    /// Per sample, why its repair failed (`None`: not needed, not tried, or it succeeded).
+    #[pyo3(get)]
+    repair_errors: Vec<Option<String>>,
+    /// Per sample, why its projection failed (`None`: projected, or projection off).
+    #[pyo3(get)]
+    projection_errors: Vec<Option<String>>,
     /// Stage times in seconds: `integrate_s`, `project_s`, `repair_s`, `total_s`.
     #[pyo3(get)]
     timing: Py<PyDict>,

@@ -1,11 +1,13 @@
 """Bad input raises a Python exception of its own class that names the argument; the Rust
 errors keep their messages."""
 
+import json
+
 import numpy as np
 import pytest
 
 import xflowmp
-from conftest import RPM_GOAL, RPM_START
+from conftest import RPM_GOAL, RPM_START, WEIGHTS
 
 CLASSES = {
     "ArgumentError": (ValueError,),
@@ -15,6 +17,14 @@ CLASSES = {
     "InvalidTaskError": (ValueError,),
     "InvalidEndpointError": (ValueError,),
     "SettingsError": (ValueError,),
+    "BadRecordError": (xflowmp.SettingsError,),
+    "DimensionMismatchError": (xflowmp.SettingsError,),
+    "NoSamplesError": (xflowmp.SettingsError,),
+    "SplineProjectionOfGridModelError": (xflowmp.SettingsError,),
+    "SdeNeedsStochasticSolverError": (xflowmp.SettingsError,),
+    "StochasticSolverNeedsSdeError": (xflowmp.SettingsError,),
+    "NoScoreNetworkError": (xflowmp.SettingsError,),
+    "VelocityLimitsError": (xflowmp.SettingsError,),
     "InvalidSettingError": (ValueError,),
     "WorldError": (),
     "BridgeError": (),
@@ -90,6 +100,21 @@ def test_a_scalar_of_the_wrong_type_is_a_type_error_noting_the_argument(rpm_weig
     assert any("tracking" in note for note in getattr(info.value, "__notes__", [])), info.value
     with pytest.raises(xflowmp.ArgumentError, match="^seed: -1 is outside"):
         xflowmp.Planner.from_weights(rpm_weights, seed=-1)
+
+
+def test_a_malformed_sampler_record_raises_the_settings_error_of_its_kind(tmp_path):
+    # A safetensors file is an 8-byte header length, a JSON header and the tensors' bytes; the
+    # LASA file records no checksums, so its metadata may be edited.
+    data = (WEIGHTS / "lasa-xflowmp.safetensors").read_bytes()
+    n = int.from_bytes(data[:8], "little")
+    header = json.loads(data[8:8 + n])
+    header["__metadata__"]["xflowmp.sampler"] = "{not json"
+    text = json.dumps(header).encode()
+    text += b" " * (-len(text) % 8)
+    edited = tmp_path / "edited.safetensors"
+    edited.write_bytes(len(text).to_bytes(8, "little") + text + data[8 + n:])
+    with pytest.raises(xflowmp.BadRecordError, match=r"^invalid settings: xflowmp.sampler in the weights file: "):
+        xflowmp.Planner.from_weights(edited)
 
 
 def test_a_file_that_is_not_a_weights_file_raises_the_nets_error(tmp_path):

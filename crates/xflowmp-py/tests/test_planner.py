@@ -30,6 +30,11 @@ def test_a_plan_holds_three_stages_of_physical_motions_with_verdicts_and_timing(
         )
     np.testing.assert_array_equal(rpm_plan.feasible, rpm_plan.verdicts["success"])
     assert rpm_plan.repaired.shape == (25,) and rpm_plan.repaired.dtype == np.bool_
+    assert len(rpm_plan.repair_errors) == len(rpm_plan.projection_errors) == 25
+    # A sample the repair replaced has no repair error; a feasible one was projected.
+    for i in np.flatnonzero(rpm_plan.repaired):
+        assert rpm_plan.repair_errors[i] is None
+    assert all(e is None or isinstance(e, str) for e in rpm_plan.repair_errors + rpm_plan.projection_errors)
     assert rpm_plan.successes == int(rpm_plan.feasible.sum()) >= 1
     assert set(rpm_plan.timing) == {"integrate_s", "project_s", "repair_s", "total_s"}
     assert rpm_plan.timing["total_s"] >= rpm_plan.timing["integrate_s"] > 0
