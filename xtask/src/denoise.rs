@@ -8,13 +8,15 @@ use anyhow::Context;
 use xflowmp_bridge::Method;
 use xflowmp_nets::Model;
 
-use crate::bench::{check_recorded_bench, file_label, shipped_weights, Bench};
+use xflowmp_bench::{check_recorded_bench, file_label, shipped_weights, Bench};
+
+use crate::args::bench_parser;
 
 /// Options of `denoise`.
 #[derive(Debug, clap::Args)]
 pub struct DenoiseArgs {
     /// Benchmark whose training experts are denoised.
-    #[arg(long, value_enum, default_value = "rpm")]
+    #[arg(long, value_parser = bench_parser(), default_value = "rpm")]
     pub bench: Bench,
     /// Weights file (default: the benchmark's shipped XFlowMP weights).
     #[arg(long)]

@@ -1,8 +1,9 @@
 //! `cargo xtask <command>`: the project's automation (the rust-analyzer pattern). Each
-//! subcommand is a thin driver over the library crates; nothing here is needed to use them.
+//! subcommand is a thin driver over the library crates (the experiments are `xflowmp-bench`'s):
+//! it parses its options, calls the library and prints; nothing here is needed to use them.
 
 mod ablate;
-mod bench;
+mod args;
 mod compare;
 mod denoise;
 mod fuzz;
@@ -14,10 +15,10 @@ mod seeds;
 mod spline;
 mod train;
 mod verify;
-mod vs_expert;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
+use xflowmp_bench::Bench;
 use xflowmp_bridge::{Bridge, Method};
 use xflowmp_motion::MotionLayout;
 
@@ -40,8 +41,8 @@ enum Command {
     /// Generate (RobotPointMass) or fetch (LASA) a benchmark's dataset into the cache.
     Data {
         /// Benchmark.
-        #[arg(long, value_enum, default_value = "rpm")]
-        bench: bench::Bench,
+        #[arg(long, value_parser = args::bench_parser(), default_value = "rpm")]
+        bench: Bench,
         /// The small smoke-test dataset.
         #[arg(long)]
         quick: bool,
@@ -50,7 +51,7 @@ enum Command {
     Train(train::TrainArgs),
     /// Plan one task and write the plan (JSON) and a picture (SVG).
     Sample(sample::SampleArgs),
-    /// Evaluate every method with weights on the held-out test tasks (SPEC §9).
+    /// Evaluate every method with weights on the held-out test tasks (design §9).
     Verify(verify::VerifyArgs),
     /// Draw a plan file, a benchmark's experts, or training curves (SVG).
     Plot(plot::PlotArgs),

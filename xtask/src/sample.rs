@@ -4,18 +4,21 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context};
-use serde_json::json;
 use xflowmp_bridge::Method;
 use xflowmp_motion::Task;
 
-use crate::bench::{parse_point, shipped_weights, Bench, SamplerArgs};
-use crate::plot::{draw_plan, plan_title, PlanView};
+use xflowmp_bench::plots::{
+    arm_trajectory, draw_plan, plan_document, plan_feasible, plan_title, PlanOrigin, PlanView,
+};
+use xflowmp_bench::{shipped_weights, write_atomic, Bench, RPM_DEFAULT_TASK};
+
+use crate::args::{bench_parser, parse_point, SamplerArgs};
 
 /// Options of `sample`.
 #[derive(Debug, clap::Args)]
 pub struct SampleArgs {
     /// Benchmark.
-    #[arg(long, value_enum, default_value = "rpm")]
+    #[arg(long, value_parser = bench_parser(), default_value = "rpm")]
     pub bench: Bench,
     /// Method whose shipped weights to use.
     #[arg(long, default_value = "xflowmp")]
@@ -50,11 +53,6 @@ pub struct SampleArgs {
     pub sampler: SamplerArgs,
 }
 
-/// The first held-out test task of the default RobotPointMass dataset (rounded), across
-/// EnvDense2D's middle. (The corner-to-corner task (−0.9, −0.9) → (0.9, 0.9) is harder than the
-/// training tasks: no shipped model plans it feasibly yet.)
-pub const RPM_DEFAULT_TASK: ([f64; 2], [f64; 2]) = ([0.305, -0.142], [-0.700, 0.131]);
-
 pub fn run(args: SampleArgs) -> anyhow::Result<()> {
     if args.out == args.plot {
         bail!(
@@ -81,7 +79,7 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
         (None, None) if args.bench == Bench::Kinova => {
             // The first held-out test task (home-like start, a block on the shelf).
             let data = args.bench.dataset(false)?;
-            let task = &data.test.tasks[0];
+            let task = data.test.tasks.first().context("no test tasks")?;
             (
                 normaliser.denormalise_position(&task.start)?,
                 normaliser.denormalise_position(&task.goal)?,
@@ -96,42 +94,17 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
         args.shape,
     )?;
     let plan = planner.plan(&task, args.n, args.seed)?;
-    let physical = plan.physical(&normaliser)?;
-    let layout = plan.motions.layout();
-    // Without an environment there are no verdicts: every sample counts as drawn, not judged.
-    let feasible: Vec<bool> = if plan.verdicts.is_empty() {
-        vec![false; plan.motions.batch()]
-    } else {
-        plan.verdicts.iter().map(|v| v.success()).collect()
+    let feasible = plan_feasible(&plan);
+    let origin = PlanOrigin {
+        bench: args.bench,
+        method: args.method,
+        weights: &weights,
+        start: &start,
+        goal: &goal,
+        shape: args.shape,
+        seed: args.seed,
     };
-    let doc = json!({
-        "bench": args.bench.key(),
-        "method": args.method.key(),
-        "weights": weights.display().to_string(),
-        "units": "physical (positions as the data set's, time in seconds over T)",
-        "duration_s": normaliser.duration,
-        "len": layout.len,
-        "dof": layout.dof,
-        "start": start,
-        "goal": goal,
-        "shape": args.shape,
-        "normaliser": normaliser,
-        "seed": args.seed,
-        "samples": plan.motions.batch(),
-        "successes": plan.successes(),
-        "raw_successes": plan.raw_verdicts.iter().filter(|v| v.success()).count(),
-        "projected_successes": plan.projected_verdicts.iter().filter(|v| v.success()).count(),
-        "guidance": planner.settings.guidance,
-        "repaired": plan.repaired.iter().filter(|r| **r).count(),
-        "timing": plan.timing,
-        "field_evaluations": plan.solver.field_evals,
-        "score_evaluations": plan.score_evals,
-        "verdicts": plan.verdicts,
-        "feasible": feasible,
-        "motions": physical,
-        "projected_motions": xflowmp::Plan::to_physical(&plan.projected, &normaliser)?,
-        "raw_motions": xflowmp::Plan::to_physical(&plan.raw, &normaliser)?,
-    });
+    let doc = plan_document(&origin, &plan, &normaliser, planner.settings.guidance)?;
     // The picture first: a plan file is replaced only when everything it describes was drawn.
     let shown = draw_plan(
         &PlanView {
@@ -174,29 +147,11 @@ fn write_ros_trajectory(
     plan: &xflowmp::Plan,
     normaliser: &xflowmp_motion::Normaliser,
 ) -> anyhow::Result<()> {
-    use xflowmp_kinova::{JointTrajectory, Scene};
-    let (best, motion) = best_arm_motion(plan, normaliser)?;
-    let scene = Scene::gen3_shelf()?;
-    let ros = JointTrajectory::from_motion(&scene.chain().joint_names(), &motion, "base_link")?;
+    let (best, ros) = arm_trajectory(plan, normaliser)?;
     let path = args.out.with_extension("ros.json");
     write_atomic(&path, ros.to_json()?.as_bytes())?;
     eprintln!("ROS JointTrajectory (sample {best}) → {}", path.display());
     Ok(())
-}
-
-/// The first feasible sample of an arm plan (else the first), in physical units.
-pub fn best_arm_motion(
-    plan: &xflowmp::Plan,
-    normaliser: &xflowmp_motion::Normaliser,
-) -> anyhow::Result<(usize, xflowmp_kinova::JointMotion)> {
-    let best = plan.verdicts.iter().position(|v| v.success()).unwrap_or(0);
-    let layout = plan.motions.layout();
-    let motion = xflowmp_kinova::JointMotion::from_normalised(
-        normaliser,
-        &layout,
-        &plan.motions.row_vec(best),
-    )?;
-    Ok((best, motion))
 }
 
 /// A progress observer that reports an integration running longer than two seconds on
@@ -221,14 +176,6 @@ fn integration_reporter(s_range: (f64, f64)) -> Box<xflowmp::ProgressFn> {
     })
 }
 
-/// Writes `bytes` to `path` through a temporary file and a rename
-/// ([`xflowmp_data::dataset::write_atomic`]: a temporary name per write, removed when the write
-/// fails, so a failure leaves neither it nor a half-replaced output).
-pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> anyhow::Result<()> {
-    xflowmp_data::dataset::write_atomic(path, bytes)
-        .with_context(|| format!("writing {}", path.display()))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -242,50 +189,28 @@ mod tests {
 
     #[test]
     fn the_library_planner_of_the_readme_plans_what_sample_plans() {
-        // `sample`'s planner (load_planner: recorded sampler, benchmark environment and
-        // limits) against the README's and `examples/plan_one_task.rs`'s: load_recorded and
-        // the EnvDense2D world.
-        let weights = shipped_weights(Bench::Rpm, xflowmp_bridge::Method::XFlowMp);
-        let mut cli = crate::bench::load_planner(Bench::Rpm, &weights, None).unwrap();
-        let library = xflowmp::Planner::load_recorded(&weights).unwrap();
+        // `sample`'s planner (its default options: the recorded sampler, the benchmark's
+        // environment and limits) against the README's and `examples/plan_one_task.rs`'s:
+        // `xflowmp_bench::recorded_planner` of the weights file alone.
+        let cli = Cli::try_parse_from(["sample"]).unwrap().sample;
+        let weights = shipped_weights(cli.bench, cli.method);
+        let mut sample = cli.sampler.planner(cli.bench, &weights).unwrap();
+        let mut library = xflowmp_bench::recorded_planner(&weights).unwrap();
+        assert_eq!(library.settings, sample.settings);
         let normaliser = library.normaliser().cloned().unwrap();
-        let world = xflowmp::CheckerEnvironment::new(
-            xflowmp_world::Env2D::default(),
-            normaliser.clone(),
-            "EnvDense2D",
-        );
-        let mut library = library.with_environment(Box::new(world)).unwrap();
-        assert_eq!(library.settings, cli.settings);
         let task = Task::new(
             normaliser.normalise_position(&RPM_DEFAULT_TASK.0).unwrap(),
             normaliser.normalise_position(&RPM_DEFAULT_TASK.1).unwrap(),
         )
         .unwrap();
         let (a, b) = (
-            cli.plan(&task, 4, 0).unwrap(),
-            library.plan(&task, 4, 0).unwrap(),
+            sample.plan(&task, 4, cli.seed).unwrap(),
+            library.plan(&task, 4, cli.seed).unwrap(),
         );
         for i in 0..4 {
             assert_eq!(a.motions.row_vec(i), b.motions.row_vec(i), "sample {i}");
         }
         assert_eq!(a.verdicts, b.verdicts);
-    }
-
-    #[test]
-    fn a_failed_write_leaves_no_temporary_file() {
-        let dir = std::env::temp_dir().join(format!("xflowmp-sample-{}", std::process::id()));
-        // The target is a folder, so the rename over it fails after the temporary file exists.
-        let target = dir.join("plan.json");
-        std::fs::create_dir_all(&target).unwrap();
-        assert!(write_atomic(&target, b"{}").is_err());
-        // Nothing but the target is left in its folder.
-        let left: Vec<_> = std::fs::read_dir(&dir)
-            .unwrap()
-            .map(|e| e.unwrap().file_name())
-            .collect();
-        assert_eq!(left, vec![std::ffi::OsString::from("plan.json")]);
-        assert!(target.is_dir());
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -1,15 +1,16 @@
 //! `cargo xtask spline-fit`: how closely splines of K control points reproduce a benchmark's
 //! training experts, for choosing `K` (`train --space spline:K`).
 
-use xflowmp_motion::{Channel, SplineCodec, SplineSpace};
+use xflowmp_bench::spline_fit::spline_fit_errors;
+use xflowmp_bench::Bench;
 
-use crate::bench::Bench;
+use crate::args::bench_parser;
 
 /// Options of `spline-fit`.
 #[derive(Debug, clap::Args)]
 pub struct SplineFitArgs {
     /// Benchmark whose training experts are fitted.
-    #[arg(long, value_enum, default_value = "rpm")]
+    #[arg(long, value_parser = bench_parser(), default_value = "rpm")]
     pub bench: Bench,
     /// Control-point counts K to measure, comma-separated.
     #[arg(long, value_delimiter = ',', default_value = "32,48,64,96,128")]
@@ -20,14 +21,6 @@ pub struct SplineFitArgs {
     /// Use the small smoke-test dataset.
     #[arg(long)]
     pub quick: bool,
-}
-
-/// Order statistics of the per-motion errors.
-fn quantile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
 }
 
 pub fn run(args: SplineFitArgs) -> anyhow::Result<()> {
@@ -47,29 +40,13 @@ pub fn run(args: SplineFitArgs) -> anyhow::Result<()> {
     println!("| K | state numbers (K·3d) | median | p95 | max |");
     println!("|---:|---:|---:|---:|---:|");
     for &k in &args.control_points {
-        let codec = SplineCodec::new(SplineSpace::new(k, args.degree, grid.len)?, grid)?;
-        let mut errors = Vec::with_capacity(motions.batch());
-        let mut decoded = vec![0.0; grid.width()];
-        for (i, task) in tasks.iter().enumerate() {
-            let m = motions.row_vec(i);
-            codec.decode(&codec.encode(&m, &task.start, &task.goal)?, &mut decoded)?;
-            let mut worst = 0.0f64;
-            for l in 0..grid.len {
-                for j in 0..grid.dof {
-                    let ix = grid.index(l, Channel::Position, j);
-                    let e = (decoded[ix] - m[ix]).abs() as f64 * normaliser.radius[j];
-                    worst = worst.max(e);
-                }
-            }
-            errors.push(worst);
-        }
-        errors.sort_by(f64::total_cmp);
+        let errors = spline_fit_errors(&motions, &tasks, &normaliser, k, args.degree)?;
         println!(
             "| {k} | {} | {:.5} | {:.5} | {:.5} |",
-            codec.state_layout().width(),
-            quantile(&errors, 0.5),
-            quantile(&errors, 0.95),
-            quantile(&errors, 1.0)
+            errors.state_width,
+            errors.quantile(0.5),
+            errors.quantile(0.95),
+            errors.quantile(1.0)
         );
     }
     Ok(())

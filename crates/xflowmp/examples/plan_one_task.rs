@@ -1,18 +1,15 @@
 //! Plans one RobotPointMass task from the shipped XFlowMP weights, as `cargo xtask sample`
-//! does: the sampler settings and limits recorded in the weights, the EnvDense2D world, 25
-//! samples, seed 0, the default task of `sample`. Prints what became of each sample.
+//! does: `xflowmp_bench::recorded_planner` applies the sampler settings and limits recorded in
+//! the weights and the environment of the benchmark they record (EnvDense2D); 25 samples, seed
+//! 0, the default task of `sample`. Prints what became of each sample.
 //!
 //! `cargo run --release -p xflowmp --example plan_one_task [-- weights.safetensors]`
 
 use std::path::PathBuf;
 
 use xflowmp::prelude::*;
+use xflowmp_bench::{recorded_planner, RPM_DEFAULT_TASK};
 use xflowmp_eval::SampleVerdict;
-use xflowmp_world::Env2D;
-
-/// `cargo xtask sample`'s default RobotPointMass task (physical units).
-const START: [f64; 2] = [0.305, -0.142];
-const GOAL: [f64; 2] = [-0.700, 0.131];
 
 fn main() -> anyhow::Result<()> {
     let weights = std::env::args().nth(1).map_or_else(
@@ -22,17 +19,16 @@ fn main() -> anyhow::Result<()> {
         },
         PathBuf::from,
     );
-    // The recorded sampler (solver, guidance, projection, repair) and limits.
-    let planner = Planner::load_recorded(&weights)?;
+    // The recorded sampler (solver, guidance, projection, repair), limits and benchmark.
+    let mut planner = recorded_planner(&weights)?;
     let normaliser = planner
         .normaliser()
         .cloned()
         .ok_or_else(|| anyhow::anyhow!("{} records no normaliser", weights.display()))?;
-    let world = CheckerEnvironment::new(Env2D::default(), normaliser.clone(), "EnvDense2D");
-    let mut planner = planner.with_environment(Box::new(world))?;
+    let (start, goal) = RPM_DEFAULT_TASK;
     let task = Task::new(
-        normaliser.normalise_position(&START)?,
-        normaliser.normalise_position(&GOAL)?,
+        normaliser.normalise_position(&start)?,
+        normaliser.normalise_position(&goal)?,
     )?;
     let plan = planner.plan(&task, 25, 0)?;
     let feasible = |verdicts: &[SampleVerdict]| verdicts.iter().filter(|v| v.success()).count();

@@ -1,4 +1,4 @@
-//! The bench cases `vs_expert_rpm` and `vs_expert_kinova`: the learned planner against the
+//! The benchmark cases `vs_expert_rpm` and `vs_expert_kinova`: the learned planner against the
 //! project's own expert planner (RRT-Connect, shortcuts, SQP smoothing: the one that made the
 //! training data) on the same test tasks, 25 motions a task each, with no Python.
 //!
@@ -17,7 +17,6 @@
 
 use std::time::Instant;
 
-use anyhow::Context;
 use rayon::prelude::*;
 use serde_json::{json, Value};
 use xflowmp_bridge::Method;
@@ -26,26 +25,29 @@ use xflowmp_eval::judge_sample;
 use xflowmp_motion::Task;
 use xflowmp_world::{timing::motion_from_positions, CollisionChecker};
 
-use crate::bench::{gen3_checker, load_planner, rpm_config, shipped_weights, Bench};
+use crate::benchmark::{
+    file_label, gen3_checker, load_planner, rpm_config, shipped_weights, Bench,
+};
+use crate::error::{bail, OptionExt, Result};
 
 /// Motions per task on both sides.
 pub const MOTIONS_PER_TASK: usize = 25;
 
 /// Measures one benchmark's case (RobotPointMass or Kinova); the JSON of `bench.json`.
-pub fn measure(bench: Bench, seed: u64) -> anyhow::Result<Value> {
+pub fn measure(bench: Bench, seed: u64) -> Result<Value> {
     let weights = shipped_weights(bench, Method::XFlowMp);
     let mut planner = load_planner(bench, &weights, None)?;
     let normaliser = planner
         .normaliser()
         .cloned()
-        .context("weights without a normaliser")?;
+        .or_missing("weights without a normaliser")?;
     let data = bench.dataset(false)?;
     let tasks: Vec<Task> = data.test.tasks.clone();
     let layout = planner.layout();
 
     // Our median plan time over the tasks and our feasible motions, with or without repair.
     let recorded_repair = planner.settings.repair;
-    let mut ours_side = |repair: bool| -> anyhow::Result<(f64, usize)> {
+    let mut ours_side = |repair: bool| -> Result<(f64, usize)> {
         planner.settings.repair = repair;
         let mut times = Vec::with_capacity(tasks.len());
         let mut ok = 0usize;
@@ -56,7 +58,11 @@ pub fn measure(bench: Bench, seed: u64) -> anyhow::Result<Value> {
             ok += plan.successes();
         }
         times.sort_by(f64::total_cmp);
-        Ok((times[times.len() / 2], ok))
+        let median = times
+            .get(times.len() / 2)
+            .copied()
+            .or_missing("no test tasks")?;
+        Ok((median, ok))
     };
     let (ours_s, ours_ok) = ours_side(recorded_repair)?;
     let (bare_s, bare_ok) = ours_side(false)?;
@@ -64,39 +70,38 @@ pub fn measure(bench: Bench, seed: u64) -> anyhow::Result<Value> {
 
     let env = planner
         .environment()
-        .context("the planner has no environment to judge by")?;
-    let expert = |checker: &(dyn CollisionChecker + Sync),
-                  cfg: &ExpertConfig|
-     -> anyhow::Result<(f64, usize)> {
-        let t0 = Instant::now();
-        let found = tasks
-            .par_iter()
-            .enumerate()
-            .map(|(k, task)| -> anyhow::Result<Vec<Vec<f64>>> {
-                let start = normaliser.denormalise_position(&task.start)?;
-                let goal = normaliser.denormalise_position(&task.goal)?;
-                let experts = plan_experts(
-                    checker,
-                    &start,
-                    &goal,
-                    MOTIONS_PER_TASK,
-                    seed + k as u64,
-                    cfg,
-                )?;
-                Ok(experts.into_iter().map(|e| e.positions).collect())
-            })
-            .collect::<anyhow::Result<Vec<_>>>()?;
-        let per_task = t0.elapsed().as_secs_f64() / tasks.len().max(1) as f64;
-        let mut ok = 0;
-        for (task, motions) in tasks.iter().zip(found) {
-            for positions in motions {
-                let q = normaliser.normalise_positions(&positions)?;
-                let m = motion_from_positions(&layout, &q)?;
-                ok += usize::from(judge_sample(env, &layout, task, &m)?.success());
+        .or_missing("the planner has no environment to judge by")?;
+    let expert =
+        |checker: &(dyn CollisionChecker + Sync), cfg: &ExpertConfig| -> Result<(f64, usize)> {
+            let t0 = Instant::now();
+            let found = tasks
+                .par_iter()
+                .enumerate()
+                .map(|(k, task)| -> Result<Vec<Vec<f64>>> {
+                    let start = normaliser.denormalise_position(&task.start)?;
+                    let goal = normaliser.denormalise_position(&task.goal)?;
+                    let experts = plan_experts(
+                        checker,
+                        &start,
+                        &goal,
+                        MOTIONS_PER_TASK,
+                        seed + k as u64,
+                        cfg,
+                    )?;
+                    Ok(experts.into_iter().map(|e| e.positions).collect())
+                })
+                .collect::<Result<Vec<_>>>()?;
+            let per_task = t0.elapsed().as_secs_f64() / tasks.len().max(1) as f64;
+            let mut ok = 0;
+            for (task, motions) in tasks.iter().zip(found) {
+                for positions in motions {
+                    let q = normaliser.normalise_positions(&positions)?;
+                    let m = motion_from_positions(&layout, &q)?;
+                    ok += usize::from(judge_sample(env, &layout, task, &m)?.success());
+                }
             }
-        }
-        Ok((per_task, ok))
-    };
+            Ok((per_task, ok))
+        };
     let (expert_s, expert_ok) = match bench {
         Bench::Rpm => {
             let cfg = rpm_config(false);
@@ -106,7 +111,7 @@ pub fn measure(bench: Bench, seed: u64) -> anyhow::Result<Value> {
             let cfg = xflowmp_data::KinovaShelfConfig::default();
             expert(gen3_checker()?, &cfg.planner)?
         }
-        Bench::Lasa => anyhow::bail!("LASA has no expert planner (its experts are recordings)"),
+        Bench::Lasa => bail!("LASA has no expert planner (its experts are recordings)"),
     };
     let total = (tasks.len() * MOTIONS_PER_TASK) as f64;
     Ok(json!({
@@ -119,7 +124,7 @@ pub fn measure(bench: Bench, seed: u64) -> anyhow::Result<Value> {
         "expert_feasible": expert_ok as f64 / total,
         "tasks": tasks.len(),
         "motions_per_task": MOTIONS_PER_TASK,
-        "weights": crate::bench::file_label(&weights),
+        "weights": file_label(&weights),
         "threads": rayon::current_num_threads(),
     }))
 }
