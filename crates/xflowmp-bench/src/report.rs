@@ -369,11 +369,12 @@ pub fn results_markdown(
             );
         }
     }
-    // The hand-written reading of these numbers; it names the run it describes.
-    if let Ok(analysis) = std::fs::read_to_string(workspace_root().join("docs/results-analysis.md"))
-    {
-        let _ = writeln!(s, "{analysis}");
-    }
+    // The hand-written reading of these numbers is a document of its own, beside this one.
+    let _ = writeln!(
+        s,
+        "## Reading the numbers\n\nThe hand-written reading of these tables is in \
+         [results-analysis.md](results-analysis.md)."
+    );
     s
 }
 
