@@ -10,6 +10,7 @@ mod fuzz;
 mod losses;
 mod perf;
 mod plot;
+mod reflow;
 mod sample;
 mod seeds;
 mod spline;
@@ -77,6 +78,8 @@ enum Command {
     Denoise(denoise::DenoiseArgs),
     /// The fit error of splines of K control points on a benchmark's training experts.
     SplineFit(spline::SplineFitArgs),
+    /// Train a reflow student on a weights file's own flow pairs, for fewer solver steps.
+    Reflow(reflow::ReflowArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -106,6 +109,7 @@ fn main() -> anyhow::Result<()> {
         Command::Fuzz(args) => fuzz::run(args),
         Command::SplineFit(args) => spline::run(args),
         Command::Denoise(args) => denoise::run(args),
+        Command::Reflow(args) => reflow::run(args),
     }
 }
 

@@ -38,6 +38,7 @@ pub mod losses;
 pub mod perf;
 pub mod plots;
 pub mod protocol;
+pub mod reflow;
 pub mod report;
 pub mod sampler;
 pub mod spline_fit;
