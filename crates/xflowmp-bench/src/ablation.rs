@@ -361,7 +361,7 @@ pub fn mean_over_seeds(label: &str, rows: Vec<Row>) -> Result<Row> {
 
 /// The mean over seeds of the rows' unguided stages ([`StageMetrics::seed_mean`] and the mean
 /// of the median plan times), when every row has one.
-pub fn unguided_seed_mean(rows: &[Row]) -> Option<UnguidedStage> {
+fn unguided_seed_mean(rows: &[Row]) -> Option<UnguidedStage> {
     let stages: Vec<&UnguidedStage> = rows
         .iter()
         .map(|r| r.result.unguided.as_ref())
@@ -393,7 +393,7 @@ pub fn thread_counts(rows: &[Row]) -> Vec<usize> {
 }
 
 /// The value of [`Row::network_evals`] not yet counted.
-pub fn not_counted() -> f64 {
+fn not_counted() -> f64 {
     f64::NAN
 }
 
@@ -829,7 +829,7 @@ pub fn guidance_label(guidance: Option<&Guidance>) -> String {
 }
 
 /// `values`, or `own` alone when there are none.
-pub fn values_or<T: Copy>(values: &[T], own: T) -> Vec<T> {
+fn values_or<T: Copy>(values: &[T], own: T) -> Vec<T> {
     if values.is_empty() {
         vec![own]
     } else {

@@ -286,7 +286,7 @@ pub fn random_inputs(
 }
 
 /// Row-major copy of a faer matrix.
-pub fn rows(m: &Mat<f32>) -> Vec<f32> {
+fn rows(m: &Mat<f32>) -> Vec<f32> {
     let mut v = Vec::with_capacity(m.nrows() * m.ncols());
     for i in 0..m.nrows() {
         for k in 0..m.ncols() {

@@ -280,7 +280,7 @@ pub type Run = BTreeMap<String, StageMetrics>;
 
 /// The methods present in every run of `runs`, checked to share their test tasks; with the
 /// number of tasks.
-pub fn shared_methods(runs: &[&Run]) -> Result<(Vec<Method>, usize)> {
+fn shared_methods(runs: &[&Run]) -> Result<(Vec<Method>, usize)> {
     let methods: Vec<Method> = Method::ALL
         .into_iter()
         .filter(|m| runs.iter().all(|r| r.contains_key(m.key())))
@@ -304,7 +304,7 @@ pub fn shared_methods(runs: &[&Run]) -> Result<(Vec<Method>, usize)> {
 
 /// One cell: `x_before → x_after` and the paired t over the tasks of `after − before`, bold
 /// when significant at 5 %.
-pub fn change_cell(metric: &Metric, before: &StageMetrics, after: &StageMetrics) -> String {
+fn change_cell(metric: &Metric, before: &StageMetrics, after: &StageMetrics) -> String {
     let &(name, value, per_task) = metric;
     let change = format!(
         "{} → {}",
@@ -319,7 +319,7 @@ pub fn change_cell(metric: &Metric, before: &StageMetrics, after: &StageMetrics)
 }
 
 /// The footnote of both tables: what the t is, its degrees of freedom and critical value.
-pub fn t_footnote(tasks: usize, of: &str) -> String {
+fn t_footnote(tasks: usize, of: &str) -> String {
     if tasks < 2 {
         return String::new();
     }
