@@ -1,4 +1,4 @@
-//! `xflowmp.Normaliser`: physical ↔ normalised units of a data set (SPEC §2).
+//! `xflowmp.Normaliser`: physical ↔ normalised units of a data set (design §2).
 
 use numpy::{IntoPyArray, PyArray1, PyArrayDyn, PyArrayMethods};
 use pyo3::prelude::*;
