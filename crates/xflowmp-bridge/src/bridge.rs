@@ -420,12 +420,7 @@ impl Bridge {
         tasks: Option<&[usize]>,
         rng: &mut R,
     ) -> Result<TrainingBatch, BridgeError> {
-        self.validate()?;
-        let (b, layout) = (x1.batch(), x1.layout());
-        if b == 0 {
-            return Err(BridgeError::EmptyBatch("training data"));
-        }
-        x1.check_finite("training data x1")?;
+        let (b, layout) = self.check_training_data(x1)?;
         let w = layout.width();
         let x0 = Mat::<f32>::from_fn(b, w, |_, _| rng.sample(StandardNormal));
         let pairs = match (self.coupling_scope, tasks) {
@@ -451,11 +446,7 @@ impl Bridge {
         x1: &MotionBatch,
         rng: &mut R,
     ) -> Result<TrainingBatch, BridgeError> {
-        self.validate()?;
-        let (b, layout) = (x1.batch(), x1.layout());
-        if b == 0 {
-            return Err(BridgeError::EmptyBatch("training data"));
-        }
+        let (b, layout) = self.check_training_data(x1)?;
         if x0.layout() != layout || x0.batch() != b {
             return Err(BridgeError::ShapeMismatch {
                 what: "the starts paired with the training data",
@@ -464,7 +455,6 @@ impl Bridge {
             });
         }
         x0.check_finite("paired starts x0")?;
-        x1.check_finite("training data x1")?;
         self.batch_of_pairs(
             layout,
             x0.mat(),
@@ -472,6 +462,16 @@ impl Bridge {
             (0..b).map(|i| (i, i)).collect(),
             rng,
         )
+    }
+
+    /// A valid bridge and a non-empty, finite batch of training data: its size and layout.
+    fn check_training_data(&self, x1: &MotionBatch) -> Result<(usize, MotionLayout), BridgeError> {
+        self.validate()?;
+        if x1.batch() == 0 {
+            return Err(BridgeError::EmptyBatch("training data"));
+        }
+        x1.check_finite("training data x1")?;
+        Ok((x1.batch(), x1.layout()))
     }
 
     /// The training batch of `pairs` `(i, j)`: noise row `i` of `x0` with data row `j` of `x1`.
