@@ -1,6 +1,7 @@
 """The planner from Python: what a plan holds, the overrides, the GIL, and equality with the CLI."""
 
 import json
+import os
 import subprocess
 import threading
 import time
@@ -49,10 +50,14 @@ def test_the_final_feasible_motions_pass_the_environments_collision_check(rpm, r
 
 
 def test_the_plan_is_bitwise_the_motions_cargo_xtask_sample_writes(root, tmp_path, rpm_plan):
+    # `cargo xtask sample`, or the xtask binary named by XFLOWMP_XTASK (.ci/run: the one built
+    # from the Rust tests' compiled crates, so that CI compiles nothing again for it).
+    xtask = os.environ.get("XFLOWMP_XTASK")
+    command = [xtask] if xtask else ["cargo", "xtask"]
     out, svg = tmp_path / "plan.json", tmp_path / "plan.svg"
     subprocess.run(
-        ["cargo", "xtask", "sample", "--bench", "rpm", "--seed", "0", "--n", "25",
-         "--out", str(out), "--plot", str(svg)],
+        command + ["sample", "--bench", "rpm", "--seed", "0", "--n", "25",
+                   "--out", str(out), "--plot", str(svg)],
         cwd=root, check=True,
     )
     cli = json.loads(out.read_text())
