@@ -14,21 +14,21 @@ RPM_START = [0.305, -0.142]
 RPM_GOAL = [-0.700, 0.131]
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def root() -> Path:
     return ROOT
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def rpm_weights() -> Path:
     return WEIGHTS / "rpm-xflowmp.safetensors"
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def rpm(rpm_weights) -> xflowmp.Planner:
     return xflowmp.Planner.from_weights(rpm_weights)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def rpm_plan(rpm) -> xflowmp.Plan:
     return rpm.plan(RPM_START, RPM_GOAL)
