@@ -96,7 +96,10 @@ fn every_section_reference_names_a_heading_of_the_design_document() {
     for file in &files {
         let text = std::fs::read_to_string(file).unwrap_or_default();
         if text.contains(concat!("SP", "EC §")) {
-            broken.push(format!("{}: cites the old specification, not design §", file.display()));
+            broken.push(format!(
+                "{}: cites the old specification, not design §",
+                file.display()
+            ));
         }
         for number in references(&text) {
             if !sections.contains(&number) {

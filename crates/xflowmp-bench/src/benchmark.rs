@@ -1,6 +1,7 @@
 //! The benchmarks: where their data and weights live, their environments and limits, and the
 //! planner a weights file of one of them plans with.
 
+use std::cmp::Ordering;
 use std::path::{Path, PathBuf};
 
 use xflowmp::{CheckerEnvironment, Environment, Planner, SamplerSettings};
@@ -191,6 +192,22 @@ impl Bench {
         }
     }
 
+    /// A planner of this benchmark's weights with the benchmark's environment
+    /// ([`Bench::environment`]) and, where the robot has its own, its limits ([`Bench::limits`]
+    /// merged with `recorded`, the demonstration limits recorded with the weights); the
+    /// planner's sampler settings are kept.
+    pub fn equip(self, planner: Planner, recorded: Option<&Limits>) -> Result<Planner> {
+        let normaliser = planner
+            .normaliser()
+            .cloned()
+            .or_missing("weights without a normaliser")?;
+        let mut planner = planner.with_environment(self.environment(&normaliser)?)?;
+        if let Some(limits) = self.limits(&normaliser, recorded)? {
+            planner = planner.with_limits(limits)?;
+        }
+        Ok(planner)
+    }
+
     /// The benchmark a model's training record names (`None`: no record, or one without a
     /// benchmark).
     pub fn recorded_in(model: &Model) -> Result<Option<Bench>> {
@@ -244,15 +261,7 @@ fn planner_of_model(
     if let Some(s) = settings {
         planner.settings = s.clone();
     }
-    let normaliser = planner
-        .normaliser()
-        .cloned()
-        .or_missing("weights without a normaliser")?;
-    let mut planner = planner.with_environment(bench.environment(&normaliser)?)?;
-    if let Some(limits) = bench.limits(&normaliser, recorded.as_ref())? {
-        planner = planner.with_limits(limits)?;
-    }
-    Ok(planner)
+    bench.equip(planner, recorded.as_ref())
 }
 
 /// The planner `cargo xtask sample` plans with, from a weights file alone: the sampler
@@ -288,13 +297,36 @@ pub fn check_recorded_bench(model: &Model, bench: Bench) -> Result<()> {
     }
 }
 
-/// A checker without obstacles: free means inside the normaliser's box `[c − r, c + r]`.
+/// A checker without obstacles: free means inside the normaliser's box `[c − r, c + r]`; the
+/// signed distance is `+∞` everywhere and its gradient zero.
+#[derive(Debug, Clone)]
 pub struct BoundsOnly {
     lower: Vec<f64>,
     upper: Vec<f64>,
 }
 
 impl BoundsOnly {
+    /// The box `[lower, upper]`; refuses bounds of different lengths, none, or a `lower[j]`
+    /// not below `upper[j]`.
+    pub fn new(lower: Vec<f64>, upper: Vec<f64>) -> Result<Self> {
+        if lower.is_empty() || lower.len() != upper.len() {
+            return Err(BenchError::Invalid(format!(
+                "a box needs bounds of one length d ≥ 1, got {} lower and {} upper",
+                lower.len(),
+                upper.len()
+            )));
+        }
+        if let Some(j) =
+            (0..lower.len()).find(|&j| lower[j].partial_cmp(&upper[j]) != Some(Ordering::Less))
+        {
+            return Err(BenchError::Invalid(format!(
+                "upper[{j}] = {} is not above lower[{j}] = {}",
+                upper[j], lower[j]
+            )));
+        }
+        Ok(Self { lower, upper })
+    }
+
     /// The box of the data's normaliser.
     pub fn of(n: &Normaliser) -> Self {
         Self {
@@ -318,6 +350,11 @@ impl CollisionChecker for BoundsOnly {
         0.0
     }
     fn clearance(&self, _q: &[f64]) -> f64 {
+        f64::INFINITY
+    }
+    // The default central difference of `+∞ − +∞` would be NaN.
+    fn clearance_grad(&self, _q: &[f64], grad: &mut [f64]) -> f64 {
+        grad.fill(0.0);
         f64::INFINITY
     }
 }
@@ -402,5 +439,38 @@ mod tests {
         assert_eq!(Bench::recorded_in(&model).unwrap(), None);
         assert_eq!("Kinova".parse::<Bench>().unwrap(), Bench::Kinova);
         assert!("shelf".parse::<Bench>().is_err());
+    }
+
+    #[test]
+    fn a_box_is_free_inside_with_infinite_clearance_and_a_zero_gradient() {
+        let b = BoundsOnly::new(vec![-1.0, 0.0], vec![1.0, 2.0]).unwrap();
+        assert_eq!(
+            (b.dof(), b.lower(), b.upper()),
+            (2, &[-1.0, 0.0][..], &[1.0, 2.0][..])
+        );
+        let mut grad = [f64::NAN; 2];
+        assert_eq!(b.clearance_grad(&[0.3, 1.0], &mut grad), f64::INFINITY);
+        assert_eq!(grad, [0.0, 0.0]);
+        for (lower, upper) in [
+            (vec![], vec![]),
+            (vec![0.0], vec![1.0, 2.0]),
+            (vec![0.0, 1.0], vec![1.0, 1.0]),
+            (vec![f64::NAN], vec![1.0]),
+        ] {
+            assert!(matches!(
+                BoundsOnly::new(lower, upper),
+                Err(BenchError::Invalid(_))
+            ));
+        }
+        let n = Normaliser {
+            center: vec![1.0, -2.0],
+            radius: vec![0.5, 3.0],
+            duration: 1.0,
+        };
+        let of = BoundsOnly::of(&n);
+        assert_eq!(
+            (of.lower(), of.upper()),
+            (&[0.5, -5.0][..], &[1.5, 1.0][..])
+        );
     }
 }

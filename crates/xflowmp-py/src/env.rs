@@ -1,174 +1,26 @@
-//! The benchmarks' worlds: the planner's environment built from the benchmark a weights file
-//! records (as `cargo xtask sample` builds it), and `xflowmp.Environment`, the collision
-//! checker with its signed distance, trajectory check and clearance cost in physical units.
-
-use std::sync::OnceLock;
+//! The benchmarks' worlds: `xflowmp.Environment`, the collision checker of a benchmark
+//! (`xflowmp_bench`'s, which the planner is judged in) with its signed distance, trajectory
+//! check and clearance cost in physical units.
 
 use numpy::{IntoPyArray, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
-use xflowmp::{CheckerEnvironment, Environment};
-use xflowmp_limits::Limits;
+use xflowmp_bench::{gen3_checker, Bench, BoundsOnly};
 use xflowmp_motion::Normaliser;
 use xflowmp_world::checker::first_collision;
 use xflowmp_world::cost::clearance_cost;
 use xflowmp_world::{CollisionChecker, Env2D, EnvKind, ShelfChecker};
 
 use crate::arrays::{floats, shape_error, Floats};
-use crate::errors::{argument, error, plan_error, world_error, Kind};
+use crate::errors::{argument, bench_error, world_error};
 
-/// A benchmark of the project.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Bench {
-    /// RobotPointMass in EnvDense2D.
-    Rpm,
-    /// LASA Handwriting: the data's bounds, no obstacles.
-    Lasa,
-    /// The Kinova Gen3 shelf.
-    Kinova,
-}
-
-impl Bench {
-    /// The key of the benchmark (`rpm`, `lasa`, `kinova`), as the CLI's `--bench`.
-    pub fn key(self) -> &'static str {
-        match self {
-            Bench::Rpm => "rpm",
-            Bench::Lasa => "lasa",
-            Bench::Kinova => "kinova",
-        }
-    }
-
-    /// Parses a key; `arg` names the argument in the error.
-    pub fn parse(key: &str, arg: &str) -> PyResult<Self> {
-        match key {
-            "rpm" => Ok(Bench::Rpm),
-            "lasa" => Ok(Bench::Lasa),
-            "kinova" => Ok(Bench::Kinova),
-            other => Err(argument(
-                arg,
-                format!("unknown benchmark {other:?}; expected 'rpm', 'lasa' or 'kinova'"),
-            )),
-        }
-    }
-
-    /// The benchmark's collision checker in physical units.
-    pub fn world(self, normaliser: &Normaliser) -> PyResult<World> {
-        Ok(match self {
-            Bench::Rpm => World::Points(Env2D::default()),
-            Bench::Lasa => World::Bounds(BoundsOnly::of(normaliser)),
-            Bench::Kinova => World::Shelf(Box::new(gen3_checker()?.clone())),
-        })
-    }
-
-    /// The environment a plan of this benchmark is judged and repaired in: exactly the one
-    /// `cargo xtask sample` gives its planner (`Bench::environment` of the xtask).
-    pub fn environment(self, normaliser: &Normaliser) -> PyResult<Box<dyn Environment>> {
-        Ok(match self {
-            Bench::Rpm => Box::new(CheckerEnvironment::new(
-                Env2D::default(),
-                normaliser.clone(),
-                "EnvDense2D",
-            )),
-            Bench::Lasa => Box::new(CheckerEnvironment::new(
-                BoundsOnly::of(normaliser),
-                normaliser.clone(),
-                "LASA (bounds only)",
-            )),
-            Bench::Kinova => {
-                let checker = gen3_checker()?.clone();
-                let v_max = checker.velocity_limits().map_err(world_error)?;
-                Box::new(
-                    CheckerEnvironment::new(checker, normaliser.clone(), "Kinova Gen3 shelf")
-                        .with_repair_config(
-                            xflowmp_data::kinova_shelf::shelf_expert_config().repair_config(),
-                        )
-                        .with_velocity_limits(v_max)
-                        .map_err(plan_error)?,
-                )
-            }
-        })
-    }
-
-    /// The robot's own dynamic limits in normalised units, as `cargo xtask sample` sets them:
-    /// the arm's joint and velocity limits with the demonstrations' acceleration limit; `None`
-    /// for the 2-D benchmarks (the recorded limits stay).
-    pub fn limits(
-        self,
-        normaliser: &Normaliser,
-        demo: Option<&Limits>,
-    ) -> PyResult<Option<Limits>> {
-        match self {
-            Bench::Rpm | Bench::Lasa => Ok(None),
-            Bench::Kinova => {
-                let checker = gen3_checker()?;
-                let v_max = checker.velocity_limits().map_err(world_error)?;
-                let d = v_max.len();
-                let limits_error =
-                    |e: xflowmp_limits::LimitsError| error(Kind::Limits, e.to_string());
-                let physical = Limits::new(
-                    checker.lower().to_vec(),
-                    checker.upper().to_vec(),
-                    v_max,
-                    vec![f64::INFINITY; d],
-                )
-                .map_err(limits_error)?;
-                let mut limits = physical.normalised(normaliser).map_err(limits_error)?;
-                if let Some(demo) = demo {
-                    limits.a_max.clone_from(&demo.a_max);
-                }
-                Ok(Some(limits))
-            }
-        }
-    }
-}
-
-/// The Gen3 shelf scene, built once per process.
-fn gen3_checker() -> PyResult<&'static ShelfChecker> {
-    static CHECKER: OnceLock<ShelfChecker> = OnceLock::new();
-    if let Some(c) = CHECKER.get() {
-        return Ok(c);
-    }
-    let built = ShelfChecker::gen3().map_err(world_error)?;
-    Ok(CHECKER.get_or_init(|| built))
-}
-
-/// A checker without obstacles: free means inside a box (LASA: the data's `[c − r, c + r]`).
-#[derive(Debug, Clone)]
-pub struct BoundsOnly {
-    lower: Vec<f64>,
-    upper: Vec<f64>,
-}
-
-impl BoundsOnly {
-    /// The box of a normaliser.
-    pub fn of(n: &Normaliser) -> Self {
-        Self {
-            lower: n.center.iter().zip(&n.radius).map(|(c, r)| c - r).collect(),
-            upper: n.center.iter().zip(&n.radius).map(|(c, r)| c + r).collect(),
-        }
-    }
-}
-
-impl CollisionChecker for BoundsOnly {
-    fn dof(&self) -> usize {
-        self.lower.len()
-    }
-    fn lower(&self) -> &[f64] {
-        &self.lower
-    }
-    fn upper(&self) -> &[f64] {
-        &self.upper
-    }
-    fn margin(&self) -> f64 {
-        0.0
-    }
-    fn clearance(&self, _q: &[f64]) -> f64 {
-        f64::INFINITY
-    }
-    fn clearance_grad(&self, _q: &[f64], grad: &mut [f64]) -> f64 {
-        grad.fill(0.0);
-        f64::INFINITY
-    }
+/// The benchmark's collision checker in physical units, as [`Bench::environment`] judges it.
+pub fn world(bench: Bench, normaliser: &Normaliser) -> PyResult<World> {
+    Ok(match bench {
+        Bench::Rpm => World::Points(Env2D::default()),
+        Bench::Lasa => World::Bounds(BoundsOnly::of(normaliser)),
+        Bench::Kinova => World::Shelf(Box::new(gen3_checker().map_err(bench_error)?.clone())),
+    })
 }
 
 /// One of the worlds of the benchmarks, physical units.
@@ -285,7 +137,7 @@ impl PyEnvironment {
     #[staticmethod]
     fn kinova() -> PyResult<Self> {
         Ok(Self {
-            world: World::Shelf(Box::new(gen3_checker()?.clone())),
+            world: World::Shelf(Box::new(gen3_checker().map_err(bench_error)?.clone())),
         })
     }
 
@@ -304,10 +156,7 @@ impl PyEnvironment {
             ));
         }
         Ok(Self {
-            world: World::Bounds(BoundsOnly {
-                lower: lo,
-                upper: hi,
-            }),
+            world: World::Bounds(BoundsOnly::new(lo, hi).map_err(|e| argument("upper", e))?),
         })
     }
 

@@ -396,3 +396,30 @@ pub fn kin_error(e: xflowmp_kinova::KinError) -> PyErr {
 pub fn argument(arg: &str, message: impl std::fmt::Display) -> PyErr {
     error(Kind::Argument, format!("{arg}: {message}"))
 }
+
+/// The class of an experiment-library error: the layer's class for a wrapped layer error (under
+/// any context), [`Kind::Argument`] for a benchmark key or a benchmark the weights were not
+/// trained on, and the base class for the rest (files, JSON, absent records). `BenchError` is
+/// `#[non_exhaustive]`, so a variant added to it lands in the base class.
+pub fn bench_kind(e: &xflowmp_bench::BenchError) -> Kind {
+    use xflowmp_bench::BenchError as B;
+    match e {
+        B::Context { source, .. } => bench_kind(source),
+        B::Plan(p) => plan_kind(p),
+        B::Nets(n) => net_kind(n),
+        B::World(_) => Kind::World,
+        B::Limits(_) => Kind::Limits,
+        B::Motion(_) => Kind::Motion,
+        B::Eval(_) => Kind::Eval,
+        B::Kinova(_) => Kind::Kinematics,
+        B::Bridge(_) => Kind::Bridge,
+        B::Integrate(_) => Kind::Integrate,
+        B::OtherBenchmark { .. } | B::UnknownBenchmark(_) => Kind::Argument,
+        _ => Kind::Xflowmp,
+    }
+}
+
+/// An experiment-library error as its exception, with the whole chain of messages.
+pub fn bench_error(e: xflowmp_bench::BenchError) -> PyErr {
+    error(bench_kind(&e), xflowmp_bench::chain(&e))
+}

@@ -7,21 +7,19 @@ use numpy::{IntoPyArray, PyArray1, PyArray3, PyArrayMethods, PyUntypedArrayMetho
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use xflowmp::{DriftForm, Guidance, Planner};
+use xflowmp_bench::Bench;
 use xflowmp_eval::SampleVerdict;
 use xflowmp_integrate::SolverConfig;
 use xflowmp_motion::{MotionBatch, Normaliser, Task};
 use xflowmp_nets::Model;
 
 use crate::arrays::{count, vector};
-use crate::env::{Bench, PyEnvironment};
-use crate::errors::{argument, error, motion_error, net_error, plan_error, Kind};
+use crate::env::{world, PyEnvironment};
+use crate::errors::{argument, bench_error, error, motion_error, net_error, plan_error, Kind};
 use crate::normaliser::PyNormaliser;
 
 /// The most samples one plan may ask for (a bound on the memory a typo can claim).
 const MAX_SAMPLES: u64 = 1 << 20;
-
-/// Metadata key of the training record, whose `bench` names the benchmark.
-const TRAINING_INFO_KEY: &str = "xflowmp.training";
 
 /// A Python value as JSON text: a string is taken as JSON itself, anything else goes through
 /// Python's `json.dumps`.
@@ -38,23 +36,6 @@ fn json_text(obj: &Bound<'_, PyAny>, arg: &str) -> PyResult<String> {
                 format!("not representable as JSON: {}", e.value(obj.py())),
             )
         })
-}
-
-/// The benchmark a model's training record names, if any.
-fn recorded_bench(model: &Model) -> PyResult<Option<Bench>> {
-    let Some(text) = model.info.get(TRAINING_INFO_KEY) else {
-        return Ok(None);
-    };
-    let record: serde_json::Value = serde_json::from_str(text).map_err(|e| {
-        error(
-            Kind::Net,
-            format!("metadata field `{TRAINING_INFO_KEY}`: not JSON: {e}"),
-        )
-    })?;
-    match record.get("bench").and_then(|b| b.as_str()) {
-        Some(key) => Bench::parse(key, "the weights' training record").map(Some),
-        None => Ok(None),
-    }
 }
 
 /// The planner of a weights file, with the sampler settings, limits and benchmark environment
@@ -123,10 +104,16 @@ impl PyPlanner {
         };
         let weights = path.clone();
         let model = py.detach(move || Model::load(&path)).map_err(net_error)?;
-        let bench = match (
-            bench.map(|b| Bench::parse(b, "bench")).transpose()?,
-            recorded_bench(&model)?,
-        ) {
+        let given = bench
+            .map(|b| b.parse::<Bench>().map_err(|e| argument("bench", e)))
+            .transpose()?;
+        let recorded_bench = Bench::recorded_in(&model).map_err(|e| {
+            error(
+                Kind::Net,
+                format!("the weights' training record: {}", xflowmp_bench::chain(&e)),
+            )
+        })?;
+        let bench = match (given, recorded_bench) {
             (Some(given), Some(trained)) if given != trained => {
                 return Err(argument(
                     "bench",
@@ -183,12 +170,9 @@ impl PyPlanner {
             .normaliser()
             .cloned()
             .ok_or_else(|| error(Kind::Net, "the weights file records no normaliser"))?;
-        let mut planner = planner
-            .with_environment(bench.environment(&normaliser)?)
-            .map_err(plan_error)?;
-        if let Some(limits) = bench.limits(&normaliser, recorded.as_ref())? {
-            planner = planner.with_limits(limits).map_err(plan_error)?;
-        }
+        let planner = bench
+            .equip(planner, recorded.as_ref())
+            .map_err(bench_error)?;
         Ok(Self {
             planner: Mutex::new(planner),
             bench,
@@ -361,7 +345,7 @@ impl PyPlanner {
     #[getter]
     fn environment(&self) -> PyResult<PyEnvironment> {
         Ok(PyEnvironment {
-            world: self.bench.world(&self.normaliser)?,
+            world: world(self.bench, &self.normaliser)?,
         })
     }
 

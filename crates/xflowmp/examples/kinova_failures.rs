@@ -28,10 +28,10 @@ use std::path::Path;
 
 use anyhow::Context;
 use xflowmp::{CheckerEnvironment, DriftForm, Environment, Planner, SamplerSettings};
+use xflowmp_bench::Bench;
 use xflowmp_data::kinova_shelf::{shelf_expert_config, KinovaShelfConfig};
 use xflowmp_eval::{jerkiness, judge_sample, SampleVerdict, GOAL_TOLERANCE};
 use xflowmp_kinova::ContactKind;
-use xflowmp_limits::Limits;
 use xflowmp_motion::{Channel, MotionLayout, Normaliser};
 use xflowmp_world::checker::INTERPOLATED_POINTS;
 use xflowmp_world::sqp::{repair_sqp_within_velocity, smooth_sqp_within_velocity};
@@ -79,16 +79,17 @@ fn probe_velocity_limited(
     }
 }
 
-/// The Kinova environment of `bench::Bench::environment`.
+/// The Kinova environment of `xflowmp_bench::Bench::environment`, as its concrete type (the
+/// example reads its checker).
 fn environment(c: &ShelfChecker, n: &Normaliser) -> anyhow::Result<Env> {
     Ok(Env::new(c.clone(), n.clone(), "Kinova Gen3 shelf")
         .with_repair_config(shelf_expert_config().repair_config())
         .with_velocity_limits(c.velocity_limits()?)?)
 }
 
-/// The planner of `cargo xtask verify --bench kinova --solver <solver>`:
-/// `SamplerArgs::settings` with `--solver` alone, then `bench::load_planner(Bench::Kinova, …)`.
-fn load_planner(weights: &str, solver: &str, checker: &ShelfChecker) -> anyhow::Result<Planner> {
+/// The planner of `cargo xtask verify --bench kinova --solver <solver>`: the default sampler
+/// settings with `--solver` alone, then `xflowmp_bench::load_planner(Bench::Kinova, …)`.
+fn load_planner(weights: &str, solver: &str) -> anyhow::Result<Planner> {
     let mut settings = SamplerSettings {
         solver: serde_json::from_str(solver).with_context(|| format!("solver JSON '{solver}'"))?,
         ..SamplerSettings::default()
@@ -98,26 +99,11 @@ fn load_planner(weights: &str, solver: &str, checker: &ShelfChecker) -> anyhow::
     } else {
         DriftForm::ProbabilityFlow
     };
-    let model = xflowmp_nets::Model::load(Path::new(weights))
-        .with_context(|| format!("loading {weights}"))?;
-    let recorded = xflowmp::recorded_limits(&model)?;
-    let mut planner = Planner::from_model_recorded(model)?;
-    planner.settings = settings;
-    let normaliser = planner
-        .normaliser()
-        .cloned()
-        .context("weights without a normaliser")?;
-    let v_max = checker.velocity_limits()?;
-    let d = v_max.len();
-    let (lower, upper) = (checker.lower().to_vec(), checker.upper().to_vec());
-    let mut limits =
-        Limits::new(lower, upper, v_max, vec![f64::INFINITY; d])?.normalised(&normaliser)?;
-    if let Some(demo) = &recorded {
-        limits.a_max.clone_from(&demo.a_max);
-    }
-    Ok(planner
-        .with_environment(Box::new(environment(checker, &normaliser)?))?
-        .with_limits(limits)?)
+    Ok(xflowmp_bench::load_planner(
+        Bench::Kinova,
+        Path::new(weights),
+        Some(&settings),
+    )?)
 }
 
 /// The closest checked pair at physical configuration `p`, from the scene's contacts.
@@ -308,7 +294,7 @@ fn main() -> anyhow::Result<()> {
     let solver_json = args.get(4).map_or(DEFAULT_SOLVER, String::as_str);
 
     let checker = ShelfChecker::gen3()?;
-    let mut planner = load_planner(weights, solver_json, &checker)?;
+    let mut planner = load_planner(weights, solver_json)?;
     let layout = planner.layout();
     let d = layout.dof;
     anyhow::ensure!(
