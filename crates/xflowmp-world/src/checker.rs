@@ -51,6 +51,16 @@ pub trait CollisionChecker: Sync {
         self.clearance(q) > t
     }
 
+    /// [`CollisionChecker::clearance_exceeds`] of each configuration of `qs` (`n × d`,
+    /// row-major) into `out` (the first `n` entries). Checkers that answer a batch faster than
+    /// point by point (the planar one, whose obstacles are tested against many points at once)
+    /// override it; the answers must stay `clearance(q) > t`.
+    fn clearance_exceeds_each(&self, qs: &[f64], t: f64, out: &mut [bool]) {
+        for (q, o) in qs.chunks_exact(self.dof().max(1)).zip(out) {
+            *o = self.clearance_exceeds(q, t);
+        }
+    }
+
     /// `true` when `q` lies inside the bounds (inclusive).
     fn in_bounds(&self, q: &[f64]) -> bool {
         q.iter()
@@ -95,6 +105,9 @@ impl<C: CollisionChecker + ?Sized> CollisionChecker for Inflated<'_, C> {
     }
     fn clearance_exceeds(&self, q: &[f64], t: f64) -> bool {
         self.inner.clearance_exceeds(q, t)
+    }
+    fn clearance_exceeds_each(&self, qs: &[f64], t: f64, out: &mut [bool]) {
+        self.inner.clearance_exceeds_each(qs, t, out)
     }
 }
 

@@ -120,9 +120,15 @@ pub fn clearance_push<C: CollisionChecker + ?Sized>(
     let target = checker.margin() + clearance;
     let mut dphi = vec![0.0; d];
     let mut pushed = 0;
-    for (q, out) in positions.chunks_exact(d).zip(push.chunks_exact_mut(d)) {
+    let mut clear = vec![false; positions.len() / d];
+    checker.clearance_exceeds_each(positions, target, &mut clear);
+    for ((q, out), clear) in positions
+        .chunks_exact(d)
+        .zip(push.chunks_exact_mut(d))
+        .zip(clear)
+    {
         // At φ = target exactly the violation below is 0 and nothing is pushed either.
-        if checker.clearance_exceeds(q, target) {
+        if clear {
             continue;
         }
         let phi = checker.clearance_grad(q, &mut dphi);

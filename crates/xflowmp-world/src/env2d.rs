@@ -1,6 +1,8 @@
 //! The three RobotPointMass environments of design §8 (from MPD / torch_robotics): a point robot
 //! in the workspace `[-1, 1]²` among circles (radius 0.125) and boxes (0.2 × 0.2), margin 0.01.
 
+use std::cmp::Ordering;
+
 use serde::{Deserialize, Serialize};
 
 use crate::{CollisionChecker, Obstacle, WorldError};
@@ -196,7 +198,53 @@ impl Env2D {
             .map(|o| o.signed_distance(p))
             .fold(f64::INFINITY, f64::min)
     }
+
+    /// [`Env2D::signed_distance`] of each planar point of `points` (`n × 2`, row-major) into
+    /// `phi` (the first `n` entries), with the same operations in the same order: the minimum
+    /// runs over the obstacles in their order, each `φₖ` as [`Obstacle::signed_distance`]
+    /// computes it, but every obstacle meets all points before the next one does, a loop the
+    /// compiler vectorises.
+    pub fn signed_distances(&self, points: &[f64], phi: &mut [f64]) {
+        let n = (points.len() / 2).min(phi.len());
+        let (mut xs, mut ys) = (vec![0.0; n], vec![0.0; n]);
+        for ((x, y), p) in xs.iter_mut().zip(&mut ys).zip(points.chunks_exact(2)) {
+            (*x, *y) = (p[0], p[1]);
+        }
+        let phi = &mut phi[..n];
+        phi.fill(f64::INFINITY);
+        for o in &self.obstacles {
+            match o {
+                Obstacle::Sphere { center, radius } if center.len() == 2 => {
+                    let (c0, c1, r) = (center[0], center[1], *radius);
+                    for ((f, &a0), &a1) in phi.iter_mut().zip(&xs).zip(&ys) {
+                        let (x, y) = (a0 - c0, a1 - c1);
+                        *f = f.min((x * x + y * y).sqrt() - r);
+                    }
+                }
+                Obstacle::Box { center, half } if center.len() == 2 && half.len() == 2 => {
+                    let (c0, c1, h0, h1) = (center[0], center[1], half[0], half[1]);
+                    for ((f, &a0), &a1) in phi.iter_mut().zip(&xs).zip(&ys) {
+                        let (e0, e1) = ((a0 - c0).abs() - h0, (a1 - c1).abs() - h1);
+                        // `0 + e0² + e1²` over the positive e only: adding the +0 of a
+                        // non-positive e leaves a sum ≥ +0 unchanged.
+                        let outside2 = (if e0 > 0.0 { e0 * e0 } else { 0.0 })
+                            + (if e1 > 0.0 { e1 * e1 } else { 0.0 });
+                        let max_e = f64::NEG_INFINITY.max(e0).max(e1);
+                        *f = f.min(outside2.sqrt() + max_e.min(0.0));
+                    }
+                }
+                _ => {
+                    for (f, p) in phi.iter_mut().zip(points.chunks_exact(2)) {
+                        *f = f.min(o.signed_distance(p));
+                    }
+                }
+            }
+        }
+    }
 }
+
+/// Points per block of [`CollisionChecker::clearance_exceeds_each`] (a stack buffer of `φ`).
+const BLOCK: usize = 256;
 
 impl CollisionChecker for Env2D {
     fn dof(&self) -> usize {
@@ -214,19 +262,46 @@ impl CollisionChecker for Env2D {
     fn clearance(&self, q: &[f64]) -> f64 {
         self.signed_distance(q)
     }
-    /// Exact: the gradient of the nearest obstacle's signed distance.
+    /// Exact: the gradient of the nearest obstacle's signed distance (the first of equally near
+    /// ones).
     fn clearance_grad(&self, q: &[f64], grad: &mut [f64]) -> f64 {
         let mut best = f64::INFINITY;
         let mut g = [0.0; 2];
-        grad.iter_mut().for_each(|x| *x = 0.0);
+        let mut nearest = [0.0; 2];
         for o in &self.obstacles {
             let phi = o.signed_distance_grad(q, &mut g);
             if phi < best {
                 best = phi;
-                grad.copy_from_slice(&g);
+                nearest = g;
             }
         }
+        for (out, n) in grad.iter_mut().zip(nearest) {
+            *out = n;
+        }
         best
+    }
+    /// `φ(q) > t` with an exit at the first obstacle no further than `t`: the same predicate as
+    /// `clearance(q) > t` (whose minimum skips NaN, as `!(φₖ ≤ t)` does).
+    fn clearance_exceeds(&self, q: &[f64], t: f64) -> bool {
+        self.obstacles.iter().all(|o| {
+            !matches!(
+                o.signed_distance(q).partial_cmp(&t),
+                Some(Ordering::Less | Ordering::Equal)
+            )
+        })
+    }
+    /// Obstacle by obstacle over blocks of points ([`Env2D::signed_distances`]), so the inner
+    /// loop runs over independent points; `φ` of every point as [`Env2D::signed_distance`] gives
+    /// it, bit for bit.
+    fn clearance_exceeds_each(&self, qs: &[f64], t: f64, out: &mut [bool]) {
+        let mut phi = [0.0; BLOCK];
+        for (block, out) in qs.chunks(2 * BLOCK).zip(out.chunks_mut(BLOCK)) {
+            let n = (block.len() / 2).min(out.len());
+            self.signed_distances(&block[..2 * n], &mut phi[..n]);
+            for (o, p) in out.iter_mut().zip(&phi[..n]) {
+                *o = *p > t;
+            }
+        }
     }
 }
 
@@ -330,6 +405,36 @@ mod tests {
             assert_relative_eq!(a, b, epsilon = 1e-12);
             assert_relative_eq!(g1[0], g2[0], epsilon = 1e-6);
             assert_relative_eq!(g1[1], g2[1], epsilon = 1e-6);
+        }
+    }
+
+    proptest::proptest! {
+        /// The batch answers are the point-by-point ones, bit for bit: φ of every point of a
+        /// batch longer than a block (with points on obstacle centres and outside the
+        /// workspace), and the predicate `φ > t` of `clearance_exceeds`, in every environment.
+        #[test]
+        fn batch_clearances_are_the_pointwise_ones(
+            points in proptest::collection::vec(proptest::array::uniform2(-1.3f64..1.3), 1..600),
+            t in -0.1f64..0.2,
+            kind in 0usize..3,
+        ) {
+            let env = [EnvKind::Dense, EnvKind::Simple, EnvKind::NarrowPassageDense][kind].build();
+            let mut flat: Vec<f64> = points.iter().flatten().copied().collect();
+            // An obstacle's centre, exactly.
+            if let Some(Obstacle::Sphere { center, .. } | Obstacle::Box { center, .. }) = env.obstacles.first() {
+                flat[0] = center[0];
+                flat[1] = center[1];
+            }
+            let n = flat.len() / 2;
+            let mut phi = vec![f64::NAN; n];
+            env.signed_distances(&flat, &mut phi);
+            let mut clear = vec![false; n];
+            env.clearance_exceeds_each(&flat, t, &mut clear);
+            for (i, q) in flat.chunks_exact(2).enumerate() {
+                proptest::prop_assert_eq!(phi[i].to_bits(), env.signed_distance(q).to_bits());
+                proptest::prop_assert_eq!(clear[i], env.clearance(q) > t);
+                proptest::prop_assert_eq!(env.clearance_exceeds(q, t), env.clearance(q) > t);
+            }
         }
     }
 }

@@ -52,6 +52,12 @@ impl Obstacle {
 
     /// Signed distance `φ(p)` (formulas on the variants).
     pub fn signed_distance(&self, p: &[f64]) -> f64 {
+        self.signed_distance_2d(p)
+            .unwrap_or_else(|| self.signed_distance_nd(p))
+    }
+
+    /// [`Obstacle::signed_distance`] in any dimension.
+    fn signed_distance_nd(&self, p: &[f64]) -> f64 {
         match self {
             Obstacle::Sphere { center, radius } => {
                 let d2: f64 = p.iter().zip(center).map(|(a, c)| (a - c) * (a - c)).sum();
@@ -78,6 +84,14 @@ impl Obstacle {
     /// Box outside: `∇φ = sign(p − c) ⊙ max(e, 0) / ‖max(e, 0)‖`; inside: `± e_k` along the axis
     /// `k = argmaxᵢ eᵢ` of the nearest face.
     pub fn signed_distance_grad(&self, p: &[f64], grad: &mut [f64]) -> f64 {
+        match self.signed_distance_grad_2d(p, grad) {
+            Some(phi) => phi,
+            None => self.signed_distance_grad_nd(p, grad),
+        }
+    }
+
+    /// [`Obstacle::signed_distance_grad`] in any dimension.
+    fn signed_distance_grad_nd(&self, p: &[f64], grad: &mut [f64]) -> f64 {
         match self {
             Obstacle::Sphere { center, radius } => {
                 let mut d2 = 0.0;
@@ -122,6 +136,95 @@ impl Obstacle {
                         -1.0
                     };
                     max_e
+                }
+            }
+        }
+    }
+}
+
+// The planar case, which RobotPointMass queries millions of times a plan (guidance pushes,
+// checks, repairs): the general loops unrolled for two coordinates, with the same operations in
+// the same order, so both paths give the same bits (the `Sum` of the general ball starts from
+// ±0, and `±0 + x = x` for the square `x ≥ 0`).
+impl Obstacle {
+    /// [`Obstacle::signed_distance`] of a planar obstacle at a planar `p`; `None` otherwise.
+    #[inline]
+    fn signed_distance_2d(&self, p: &[f64]) -> Option<f64> {
+        let &[a0, a1] = p else { return None };
+        match self {
+            Obstacle::Sphere { center, radius } => {
+                let &[c0, c1] = center.as_slice() else {
+                    return None;
+                };
+                let (x, y) = (a0 - c0, a1 - c1);
+                Some((x * x + y * y).sqrt() - radius)
+            }
+            Obstacle::Box { center, half } => {
+                let (&[c0, c1], &[h0, h1]) = (center.as_slice(), half.as_slice()) else {
+                    return None;
+                };
+                let (e0, e1) = ((a0 - c0).abs() - h0, (a1 - c1).abs() - h1);
+                let mut outside2 = 0.0;
+                if e0 > 0.0 {
+                    outside2 += e0 * e0;
+                }
+                if e1 > 0.0 {
+                    outside2 += e1 * e1;
+                }
+                let max_e = f64::NEG_INFINITY.max(e0).max(e1);
+                Some(outside2.sqrt() + max_e.min(0.0))
+            }
+        }
+    }
+
+    /// [`Obstacle::signed_distance_grad`] of a planar obstacle at a planar `p` into a planar
+    /// `grad`; `None` (and `grad` untouched) otherwise.
+    #[inline]
+    fn signed_distance_grad_2d(&self, p: &[f64], grad: &mut [f64]) -> Option<f64> {
+        let (&[a0, a1], [g0, g1]) = (p, grad) else {
+            return None;
+        };
+        match self {
+            Obstacle::Sphere { center, radius } => {
+                let &[c0, c1] = center.as_slice() else {
+                    return None;
+                };
+                let (x, y) = (a0 - c0, a1 - c1);
+                let d = (x * x + y * y).sqrt();
+                (*g0, *g1) = if d > 0.0 { (x / d, y / d) } else { (1.0, 0.0) };
+                Some(d - radius)
+            }
+            Obstacle::Box { center, half } => {
+                let (&[c0, c1], &[h0, h1]) = (center.as_slice(), half.as_slice()) else {
+                    return None;
+                };
+                let (e0, e1) = ((a0 - c0).abs() - h0, (a1 - c1).abs() - h1);
+                let (s0, s1) = (
+                    if a0 >= c0 { 1.0 } else { -1.0 },
+                    if a1 >= c1 { 1.0 } else { -1.0 },
+                );
+                let mut outside2 = 0.0;
+                if e0 > 0.0 {
+                    outside2 += e0 * e0;
+                }
+                if e1 > 0.0 {
+                    outside2 += e1 * e1;
+                }
+                if outside2 > 0.0 {
+                    let n = outside2.sqrt();
+                    *g0 = (if e0 > 0.0 { s0 * e0 } else { 0.0 }) / n;
+                    *g1 = (if e1 > 0.0 { s1 * e1 } else { 0.0 }) / n;
+                    Some(n)
+                } else {
+                    // The nearest face: the first axis of the largest e (ties: axis 0).
+                    let after_0 = f64::NEG_INFINITY.max(e0);
+                    let (max_e, along_1) = if e1 > after_0 {
+                        (e1, true)
+                    } else {
+                        (after_0, false)
+                    };
+                    (*g0, *g1) = if along_1 { (0.0, s1) } else { (s0, 0.0) };
+                    Some(max_e)
                 }
             }
         }
@@ -206,6 +309,31 @@ mod tests {
                     prop_assert!((fd - g[k]).abs() < 1e-5, "k {k} fd {fd} g {}", g[k]);
                 }
             }
+        }
+
+        /// The planar path gives the general path's bits, value and gradient, also on the
+        /// kinks (a box's centre lines and diagonals, a ball's centre) and on the surface.
+        #[test]
+        fn the_planar_path_is_the_general_one_bit_for_bit(
+            o in obstacle(),
+            p in proptest::array::uniform2(-1.5f64..1.5),
+            snap in 0usize..5,
+        ) {
+            // Snap the point onto the centre lines or a diagonal of the obstacle now and then.
+            let c = match &o { Obstacle::Sphere { center, .. } | Obstacle::Box { center, .. } => center.clone() };
+            let p = match snap {
+                1 => [c[0], p[1]],
+                2 => [p[0], c[1]],
+                3 => [c[0] + (p[0] - c[0]), c[1] + (p[0] - c[0])],
+                4 => [c[0], c[1]],
+                _ => p,
+            };
+            prop_assert_eq!(o.signed_distance(&p).to_bits(), o.signed_distance_nd(&p).to_bits());
+            let (mut g, mut g_nd) = ([f64::NAN; 2], [f64::NAN; 2]);
+            let phi = o.signed_distance_grad(&p, &mut g);
+            let phi_nd = o.signed_distance_grad_nd(&p, &mut g_nd);
+            prop_assert_eq!(phi.to_bits(), phi_nd.to_bits());
+            prop_assert_eq!(g.map(f64::to_bits), g_nd.map(f64::to_bits));
         }
 
         /// φ is 1-Lipschitz, as a distance must be.
