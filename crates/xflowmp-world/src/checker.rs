@@ -72,6 +72,28 @@ pub trait CollisionChecker: Sync {
     fn is_free(&self, q: &[f64]) -> bool {
         self.in_bounds(q) && self.clearance_exceeds(q, self.margin())
     }
+
+    /// [`CollisionChecker::is_free`] of each configuration of `qs` (`n × d`, row-major) into
+    /// `out` (the first `n` entries); overridden where a batch is faster, with the same
+    /// answers.
+    fn is_free_each(&self, qs: &[f64], out: &mut [bool]) {
+        for (q, o) in qs.chunks_exact(self.dof().max(1)).zip(out) {
+            *o = self.is_free(q);
+        }
+    }
+}
+
+/// [`CollisionChecker::is_free_each`] of a checker whose `is_free` is the trait's own
+/// `in_bounds(q) && clearance_exceeds(q, margin)`, from its batched `clearance_exceeds_each`.
+pub(crate) fn free_from_batched_clearance<C: CollisionChecker + ?Sized>(
+    checker: &C,
+    qs: &[f64],
+    out: &mut [bool],
+) {
+    checker.clearance_exceeds_each(qs, checker.margin(), out);
+    for (q, o) in qs.chunks_exact(checker.dof().max(1)).zip(out) {
+        *o = *o && checker.in_bounds(q);
+    }
 }
 
 /// `inner` with its margin raised by `extra ≥ 0`: free only where `φ(q) > δ + extra`. Routes
@@ -108,6 +130,10 @@ impl<C: CollisionChecker + ?Sized> CollisionChecker for Inflated<'_, C> {
     }
     fn clearance_exceeds_each(&self, qs: &[f64], t: f64, out: &mut [bool]) {
         self.inner.clearance_exceeds_each(qs, t, out)
+    }
+    // Its `is_free` is the trait's own, over the raised margin.
+    fn is_free_each(&self, qs: &[f64], out: &mut [bool]) {
+        free_from_batched_clearance(self, qs, out)
     }
 }
 
@@ -152,27 +178,38 @@ pub fn first_collision<C: CollisionChecker + ?Sized>(
         )));
     }
     let n = positions.len() / d;
-    let mut p = vec![0.0; d];
-    for l in 0..n {
-        let a = &positions[l * d..(l + 1) * d];
-        if !checker.is_free(a) {
-            return Ok(Some(l));
-        }
-        if l + 1 < n {
-            let b = &positions[(l + 1) * d..(l + 2) * d];
-            for i in 1..=INTERPOLATED_POINTS {
-                let t = i as f64 / (INTERPOLATED_POINTS + 1) as f64;
-                for ((pj, x), y) in p.iter_mut().zip(a).zip(b) {
-                    *pj = x + t * (y - x);
-                }
-                if !checker.is_free(&p) {
-                    return Ok(Some(l));
+    // The check points in order (waypoint l, then the points inside segment l), a block of
+    // segments at a time: one batch query per block ([`CollisionChecker::is_free_each`]),
+    // small enough that a collision early in the motion is found without checking the rest.
+    let per_segment = INTERPOLATED_POINTS + 1;
+    let mut points = Vec::with_capacity(CHECK_BLOCK * per_segment * d);
+    let mut free = vec![false; CHECK_BLOCK * per_segment];
+    for first in (0..n).step_by(CHECK_BLOCK) {
+        let last = (first + CHECK_BLOCK).min(n);
+        points.clear();
+        for l in first..last {
+            let a = &positions[l * d..(l + 1) * d];
+            points.extend_from_slice(a);
+            if l + 1 < n {
+                let b = &positions[(l + 1) * d..(l + 2) * d];
+                for i in 1..=INTERPOLATED_POINTS {
+                    let t = i as f64 / (INTERPOLATED_POINTS + 1) as f64;
+                    points.extend(a.iter().zip(b).map(|(x, y)| x + t * (y - x)));
                 }
             }
+        }
+        let count = points.len() / d;
+        checker.is_free_each(&points, &mut free[..count]);
+        let hit = free[..count].iter().position(|free| !free);
+        if let Some(k) = hit {
+            return Ok(Some(first + k / per_segment));
         }
     }
     Ok(None)
 }
+
+/// Segments per batch query of [`first_collision`].
+const CHECK_BLOCK: usize = 8;
 
 /// `true` when [`first_collision`] finds nothing.
 pub fn trajectory_is_free<C: CollisionChecker + ?Sized>(

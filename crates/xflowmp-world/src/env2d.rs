@@ -290,6 +290,10 @@ impl CollisionChecker for Env2D {
             )
         })
     }
+    // Its `is_free` is the trait's own.
+    fn is_free_each(&self, qs: &[f64], out: &mut [bool]) {
+        crate::checker::free_from_batched_clearance(self, qs, out)
+    }
     /// Obstacle by obstacle over blocks of points ([`Env2D::signed_distances`]), so the inner
     /// loop runs over independent points; `φ` of every point as [`Env2D::signed_distance`] gives
     /// it, bit for bit.
@@ -408,7 +412,49 @@ mod tests {
         }
     }
 
+    /// design §8's check point by point, as the definition reads: the first waypoint or
+    /// interior point that is not free names its segment.
+    fn first_collision_pointwise(env: &Env2D, positions: &[f64]) -> Option<usize> {
+        let n = positions.len() / 2;
+        for l in 0..n {
+            let a = &positions[2 * l..2 * l + 2];
+            if !env.is_free(a) {
+                return Some(l);
+            }
+            if l + 1 < n {
+                let b = &positions[2 * l + 2..2 * l + 4];
+                for i in 1..=crate::checker::INTERPOLATED_POINTS {
+                    let t = i as f64 / (crate::checker::INTERPOLATED_POINTS + 1) as f64;
+                    let p = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+                    if !env.is_free(&p) {
+                        return Some(l);
+                    }
+                }
+            }
+        }
+        None
+    }
+
     proptest::proptest! {
+        /// The blocked, batched check finds the segment the point-by-point definition finds,
+        /// on random walks that cross obstacles and the workspace's edge, or stay free.
+        #[test]
+        fn the_batched_check_finds_the_pointwise_first_collision(
+            start in proptest::array::uniform2(-1.0f64..1.0),
+            steps in proptest::collection::vec(proptest::array::uniform2(-0.02f64..0.02), 1..120),
+        ) {
+            let env = Env2D::default();
+            let mut positions = start.to_vec();
+            for s in &steps {
+                let l = positions.len();
+                positions.extend([positions[l - 2] + s[0], positions[l - 1] + s[1]]);
+            }
+            proptest::prop_assert_eq!(
+                first_collision(&env, &positions).unwrap(),
+                first_collision_pointwise(&env, &positions)
+            );
+        }
+
         /// The batch answers are the point-by-point ones, bit for bit: φ of every point of a
         /// batch longer than a block (with points on obstacle centres and outside the
         /// workspace), and the predicate `φ > t` of `clearance_exceeds`, in every environment.
@@ -434,6 +480,11 @@ mod tests {
                 proptest::prop_assert_eq!(phi[i].to_bits(), env.signed_distance(q).to_bits());
                 proptest::prop_assert_eq!(clear[i], env.clearance(q) > t);
                 proptest::prop_assert_eq!(env.clearance_exceeds(q, t), env.clearance(q) > t);
+            }
+            let mut free = vec![false; n];
+            env.is_free_each(&flat, &mut free);
+            for (q, free) in flat.chunks_exact(2).zip(free) {
+                proptest::prop_assert_eq!(free, env.in_bounds(q) && env.clearance(q) > env.margin());
             }
         }
     }
