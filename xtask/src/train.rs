@@ -40,8 +40,8 @@ pub struct TrainArgs {
     /// XFlowMP's interpolant order k (ignored by the baselines). The paper's is 3
     /// (`xflowmp_bridge::XFLOWMP_DEFAULT_ORDER`); 1 is what the shipped weights use: at 20000
     /// RobotPointMass steps it had validation MMD 0.837 against k = 3's 0.912 (raw 0.994
-    /// against 1.093; `docs/results-history.md`), and its linear position path is exact for a
-    /// fixed-step Euler step where order 3's is stiff near s = 1.
+    /// against 1.093; `docs/decisions/2026-12-13-xflowmp-order.md`), and its linear position
+    /// path is exact for a fixed-step Euler step where order 3's is stiff near s = 1.
     #[arg(long, default_value_t = 1)]
     pub order: u8,
     /// Seed of initialisation and batches.
