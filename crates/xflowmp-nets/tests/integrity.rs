@@ -107,9 +107,9 @@ fn a_flipped_bit_or_swapped_tensors_fail_the_checksum() {
 
 #[test]
 fn shipped_weights_without_checksums_still_load() {
-    // LASA's XFlowMP weights were written before the format had checksums.
+    // LASA's former XFlowMP grid weights were written before the format had checksums.
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../fixtures/weights/lasa-xflowmp.safetensors");
+        .join("../../fixtures/legacy/lasa-xflowmp-grid-before-checksums.safetensors");
     let bytes = std::fs::read(&p).unwrap();
     let (_, meta) = contents(&bytes);
     assert!(

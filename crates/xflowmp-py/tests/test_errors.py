@@ -104,8 +104,8 @@ def test_a_scalar_of_the_wrong_type_is_a_type_error_noting_the_argument(rpm_weig
 
 def test_a_malformed_sampler_record_raises_the_settings_error_of_its_kind(tmp_path):
     # A safetensors file is an 8-byte header length, a JSON header and the tensors' bytes; the
-    # LASA file records no checksums, so its metadata may be edited.
-    data = (WEIGHTS / "lasa-xflowmp.safetensors").read_bytes()
+    # legacy LASA file records no checksums, so its metadata may be edited.
+    data = (WEIGHTS.parent / "legacy" / "lasa-xflowmp-grid-before-checksums.safetensors").read_bytes()
     n = int.from_bytes(data[:8], "little")
     header = json.loads(data[8:8 + n])
     header["__metadata__"]["xflowmp.sampler"] = "{not json"
