@@ -5,6 +5,7 @@ use std::cmp::Ordering;
 
 use serde::{Deserialize, Serialize};
 
+use crate::geometry::{circle_distance, rectangle_distance};
 use crate::{CollisionChecker, Obstacle, WorldError};
 
 /// Circle radius of every RobotPointMass circle.
@@ -215,22 +216,15 @@ impl Env2D {
         for o in &self.obstacles {
             match o {
                 Obstacle::Sphere { center, radius } if center.len() == 2 => {
-                    let (c0, c1, r) = (center[0], center[1], *radius);
+                    let c = [center[0], center[1]];
                     for ((f, &a0), &a1) in phi.iter_mut().zip(&xs).zip(&ys) {
-                        let (x, y) = (a0 - c0, a1 - c1);
-                        *f = f.min((x * x + y * y).sqrt() - r);
+                        *f = f.min(circle_distance([a0, a1], c, *radius));
                     }
                 }
                 Obstacle::Box { center, half } if center.len() == 2 && half.len() == 2 => {
-                    let (c0, c1, h0, h1) = (center[0], center[1], half[0], half[1]);
+                    let (c, h) = ([center[0], center[1]], [half[0], half[1]]);
                     for ((f, &a0), &a1) in phi.iter_mut().zip(&xs).zip(&ys) {
-                        let (e0, e1) = ((a0 - c0).abs() - h0, (a1 - c1).abs() - h1);
-                        // `0 + e0² + e1²` over the positive e only: adding the +0 of a
-                        // non-positive e leaves a sum ≥ +0 unchanged.
-                        let outside2 = (if e0 > 0.0 { e0 * e0 } else { 0.0 })
-                            + (if e1 > 0.0 { e1 * e1 } else { 0.0 });
-                        let max_e = f64::NEG_INFINITY.max(e0).max(e1);
-                        *f = f.min(outside2.sqrt() + max_e.min(0.0));
+                        *f = f.min(rectangle_distance([a0, a1], c, h));
                     }
                 }
                 _ => {

@@ -156,23 +156,13 @@ impl Obstacle {
                 let &[c0, c1] = center.as_slice() else {
                     return None;
                 };
-                let (x, y) = (a0 - c0, a1 - c1);
-                Some((x * x + y * y).sqrt() - radius)
+                Some(circle_distance([a0, a1], [c0, c1], *radius))
             }
             Obstacle::Box { center, half } => {
                 let (&[c0, c1], &[h0, h1]) = (center.as_slice(), half.as_slice()) else {
                     return None;
                 };
-                let (e0, e1) = ((a0 - c0).abs() - h0, (a1 - c1).abs() - h1);
-                let mut outside2 = 0.0;
-                if e0 > 0.0 {
-                    outside2 += e0 * e0;
-                }
-                if e1 > 0.0 {
-                    outside2 += e1 * e1;
-                }
-                let max_e = f64::NEG_INFINITY.max(e0).max(e1);
-                Some(outside2.sqrt() + max_e.min(0.0))
+                Some(rectangle_distance([a0, a1], [c0, c1], [h0, h1]))
             }
         }
     }
@@ -229,6 +219,28 @@ impl Obstacle {
             }
         }
     }
+}
+
+/// A circle's `φ(a) = ‖a − c‖ − ρ` in the plane, with the general ball's operations.
+#[inline]
+pub(crate) fn circle_distance([a0, a1]: [f64; 2], [c0, c1]: [f64; 2], radius: f64) -> f64 {
+    let (x, y) = (a0 - c0, a1 - c1);
+    (x * x + y * y).sqrt() - radius
+}
+
+/// A rectangle's `φ(a) = ‖max(e, 0)‖ + min(maxᵢ eᵢ, 0)`, `e = |a − c| − h`, in the plane, with
+/// the general box's operations: its `0 + Σ_{eᵢ > 0} eᵢ²` is written without branches (adding
+/// the +0 of a non-positive `e` leaves a sum ≥ +0 unchanged), so a loop over points vectorises.
+#[inline]
+pub(crate) fn rectangle_distance(
+    [a0, a1]: [f64; 2],
+    [c0, c1]: [f64; 2],
+    [h0, h1]: [f64; 2],
+) -> f64 {
+    let (e0, e1) = ((a0 - c0).abs() - h0, (a1 - c1).abs() - h1);
+    let outside2 = (if e0 > 0.0 { e0 * e0 } else { 0.0 }) + (if e1 > 0.0 { e1 * e1 } else { 0.0 });
+    let max_e = f64::NEG_INFINITY.max(e0).max(e1);
+    outside2.sqrt() + max_e.min(0.0)
 }
 
 fn center_at(o: &Obstacle, i: usize) -> f64 {
