@@ -10,7 +10,7 @@ use xflowmp_eval::paired_t;
 
 use crate::benchmark::workspace_root;
 use crate::error::Result;
-use crate::protocol::{expert_stats, MethodResult};
+use crate::protocol::{expert_stats, MethodResult, StageMetrics};
 
 /// The paper's RobotPointMass table (design §10): method, MMD, TJ, EC, feasible, time.
 pub const PAPER_RPM: [(&str, &str, &str, &str, &str, &str); 4] = [
@@ -197,18 +197,7 @@ pub fn without_repair_markdown(bench: &str, rows: &BTreeMap<&str, MethodResult>)
     let mut view = BTreeMap::new();
     for (m, r) in rows {
         let w = &r.without_repair;
-        let _ = writeln!(
-            s,
-            "| {m} | {:.3} | {:.3} ± {:.3} | {:.3} ± {:.3} | {}/{} | {:.2} |",
-            w.mmd,
-            w.tj_mean,
-            w.tj_std,
-            w.ec_mean,
-            w.ec_std,
-            w.tasks_feasible,
-            r.tasks_total,
-            w.sample_success_rate
-        );
+        let _ = writeln!(s, "| {m} | {} |", stage_cells(w, r.tasks_total, 2));
         view.insert(
             *m,
             MethodResult {
@@ -252,20 +241,29 @@ pub fn stages_markdown(rows: &BTreeMap<&str, MethodResult>) -> String {
         for (name, w, time) in stages {
             let _ = writeln!(
                 s,
-                "| {m} | {name} | {:.3} | {:.3} ± {:.3} | {:.3} ± {:.3} | {}/{} | {:.3} | {:.3} |",
-                w.mmd,
-                w.tj_mean,
-                w.tj_std,
-                w.ec_mean,
-                w.ec_std,
-                w.tasks_feasible,
-                r.tasks_total,
-                w.sample_success_rate,
-                time
+                "| {m} | {name} | {} | {time:.3} |",
+                stage_cells(w, r.tasks_total, 3)
             );
         }
     }
     s
+}
+
+/// One stage's cells of the tables above: `MMD | TJ ± sd | EC ± sd | feasible/total | samples
+/// ok`, the last with `rate_digits` decimals.
+fn stage_cells(w: &StageMetrics, tasks_total: usize, rate_digits: usize) -> String {
+    format!(
+        "{:.3} | {:.3} ± {:.3} | {:.3} ± {:.3} | {}/{} | {:.*}",
+        w.mmd,
+        w.tj_mean,
+        w.tj_std,
+        w.ec_mean,
+        w.ec_std,
+        w.tasks_feasible,
+        tasks_total,
+        rate_digits,
+        w.sample_success_rate
+    )
 }
 
 /// TJ and EC of the test experts themselves, as a table row ([`expert_stats`]).
@@ -395,6 +393,41 @@ mod tests {
             },
             tasks_total: 10,
             ..MethodResult::default()
+        }
+    }
+
+    #[test]
+    fn the_stage_tables_print_their_cells_to_fixed_digits() {
+        let stage = |mmd: f64, ok: f64| StageMetrics {
+            mmd,
+            tj_mean: 12.34567,
+            tj_std: 1.5,
+            ec_mean: 4.0,
+            ec_std: 0.25,
+            tasks_feasible: 7,
+            sample_success_rate: ok,
+            ..StageMetrics::default()
+        };
+        let mut r = result(0.5, 10.0, 3.0, 10, 1.0);
+        r.without_repair = stage(0.81234, 0.4567);
+        r.plan_time_median_s = 0.2;
+        r.unguided = Some(crate::protocol::UnguidedStage {
+            before_repair: stage(1.0, 0.0),
+            plan_time_median_s: 0.1234,
+        });
+        let rows = BTreeMap::from([("xflowmp", r)]);
+        let md = without_repair_markdown("rpm", &rows);
+        assert!(
+            md.contains("| xflowmp | 0.812 | 12.346 ± 1.500 | 4.000 ± 0.250 | 7/10 | 0.46 |\n"),
+            "{md}"
+        );
+        let md = stages_markdown(&rows);
+        for row in [
+            "| xflowmp | unguided, before repair | 1.000 | 12.346 ± 1.500 | 4.000 ± 0.250 | 7/10 | 0.000 | 0.123 |\n",
+            "| xflowmp | guided, before repair | 0.812 | 12.346 ± 1.500 | 4.000 ± 0.250 | 7/10 | 0.457 | 0.200 |\n",
+            "| xflowmp | guided, final | 0.500 | 10.000 ± 0.000 | 3.000 ± 0.000 | 10/10 | 1.000 | 0.200 |\n",
+        ] {
+            assert!(md.contains(row), "{row} not in {md}");
         }
     }
 
