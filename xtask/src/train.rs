@@ -114,6 +114,20 @@ pub struct TrainArgs {
     /// `--resume`, a constant-rate checkpoint is cooled down from where it stands.
     #[arg(long)]
     pub lr_cooldown_from: Option<u64>,
+    /// Start the networks from this weights file (same architecture, bridge and space) instead
+    /// of the seed's initialisation: a fine-tune, e.g. with `--guide-weight`.
+    #[arg(long, conflicts_with = "resume")]
+    pub init_from: Option<PathBuf>,
+    /// Distil the sampler's cost guidance into the field: add `w · mean‖v_θ − sg(v_θ + Δv)‖²`,
+    /// `Δv` the drift change guided sampling would make at the row (`xflowmp_nets::guide`),
+    /// with the guidance recorded in `--init-from` (else in the shipped weights).
+    #[arg(long)]
+    pub guide_weight: Option<f64>,
+    /// With `--guide-weight`: apply the guide term at the states of the start weights' own
+    /// unguided flow (this many samples per training task, at the guided flow times) instead
+    /// of at the bridge batch's rows.
+    #[arg(long, requires = "guide_weight")]
+    pub guide_states: Option<usize>,
 }
 
 impl TrainArgs {
@@ -149,6 +163,9 @@ impl TrainArgs {
             space: self.space,
             lr: self.lr,
             lr_cooldown_from: self.lr_cooldown_from,
+            init_from: self.init_from.clone(),
+            guide_weight: self.guide_weight,
+            guide_states: self.guide_states,
         })
     }
 }

@@ -6,14 +6,18 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use xflowmp::{recorded_settings, GuidedDrift};
 use xflowmp_bridge::{Bridge, Coupling, CouplingScope, FieldParam, Method, DATA_PARAM_GAP};
-use xflowmp_motion::{ChannelScale, MotionSpace, SplineCodec, SplineSpace};
+use xflowmp_motion::{ChannelScale, MotionBatch, MotionSpace, SplineCodec, SplineSpace};
 use xflowmp_nets::{
-    AdamConfig, ArchPreset, LrSchedule, MemorySource, TrainConfig, Trainer, UNetConfig,
+    AdamConfig, ArchPreset, GuideStates, LrSchedule, MemorySource, Model, TrainConfig, Trainer,
+    UNetConfig,
 };
 
-use crate::benchmark::{shipped_weights, workspace_root, Bench, TRAINING_INFO_KEY};
-use crate::error::{bail, create_dir_all, ensure, BenchError, Result, ResultExt};
+use crate::benchmark::{
+    recorded_planner, shipped_weights, workspace_root, Bench, TRAINING_INFO_KEY,
+};
+use crate::error::{bail, create_dir_all, ensure, BenchError, OptionExt, Result, ResultExt};
 
 /// Margin over the demonstrations' largest |q̃'| and |q̃''| of the recorded limits.
 pub const DEMO_LIMIT_MARGIN: f64 = 1.25;
@@ -71,6 +75,17 @@ pub struct TrainOptions {
     pub lr: f64,
     /// Cool the learning rate down linearly from this step to zero at `steps`.
     pub lr_cooldown_from: Option<u64>,
+    /// Start the networks from this weights file's (same architecture, bridge and space)
+    /// instead of the seed's initialisation: a fine-tune.
+    pub init_from: Option<PathBuf>,
+    /// Distil the sampler's cost guidance into the field with this weight `w` of the guide term
+    /// (`xflowmp_nets::guide`): the guidance recorded in `init_from`, else in the shipped weights
+    /// of the benchmark and method.
+    pub guide_weight: Option<f64>,
+    /// With `guide_weight`: apply the guide term at the states of the start weights' own
+    /// unguided flow instead of the bridge batch's rows, this many samples per training task
+    /// ([`guide_states`]).
+    pub guide_states: Option<usize>,
 }
 
 impl Default for TrainOptions {
@@ -100,6 +115,9 @@ impl Default for TrainOptions {
             space: MotionSpace::Grid,
             lr: 1e-3,
             lr_cooldown_from: None,
+            init_from: None,
+            guide_weight: None,
+            guide_states: None,
         }
     }
 }
@@ -224,6 +242,69 @@ pub fn train(args: &TrainOptions, mut report: impl FnMut(&str)) -> Result<PathBu
             to: args.steps,
         })?;
     }
+    // A fine-tune keeps the sampler its start recorded (`xflowmp.sampler`): the planner of the
+    // new weights samples as the old ones did until `ablate --adopt` chooses again.
+    let (mut inherited_sampler, mut start_record) = (None, None);
+    if let Some(path) = &args.init_from {
+        ensure!(
+            !args.resume,
+            "--init-from starts a new run from a weights file; --resume continues a checkpoint"
+        );
+        let start = Model::load(path).with_context(|| format!("loading {}", path.display()))?;
+        trainer = trainer
+            .with_weights(&start)
+            .with_context(|| format!("starting from {}", path.display()))?;
+        inherited_sampler = start.info.get(xflowmp::SAMPLER_INFO_KEY).cloned();
+        // The start's own training record, so the new record tells the whole recipe.
+        start_record = match start.info.get(TRAINING_INFO_KEY) {
+            Some(text) => Some(
+                serde_json::from_str::<serde_json::Value>(text)
+                    .context("the start weights' training record is not JSON")?,
+            ),
+            None => None,
+        };
+    }
+    let guidance = match args.guide_weight {
+        Some(weight) => {
+            let from = args
+                .init_from
+                .clone()
+                .unwrap_or_else(|| shipped_weights(args.bench, args.method));
+            let settings = recorded_settings(
+                &Model::load(&from).with_context(|| format!("loading {}", from.display()))?,
+            )?
+            .or_missing(
+                "--guide-weight: the weights record no sampler to take the guidance from",
+            )?;
+            let guide = GuidedDrift::new(
+                &trainer.model(),
+                &settings,
+                args.bench.environment(&normaliser)?,
+            )
+            .with_context(|| format!("the guidance recorded in {}", from.display()))?;
+            trainer = trainer.with_guide(Box::new(guide), weight)?;
+            if let Some(per_task) = args.guide_states {
+                let t0 = Instant::now();
+                let states = guide_states(&from, &tasks, per_task, args.seed)?;
+                report(&format!(
+                    "guide states: {} from {per_task} unguided flows of each of the training \
+                     tasks ({}) in {:.1} s",
+                    states.len(),
+                    from.display(),
+                    t0.elapsed().as_secs_f64()
+                ));
+                trainer = trainer.with_guide_states(states, args.batch)?;
+            }
+            settings.guidance
+        }
+        None => {
+            ensure!(
+                args.guide_states.is_none(),
+                "--guide-states needs --guide-weight"
+            );
+            None
+        }
+    };
     // From the trainer's bridge: a resumed run keeps the checkpoint's coupling scope.
     let motions_per_task = args
         .motions_per_task
@@ -294,6 +375,11 @@ pub fn train(args: &TrainOptions, mut report: impl FnMut(&str)) -> Result<PathBu
         "threads": rayon::current_num_threads(),
         "machine": machine(),
         "final_loss": trainer.log().last().map(|s| s.loss),
+        "init_from": args.init_from.as_ref().map(|p| p.display().to_string()),
+        "init_record": start_record,
+        "guide_weight": args.guide_weight,
+        "guide_states_per_task": args.guide_states,
+        "guidance": guidance,
     });
     model
         .info
@@ -302,6 +388,9 @@ pub fn train(args: &TrainOptions, mut report: impl FnMut(&str)) -> Result<PathBu
         xflowmp::LIMITS_INFO_KEY.into(),
         serde_json::to_string(&demo_limits)?,
     );
+    if let Some(sampler) = inherited_sampler {
+        model.info.insert(xflowmp::SAMPLER_INFO_KEY.into(), sampler);
+    }
     model.save(&out)?;
     let last = trainer.log().last().map(|s| s.loss).unwrap_or(f64::NAN);
     report(&format!(
@@ -311,6 +400,59 @@ pub fn train(args: &TrainOptions, mut report: impl FnMut(&str)) -> Result<PathBu
         out.display()
     ));
     Ok(out)
+}
+
+/// Flow times of the guide states: the guided part of the flow, every 0.1 from the guidance's
+/// start `s₀` to 0.9.
+fn guide_state_times(start: f64) -> Vec<f64> {
+    (0..10)
+        .map(|k| 0.1 * k as f64)
+        .filter(|&s| s + 1e-9 >= start && s <= 0.9 + 1e-9)
+        .collect()
+}
+
+/// The guide states of [`TrainOptions::guide_states`]: for each distinct task of `tasks`, the
+/// weights' recorded sampler without its guidance draws `per_task` samples (seed `seed + k`
+/// for the `k`-th task) and their states at the guided flow times ([`guide_state_times`] of
+/// the recorded guidance's start), in model space. The states a guided sampler would bend,
+/// so the guide term teaches the field where its own flow goes wrong.
+pub fn guide_states(
+    weights: &Path,
+    tasks: &[xflowmp_motion::Task],
+    per_task: usize,
+    seed: u64,
+) -> Result<GuideStates> {
+    ensure!(per_task > 0, "--guide-states must be at least 1");
+    let mut planner = recorded_planner(weights)?;
+    let start = planner
+        .settings
+        .guidance
+        .or_missing("guide states: the weights record no guidance")?
+        .start;
+    planner.settings.guidance = None;
+    let at = guide_state_times(start);
+    let mut distinct: Vec<&xflowmp_motion::Task> = Vec::new();
+    for t in tasks {
+        if !distinct.contains(&t) {
+            distinct.push(t);
+        }
+    }
+    let (mut rows, mut times, mut of) = (Vec::new(), Vec::new(), Vec::new());
+    for (k, task) in distinct.into_iter().enumerate() {
+        for (s, batch) in planner.flow_states(task, per_task, seed.wrapping_add(k as u64), &at)? {
+            for i in 0..batch.batch() {
+                rows.push(batch.row_vec(i));
+                times.push(s as f32);
+                of.push(task.clone());
+            }
+        }
+    }
+    let layout = planner.state_layout();
+    Ok(GuideStates::new(
+        MotionBatch::from_rows(layout, &rows)?,
+        times,
+        of,
+    )?)
 }
 
 /// `grid` or `spline:K[:p]` (degree 3 unless given); the horizon is checked by the trainer.
@@ -485,6 +627,81 @@ mod tests {
             .join(format!("rpm-fm-{tag}.ckpt.safetensors"));
         std::fs::remove_file(Trainer::log_path(&ckpt)).ok();
         std::fs::remove_file(ckpt).ok();
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// `--init-from` starts from a weights file and records it (its own training record
+    /// included) and keeps its sampler; `--guide-weight` takes the guidance from that sampler,
+    /// `--guide-states` adds the states of its own flow; flags that cannot work are refused.
+    #[test]
+    fn a_fine_tune_starts_from_its_weights_and_distils_their_guidance() {
+        let dir = std::env::temp_dir().join(format!("xflowmp-train-init-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let args = |tag: &str, out: &str| {
+            let mut a = TrainOptions::defaults(Bench::Rpm, Method::XFlowMp, 2);
+            a.quick = true;
+            a.preset = Some(ArchPreset::Tiny);
+            a.batch = 8;
+            a.tag = Some(format!("{tag}-{}", std::process::id()));
+            a.out = Some(dir.join(out));
+            a
+        };
+        let start = train_quietly(args("init-start", "start.safetensors")).unwrap();
+        // Without a recorded sampler there is no guidance to distil.
+        let mut guided = args("init-guided", "guided.safetensors");
+        guided.init_from = Some(start.clone());
+        guided.guide_weight = Some(1.0);
+        let err = crate::error::chain(&train_quietly(guided.clone()).unwrap_err());
+        assert!(err.contains("record no sampler"), "{err}");
+        // Record one, with guidance, in the start weights.
+        let mut model = Model::load(&start).unwrap();
+        let sampler = xflowmp::SamplerSettings {
+            solver: xflowmp_integrate::SolverConfig::Euler { steps: 4 },
+            guidance: Some(xflowmp::Guidance {
+                start: 0.5,
+                strength: 1.0,
+                clearance: 0.03,
+                smoothing: 4.0,
+                iterations: 2,
+                stride: 1,
+            }),
+            ..xflowmp::SamplerSettings::default()
+        };
+        let sampler_json = serde_json::to_string(&sampler).unwrap();
+        model
+            .info
+            .insert(xflowmp::SAMPLER_INFO_KEY.into(), sampler_json.clone());
+        model.save(&start).unwrap();
+        guided.guide_states = Some(1);
+        let out = train_quietly(guided).unwrap();
+        let tuned = Model::load(&out).unwrap();
+        assert_eq!(tuned.info[xflowmp::SAMPLER_INFO_KEY], sampler_json);
+        let rec: serde_json::Value = serde_json::from_str(&tuned.info[TRAINING_INFO_KEY]).unwrap();
+        assert_eq!(rec["init_from"], start.display().to_string());
+        assert_eq!(rec["init_record"]["steps"], 2);
+        assert_eq!(rec["guide_weight"], 1.0);
+        assert_eq!(rec["guide_states_per_task"], 1);
+        assert_eq!(rec["guidance"]["smoothing"], 4.0);
+        // Refused: guide states without a guide weight, and a fine-tune that also resumes.
+        let mut states_alone = args("init-states", "states.safetensors");
+        states_alone.guide_states = Some(1);
+        let err = train_quietly(states_alone).unwrap_err().to_string();
+        assert!(err.contains("--guide-states needs --guide-weight"), "{err}");
+        let mut both = args("init-start", "both.safetensors");
+        both.init_from = Some(start.clone());
+        both.resume = true;
+        both.steps = 3;
+        let err = crate::error::chain(&train_quietly(both).unwrap_err());
+        assert!(err.contains("--init-from starts a new run"), "{err}");
+        let run_dir = workspace_root().join("target/xflowmp-train");
+        for tag in ["init-start", "init-guided"] {
+            let ckpt = run_dir.join(format!(
+                "rpm-xflowmp-{tag}-{}.ckpt.safetensors",
+                std::process::id()
+            ));
+            std::fs::remove_file(Trainer::log_path(&ckpt)).ok();
+            std::fs::remove_file(ckpt).ok();
+        }
         std::fs::remove_dir_all(&dir).ok();
     }
 

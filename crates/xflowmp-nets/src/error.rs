@@ -101,6 +101,9 @@ pub enum NetError {
     /// The batch source failed or is unusable.
     #[error("batch source: {0}")]
     Source(String),
+    /// A drift guide of training ([`crate::DriftGuide`]) could not give its shift.
+    #[error("drift guide: {0}")]
+    Guide(String),
 }
 
 impl NetError {

@@ -278,6 +278,56 @@ fn loss_gradients() {
     );
 }
 
+/// The guide term on top of a field loss: `loss + w · mean‖x − t‖²` with `t` held fixed, so
+/// its finite differences are those of the op with a constant target.
+#[test]
+fn pull_gradients() {
+    let mut rng = ChaCha8Rng::seed_from_u64(16);
+    let (b, n) = (2, 5);
+    let u = rand_vec(&mut rng, b * n, 1.0);
+    let t = rand_vec(&mut rng, b * n, 1.0);
+    let inputs = vec![
+        (rand_vec(&mut rng, b * n, 1.0), (b, 1, n)),
+        (rand_vec(&mut rng, b * n, 1.0), (b, 1, n)),
+    ];
+    check(
+        vec![],
+        inputs,
+        move |be, a| {
+            let (loss, _, _) = be.loss(Some((a[0].clone(), u.clone())), None)?;
+            Ok(be.pull(loss, a[1].clone(), t.clone(), 0.7)?.0)
+        },
+        usize::MAX,
+        16,
+    );
+}
+
+#[test]
+fn pull_value_by_hand() {
+    let dev = Cpu::default();
+    let mut be = TapeBackend::<f64>::new(&dev, &[], Rc::new(RefCell::new(Scratch::default())));
+    let v = be.input(vec![1.0, 2.0], 1, 1, 2).unwrap();
+    let x = be.input(vec![0.5, -1.0, 3.0, 0.0], 2, 1, 2).unwrap();
+    // field: ((1 − 0)² + (2 − 2)²)/2 = 0.5; pull: 2 · ((0.5 − 1.5)² + 0 + (3 − 1)² + 0)/4 = 2.5
+    let (loss, fm, _) = be.loss(Some((v, vec![0.0, 2.0])), None).unwrap();
+    let (sum, term) = be.pull(loss, x, vec![1.5, -1.0, 1.0, 0.0], 2.0).unwrap();
+    assert!(
+        (fm - 0.5).abs() < 1e-12 && (term - 2.5).abs() < 1e-12,
+        "{fm} {term}"
+    );
+    assert!((sum.v[0] - 3.0).abs() < 1e-12, "{}", sum.v[0]);
+    // A target of the wrong length is a shape error, not a panic.
+    let (loss, _, _) = {
+        let v = be.input(vec![1.0], 1, 1, 1).unwrap();
+        be.loss(Some((v, vec![0.0])), None).unwrap()
+    };
+    let y = be.input(vec![1.0, 2.0], 1, 1, 2).unwrap();
+    assert!(matches!(
+        be.pull(loss, y, vec![0.0], 1.0),
+        Err(NetError::Shape { .. })
+    ));
+}
+
 #[test]
 fn channel_map_gradients() {
     // Two rows of L = 2, d = 2 (C = 6), each with its own non-symmetric 3 × 3 map.

@@ -16,6 +16,7 @@
 pub mod config;
 mod error;
 pub mod fast;
+pub mod guide;
 pub mod io;
 pub mod kernels;
 mod network;
@@ -30,6 +31,7 @@ pub use config::{Activation, ArchPreset, UNetConfig};
 pub use error::NetError;
 
 pub use fast::FastNet;
+pub use guide::{DriftGuide, GuideStates};
 pub use io::{Model, CHECKSUM_KEY, MAX_LEN};
 pub use network::Network;
 pub use optim::{AdamConfig, LrSchedule};
@@ -40,8 +42,9 @@ pub use train::{StepStats, TrainConfig, Trainer};
 /// The types most users need.
 pub mod prelude {
     pub use crate::{
-        Activation, ArchPreset, BatchSource, FastNet, LrSchedule, MemorySource, Model, NetError,
-        Network, PairedSource, StepStats, TrainConfig, Trainer, UNetConfig,
+        Activation, ArchPreset, BatchSource, DriftGuide, FastNet, GuideStates, LrSchedule,
+        MemorySource, Model, NetError, Network, PairedSource, StepStats, TrainConfig, Trainer,
+        UNetConfig,
     };
 }
 #[cfg(test)]

@@ -289,6 +289,43 @@ where
         Ok((out, fm.f64(), sm.f64()))
     }
 
+    /// `loss + w · mean ‖x − sg(t)‖²` over the `n` elements of `x`, with the target `t` held
+    /// fixed (no gradient): the guide term of [`crate::guide`]. Returns the sum and the added
+    /// term's value. Backward: `loss` gets `d`, `x` gets `2 w d (x − t) / n`.
+    pub fn pull(
+        &mut self,
+        loss: Act<E>,
+        x: Act<E>,
+        target: Vec<E>,
+        weight: E,
+    ) -> Result<(Act<E>, f64), NetError> {
+        let n = x.v.len();
+        if target.len() != n || loss.v.len() != 1 {
+            return Err(NetError::shape("pull target", n, target.len()));
+        }
+        let inv = E::ONE / E::of(n as f64);
+        let term = weight
+            * x.v
+                .iter()
+                .zip(&target)
+                .fold(E::ZERO, |s, (&a, &b)| s + (a - b) * (a - b))
+            * inv;
+        let xv = x.v.clone();
+        let out = self.record(
+            vec![loss.v[0] + term],
+            (1, 1, 1),
+            vec![(loss.t.clone(), key(&loss.v)), (x.t.clone(), key(&x.v))],
+            move |d, g| {
+                g[0][0] += d[0];
+                let two = E::of(2.0) * weight * inv * d[0];
+                for ((gk, &a), &b) in g[1].iter_mut().zip(xv.iter()).zip(&target) {
+                    *gk += two * (a - b);
+                }
+            },
+        )?;
+        Ok((out, term.f64()))
+    }
+
     /// Runs backward from the one-element `loss` and returns the gradient of every parameter.
     pub fn backward(self, loss: Act<E>) -> Result<Vec<Vec<E>>, NetError> {
         let scalar = loss.t.try_reshape_like(&())?.put_tape(self.tape);

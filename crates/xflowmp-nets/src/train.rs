@@ -1,5 +1,6 @@
-//! Training: bridge batches → loss `mean‖v_θ − u‖² + mean‖σ_s s_θ + ε‖²` on the dfdx tape →
-//! global-norm clipping → Adam → EMA; resumable checkpoints and a CSV loss log.
+//! Training: bridge batches → loss `mean‖v_θ − u‖² + mean‖σ_s s_θ + ε‖²` (plus, with a
+//! [`DriftGuide`], the guide term `w · mean‖v_θ − sg(v_θ + Δv)‖²` of [`crate::guide`]) on the
+//! dfdx tape → global-norm clipping → Adam → EMA; resumable checkpoints and a CSV loss log.
 
 use std::cell::RefCell;
 use std::path::{Path, PathBuf};
@@ -14,6 +15,7 @@ use serde::{Deserialize, Serialize};
 use xflowmp_bridge::{Bridge, FieldParam};
 use xflowmp_motion::{ChannelScale, MotionLayout, MotionSpace, Normaliser, Task};
 
+use crate::guide::{DriftGuide, GuideStates, WeightedGuide};
 use crate::io::{
     push_net, remove_orphaned_tmp, write_atomic, write_file, Model, NamedTensor, Parsed,
 };
@@ -74,6 +76,8 @@ pub struct StepStats {
     pub field_loss: f64,
     /// `mean‖σ_s s_θ + ε‖²` (0 without a score head).
     pub score_loss: f64,
+    /// The guide term `w · mean‖Δv‖²` (0 without a guide; [`Trainer::with_guide`]).
+    pub guide_loss: f64,
     /// Global gradient norm before clipping.
     pub grad_norm: f64,
     /// Training throughput of the step.
@@ -113,6 +117,11 @@ pub struct Trainer {
     log: Vec<StepStats>,
     dev: Cpu,
     scratch: Rc<RefCell<Scratch<f32>>>,
+    /// Guidance distilled into the field's loss (not part of a checkpoint: it holds a world).
+    guide: Option<WeightedGuide>,
+    /// The rows of the guide term, when not the bridge batch's ([`Trainer::with_guide_states`]),
+    /// and how many are drawn a step.
+    guide_states: Option<(GuideStates, usize)>,
 }
 
 /// A dfdx device that recycles tensor buffers across steps (fewer page faults).
@@ -189,6 +198,8 @@ impl Trainer {
             step: 0,
             log: Vec::new(),
             scratch: Rc::new(RefCell::new(Scratch::default())),
+            guide: None,
+            guide_states: None,
         })
     }
 
@@ -248,6 +259,91 @@ impl Trainer {
         self.field = Network::from_params(self.field.unet().clone(), field.params().to_vec())?;
         self.ema_field = self.field.params().to_vec();
         self.adam_field = Adam::new(self.cfg.adam, self.field.params());
+        Ok(self)
+    }
+
+    /// Starts the field and (when the bridge has one) the score network from `model`'s
+    /// weights, e.g. to fine-tune a shipped model with a [`DriftGuide`]. `model` must have this
+    /// trainer's architecture, bridge, space and channel scales. Only before the first step.
+    pub fn with_weights(mut self, model: &Model) -> Result<Self, NetError> {
+        if model.bridge != self.bridge
+            || model.space != self.space
+            || model.channel_scale != self.channel_scale
+        {
+            return Err(NetError::Config(format!(
+                "starting weights of another model: bridge {:?}, space {:?}, channel scales {:?}; \
+                 the trainer's {:?}, {:?}, {:?}",
+                model.bridge,
+                model.space,
+                model.channel_scale.scale,
+                self.bridge,
+                self.space,
+                self.channel_scale.scale
+            )));
+        }
+        self = self.with_field_weights(&model.field)?;
+        match (&self.score, &model.score) {
+            (Some(mine), Some(theirs)) => {
+                let net = Network::from_params(mine.unet().clone(), theirs.params().to_vec())?;
+                self.ema_score = Some(net.params().to_vec());
+                self.adam_score = Some(Adam::new(self.cfg.adam, net.params()));
+                self.score = Some(net);
+            }
+            (None, None) => {}
+            _ => {
+                return Err(NetError::Config(
+                    "starting weights with a score network where the trainer has none, or the \
+                     other way round"
+                        .into(),
+                ))
+            }
+        }
+        Ok(self)
+    }
+
+    /// Adds the guide term `w · mean‖v_θ − sg(v_θ + Δv)‖²` ([`crate::guide`]) to the field's
+    /// loss from now on, `w = weight ≥ 0`. The guide reads the drift, so the field must output
+    /// it (the velocity parameterisation). A checkpoint does not hold the guide: a resumed run
+    /// that should go on guided is given it again.
+    pub fn with_guide(mut self, guide: Box<dyn DriftGuide>, weight: f64) -> Result<Self, NetError> {
+        if !(weight.is_finite() && weight >= 0.0) {
+            return Err(NetError::Config(format!(
+                "the guide weight must be finite and ≥ 0, got {weight}"
+            )));
+        }
+        if self.bridge.field_param != FieldParam::Velocity {
+            return Err(NetError::Config(
+                "a drift guide needs a field that outputs the drift (the velocity \
+                 parameterisation)"
+                    .into(),
+            ));
+        }
+        self.guide = Some(WeightedGuide { guide, weight });
+        Ok(self)
+    }
+
+    /// Applies the guide term at `rows` states a step drawn from `states` (uniformly, with
+    /// replacement) instead of at the bridge batch's rows: `𝓛 = 𝓛_bridge + w · mean‖v_θ −
+    /// sg(v_θ + Δv)‖²` over the drawn states, e.g. the states the planner's own flow passes
+    /// through (`xflowmp::Planner::flow_states`), where the sampler needs the field to keep
+    /// clear. Needs a guide ([`Trainer::with_guide`]) and states of the trainer's layout.
+    pub fn with_guide_states(mut self, states: GuideStates, rows: usize) -> Result<Self, NetError> {
+        if self.guide.is_none() {
+            return Err(NetError::Config(
+                "guide states need a guide (Trainer::with_guide first)".into(),
+            ));
+        }
+        if rows == 0 {
+            return Err(NetError::Config("guide states: 0 rows a step".into()));
+        }
+        if states.layout() != self.layout {
+            return Err(NetError::Source(format!(
+                "guide states of layout {:?}, the trainer's is {:?}",
+                states.layout(),
+                self.layout
+            )));
+        }
+        self.guide_states = Some((states, rows));
         Ok(self)
     }
 
@@ -346,28 +442,39 @@ impl Trainer {
         field_target: Option<Vec<f32>>,
         score_target: Option<(Vec<f32>, Vec<f32>)>,
         field_maps: Option<&[[[f64; 3]; 3]]>,
-    ) -> Result<(Vec<Vec<f32>>, f64), NetError> {
+        guide: Option<&WeightedGuide>,
+    ) -> Result<(Vec<Vec<f32>>, f64, f64), NetError> {
         let b = s.len();
         let mut be = TapeBackend::new(&self.dev, net.params(), self.scratch.clone());
         let (temb, tin, ids) = net.unet().conditioning::<f32>(s, tasks)?;
-        let x = be.input(xs, b, self.layout.len, self.layout.channels())?;
+        let x = be.input(xs.clone(), b, self.layout.len, self.layout.channels())?;
         let mut out = net.unet().forward(&mut be, x, temb, tin, ids.as_deref())?;
         if let Some(maps) = field_maps {
             out = be.map_channels(out, maps)?;
         }
-        let (loss, fm, sm) = match (field_target, score_target) {
+        let drift = out.clone();
+        let (mut loss, fm, sm) = match (field_target, score_target) {
             (Some(u), _) => be.loss(Some((out, u)), None)?,
             (None, Some((sigma, eps))) => be.loss(None, Some((out, sigma, eps)))?,
+            // Rows of the guide term alone (guide states): it is added to a zero loss.
+            (None, None) if guide.is_some() => (be.input(vec![0.0], 1, 1, 1)?, 0.0, 0.0),
             (None, None) => return Err(NetError::Config("internal: no loss term".into())),
         };
-        let value = fm + sm;
+        let mut gm = 0.0;
+        if let Some(g) = guide {
+            let (target, _) = g.targets(&xs, &drift.v, s, tasks)?;
+            let (with_guide, term) = be.pull(loss, drift, target, g.weight as f32)?;
+            loss = with_guide;
+            gm = term;
+        }
+        let value = fm + sm + gm;
         if !value.is_finite() {
             return Err(NetError::NonFinite(format!(
                 "training loss at step {}",
                 self.step + 1
             )));
         }
-        Ok((be.backward(loss)?, value))
+        Ok((be.backward(loss)?, fm + sm, gm))
     }
 
     /// One optimisation step on a minibatch from `source`.
@@ -430,7 +537,9 @@ impl Trainer {
                 Some(bs)
             }
         };
-        let (mut gf, fm) = self.grads(
+        // The guide term sits on the bridge rows unless it has states of its own.
+        let bridge_guide = self.guide.as_ref().filter(|_| self.guide_states.is_none());
+        let (mut gf, fm, mut gm) = self.grads(
             &self.field,
             xs.clone(),
             &tb.s,
@@ -438,16 +547,37 @@ impl Trainer {
             Some(target),
             None,
             maps.as_deref(),
+            bridge_guide,
         )?;
+        if let Some((states, rows)) = &self.guide_states {
+            let (xg, sg, tg) = states.draw(*rows, &mut self.rng);
+            let (g, _, term) = self.grads(
+                &self.field,
+                xg,
+                &sg,
+                &tg,
+                None,
+                None,
+                None,
+                self.guide.as_ref(),
+            )?;
+            for (a, b) in gf.iter_mut().zip(&g) {
+                for (x, y) in a.iter_mut().zip(b) {
+                    *x += y;
+                }
+            }
+            gm = term;
+        }
         let (mut gs, sm) = match &self.score {
             Some(sn) => {
-                let (g, v) = self.grads(
+                let (g, v, _) = self.grads(
                     sn,
                     xs,
                     &tb.s,
                     &tb_tasks,
                     None,
                     Some((tb.sigma.clone(), rows(&tb.eps))),
+                    None,
                     None,
                 )?;
                 (Some(g), v)
@@ -493,9 +623,10 @@ impl Trainer {
         let dt = t0.elapsed().as_secs_f64();
         let st = StepStats {
             step: self.step,
-            loss: fm + sm,
+            loss: fm + sm + gm,
             field_loss: fm,
             score_loss: sm,
+            guide_loss: gm,
             grad_norm: norm,
             samples_per_s: self.cfg.batch_size as f64 / dt.max(1e-9),
         };
@@ -568,11 +699,18 @@ impl Trainer {
         let log_path = Self::log_path(path);
         remove_orphaned_tmp(path);
         remove_orphaned_tmp(&log_path);
-        let mut csv = String::from("step,loss,field_loss,score_loss,grad_norm,samples_per_s\n");
+        let mut csv =
+            String::from("step,loss,field_loss,score_loss,grad_norm,samples_per_s,guide_loss\n");
         for s in &self.log {
             csv.push_str(&format!(
-                "{},{:.8e},{:.8e},{:.8e},{:.6e},{:.2}\n",
-                s.step, s.loss, s.field_loss, s.score_loss, s.grad_norm, s.samples_per_s
+                "{},{:.8e},{:.8e},{:.8e},{:.6e},{:.2},{:.8e}\n",
+                s.step,
+                s.loss,
+                s.field_loss,
+                s.score_loss,
+                s.grad_norm,
+                s.samples_per_s,
+                s.guide_loss
             ));
         }
         write_atomic(&log_path, csv.as_bytes())?;
@@ -687,11 +825,14 @@ impl Trainer {
             log,
             dev: cached_device(),
             scratch: Rc::new(RefCell::new(Scratch::default())),
+            guide: None,
+            guide_states: None,
         })
     }
 }
 
-/// Rows of an existing loss log up to `step` (a missing or unreadable log starts empty).
+/// Rows of an existing loss log up to `step` (a missing or unreadable log starts empty; logs
+/// written before the guide term have six columns and read a guide loss of 0).
 fn read_log(path: &Path, step: u64) -> Vec<StepStats> {
     let Ok(text) = std::fs::read_to_string(path) else {
         return Vec::new();
@@ -700,7 +841,7 @@ fn read_log(path: &Path, step: u64) -> Vec<StepStats> {
         .skip(1)
         .filter_map(|line| {
             let f: Vec<&str> = line.split(',').collect();
-            if f.len() != 6 {
+            if f.len() != 6 && f.len() != 7 {
                 return None;
             }
             Some(StepStats {
@@ -710,6 +851,10 @@ fn read_log(path: &Path, step: u64) -> Vec<StepStats> {
                 score_loss: f[3].parse().ok()?,
                 grad_norm: f[4].parse().ok()?,
                 samples_per_s: f[5].parse().ok()?,
+                guide_loss: match f.get(6) {
+                    Some(g) => g.parse().ok()?,
+                    None => 0.0,
+                },
             })
         })
         .filter(|s| s.step <= step)

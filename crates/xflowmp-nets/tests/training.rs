@@ -568,3 +568,166 @@ fn reflow_pairs_are_learned_where_fresh_noise_leaves_a_floor() {
     .unwrap();
     assert!(PairedSource::new(seven, ends, tasks).is_err());
 }
+
+/// A guide that shifts every drift element by `c` at every flow time.
+struct ConstantGuide(f32);
+
+impl DriftGuide for ConstantGuide {
+    fn active_at(&self, _s: f64) -> bool {
+        true
+    }
+    fn drift_shift(
+        &self,
+        _s: f64,
+        _x_s: &[f32],
+        v: &[f32],
+        _task: &Task,
+        shift: &mut [f32],
+    ) -> Result<bool, NetError> {
+        assert_eq!(v.len(), shift.len());
+        shift.fill(self.0);
+        Ok(true)
+    }
+}
+
+/// The guide term `w · mean‖v − sg(v + Δv)‖²`: its value is `w c²` for a constant shift `c`,
+/// a weight of 0 changes no bit of the run, and the trained drift settles where the two terms'
+/// gradients cancel, `v = E[u] + w c`, so a guided field's drift is `w c` above an unguided one.
+#[test]
+fn the_guide_term_pulls_the_drift_by_its_shift() {
+    let layout = MotionLayout::new(8, 2).unwrap();
+    let arch = UNetConfig::preset(ArchPreset::Tiny, layout, 0);
+    let bridge = Bridge::preset(Method::Fm);
+    let trainer = || Trainer::new(&arch, bridge, layout, None, quiet(4, 8, 3e-3)).unwrap();
+
+    let (c, w) = (0.5f32, 0.8);
+    let mut guided = trainer().with_guide(Box::new(ConstantGuide(c)), w).unwrap();
+    let st = guided.step(&mut dataset(layout, 4, 1.0)).unwrap();
+    let expected = w * (c as f64).powi(2);
+    assert!(
+        (st.guide_loss - expected).abs() < 1e-6,
+        "{} vs {expected}",
+        st.guide_loss
+    );
+    assert!((st.loss - st.field_loss - st.score_loss - st.guide_loss).abs() < 1e-12);
+
+    // Weight 0: the same weights as without a guide, bit for bit.
+    let mut zero = trainer()
+        .with_guide(Box::new(ConstantGuide(c)), 0.0)
+        .unwrap();
+    let mut plain = trainer();
+    for _ in 0..3 {
+        zero.step(&mut dataset(layout, 4, 1.0)).unwrap();
+        plain.step(&mut dataset(layout, 4, 1.0)).unwrap();
+    }
+    assert_eq!(zero.model().field.params(), plain.model().field.params());
+
+    // Trained on the same batches, the guided drift sits w·c above the unguided one.
+    let (mut with, mut without) = (
+        trainer().with_guide(Box::new(ConstantGuide(c)), w).unwrap(),
+        trainer(),
+    );
+    let mut src_a = dataset(layout, 4, 1.0);
+    let mut src_b = dataset(layout, 4, 1.0);
+    with.train_until(&mut src_a, 400, None).unwrap();
+    without.train_until(&mut src_b, 400, None).unwrap();
+    let (x, tasks) = dataset(layout, 4, 1.0)
+        .batch(
+            4,
+            &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1),
+        )
+        .unwrap();
+    let s = vec![0.5f32; 4];
+    let mean_drift = |tr: &Trainer| {
+        let out = tr
+            .model()
+            .field
+            .forward_tape(x.mat().as_ref(), &s, &tasks)
+            .unwrap();
+        let n = (4 * layout.width()) as f64;
+        (0..4)
+            .flat_map(|i| (0..layout.width()).map(move |k| (i, k)))
+            .map(|(i, k)| out[(i, k)] as f64)
+            .sum::<f64>()
+            / n
+    };
+    let gap = mean_drift(&with) - mean_drift(&without);
+    let pull = w * c as f64;
+    assert!(
+        (gap - pull).abs() < 0.3 * pull,
+        "mean drift gap {gap}, expected ≈ {pull}"
+    );
+
+    // A guide needs a field that outputs the drift, and a finite weight ≥ 0.
+    let data_bridge = bridge
+        .with_field_param(xflowmp_bridge::FieldParam::Data { gap: 0.05 })
+        .unwrap();
+    let data = Trainer::new(&arch, data_bridge, layout, None, quiet(4, 8, 3e-3)).unwrap();
+    assert!(matches!(
+        data.with_guide(Box::new(ConstantGuide(c)), w),
+        Err(NetError::Config(_))
+    ));
+    assert!(matches!(
+        trainer().with_guide(Box::new(ConstantGuide(c)), -1.0),
+        Err(NetError::Config(_))
+    ));
+}
+
+/// With guide states the guide term sits on those states and not on the bridge rows: its
+/// value is still `w c²` for a constant shift, the states decide where the drift is pulled,
+/// and states without a guide, of another layout, or none at all are refused.
+#[test]
+fn guide_states_carry_the_guide_term() {
+    let layout = MotionLayout::new(8, 2).unwrap();
+    let arch = UNetConfig::preset(ArchPreset::Tiny, layout, 0);
+    let trainer = || {
+        Trainer::new(
+            &arch,
+            Bridge::preset(Method::Fm),
+            layout,
+            None,
+            quiet(5, 8, 3e-3),
+        )
+        .unwrap()
+    };
+    let (x, tasks) = dataset(layout, 4, 1.0)
+        .batch(
+            6,
+            &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(3),
+        )
+        .unwrap();
+    let states = || GuideStates::new(x.clone(), vec![0.7; 6], tasks.clone()).unwrap();
+    let (c, w) = (0.25f32, 2.0);
+    let mut tr = trainer()
+        .with_guide(Box::new(ConstantGuide(c)), w)
+        .unwrap()
+        .with_guide_states(states(), 5)
+        .unwrap();
+    let st = tr.step(&mut dataset(layout, 4, 1.0)).unwrap();
+    assert!((st.guide_loss - w * (c as f64).powi(2)).abs() < 1e-6);
+    // The bridge rows carry only the flow-matching loss: the same as an unguided step's.
+    let plain = trainer().step(&mut dataset(layout, 4, 1.0)).unwrap();
+    assert_eq!(st.field_loss, plain.field_loss);
+
+    assert!(matches!(
+        trainer().with_guide_states(states(), 5),
+        Err(NetError::Config(_))
+    ));
+    let other = MotionLayout::new(16, 2).unwrap();
+    let (x16, t16) = dataset(other, 2, 1.0)
+        .batch(
+            2,
+            &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(3),
+        )
+        .unwrap();
+    let wrong = GuideStates::new(x16, vec![0.5; 2], t16).unwrap();
+    assert!(matches!(
+        trainer()
+            .with_guide(Box::new(ConstantGuide(c)), w)
+            .unwrap()
+            .with_guide_states(wrong, 5),
+        Err(NetError::Source(_))
+    ));
+    assert!(GuideStates::new(x.clone(), vec![0.7; 5], tasks.clone()).is_err());
+    assert!(GuideStates::new(x.clone(), vec![1.5; 6], tasks.clone()).is_err());
+}

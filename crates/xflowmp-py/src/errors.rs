@@ -358,7 +358,8 @@ pub fn net_kind(e: &xflowmp_nets::NetError) -> Kind {
         | N::NoCheckpoint { .. }
         | N::Io { .. }
         | N::Bridge(_)
-        | N::Source(_) => Kind::Net,
+        | N::Source(_)
+        | N::Guide(_) => Kind::Net,
     }
 }
 

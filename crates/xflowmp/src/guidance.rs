@@ -20,7 +20,7 @@
 //! in the flow is carried out in the steps that remain. Environments without obstacles push
 //! nothing, and guidance is then a no-op.
 
-use xflowmp_motion::{diff, Channel, MotionLayout, SplineCodec};
+use xflowmp_motion::{diff, Channel, ChannelScale, MotionLayout, SplineCodec};
 
 use crate::PlanError;
 
@@ -185,6 +185,48 @@ fn odd_extension(p: &[f64], d: usize, j: usize, m: isize) -> f64 {
         }
     }
     0.0
+}
+
+/// Where a model's end points live: grid motions of `layout`, and for a spline model the
+/// codec of its states; `channel_scale` converts model units to normalised ones.
+pub(crate) struct PushSpace<'a> {
+    pub layout: &'a MotionLayout,
+    pub codec: Option<&'a SplineCodec>,
+    pub channel_scale: &'a ChannelScale,
+}
+
+/// Steps 1–3 for one predicted end point: `y` holds `x̂1` (model units, the model's state
+/// layout) on entry. Its ends are set to the task's, a spline state is decoded to its grid
+/// motion, and when any waypoint needs a push, `y` becomes the lifted push `δ` (model units)
+/// and the result is `true`; otherwise `false`, and `y` holds no direction.
+pub(crate) fn push_endpoint(
+    env: &dyn crate::Environment,
+    space: &PushSpace<'_>,
+    task: &xflowmp_motion::Task,
+    guidance: &Guidance,
+    smoother: &Smoother,
+    y: &mut [f32],
+) -> Result<bool, PlanError> {
+    let layout = space.layout;
+    let state_layout = match space.codec {
+        Some(codec) => codec.state_layout(),
+        None => *layout,
+    };
+    space.channel_scale.from_model(&state_layout, y);
+    crate::planner::set_endpoints(&state_layout, task, y);
+    let pushed = match space.codec {
+        None => push(env, layout, y, guidance, smoother)?
+            .map(|p| lift(layout, &p, space.channel_scale.scale, y))
+            .transpose()?,
+        Some(codec) => {
+            let mut grid = vec![0.0; layout.width()];
+            codec.decode(y, &mut grid)?;
+            push(env, layout, &grid, guidance, smoother)?
+                .map(|p| lift_to_spline(codec, &p, space.channel_scale.scale, y))
+                .transpose()?
+        }
+    };
+    Ok(pushed.is_some())
 }
 
 /// The push of step 2 for one predicted motion `x1_hat` (normalised, model space: only the

@@ -16,7 +16,8 @@
 //! Guided sampling ([`Guidance`], off by default) bends the drift, late in the flow, towards
 //! motions whose predicted end point keeps clear of the environment's obstacles: the
 //! environment's clearance push ([`Environment::guidance_push`]) moves the predicted end point,
-//! and the mean path's affine map turns that move into a drift.
+//! and the mean path's affine map turns that move into a drift. [`GuidedDrift`] gives the same
+//! drift change to training (`xflowmp_nets::DriftGuide`), which pulls the field towards it.
 //!
 //! A model may learn in a spline space (`xflowmp_motion::MotionSpace::Spline`): it integrates
 //! the states of `K` control points, which the planner decodes to grid motions right after
@@ -35,6 +36,7 @@ mod denoising;
 mod environment;
 mod error;
 mod guidance;
+mod guided_drift;
 mod planner;
 mod settings;
 
@@ -42,6 +44,7 @@ pub use denoising::{denoising_errors, DenoisingError};
 pub use environment::{CheckerEnvironment, Environment, RepairRoute, REPAIR_CLEARANCE_BUFFER};
 pub use error::{PlanError, RepairError, SettingsError};
 pub use guidance::{Guidance, MAX_GUIDANCE_ITERATIONS};
+pub use guided_drift::GuidedDrift;
 pub use planner::{
     recorded_limits, recorded_settings, Plan, PlanTiming, Planner, ProgressFn, LIMITS_INFO_KEY,
     SAMPLER_INFO_KEY,

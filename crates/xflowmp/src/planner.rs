@@ -380,6 +380,34 @@ impl Planner {
         Ok((batch(&x0)?, batch(&solution.state)?))
     }
 
+    /// The states this planner's flow passes through for `task`: `n` samples drawn from `seed`
+    /// as [`Planner::plan`] draws them, integrated with the settings' sampler, and their states
+    /// at each flow time of `at` (in the settings' `s_range`), in the networks' model space:
+    /// one batch per time, in ascending `s`. The rows where a guided training
+    /// (`xflowmp_nets::Trainer::with_guide_states`) pulls the field, on the flow the planner
+    /// actually follows.
+    pub fn flow_states(
+        &mut self,
+        task: &Task,
+        n: usize,
+        seed: u64,
+        at: &[f64],
+    ) -> Result<Vec<(f64, MotionBatch)>, PlanError> {
+        let settings = self.checked_settings(task, n)?;
+        let (_, solution) = self.integrate_states(task, n, seed, at, &settings)?;
+        let (layout, w) = (self.state_layout, self.state_layout.width());
+        solution
+            .snapshots
+            .into_iter()
+            .map(|snap| {
+                let v = snap.state;
+                let batch =
+                    MotionBatch::from_mat(layout, faer::Mat::from_fn(n, w, |i, k| v[i * w + k]))?;
+                Ok((snap.s, batch))
+            })
+            .collect()
+    }
+
     /// [`Planner::plan`], also keeping the integration state at the flow times `snapshots_at`
     /// (for pictures of the evolution from noise to motion).
     pub fn plan_recording(
@@ -647,23 +675,12 @@ impl Planner {
                     .par_chunks_mut(w)
                     .zip(dx.par_chunks_mut(w))
                     .try_for_each(|(y, dr)| -> Result<(), PlanError> {
-                        channel_scale.from_model(&state_layout, y);
-                        set_endpoints(&state_layout, task, y);
-                        let pushed = match codec {
-                            None => guidance::push(env, &layout, y, &g, &smoother)?
-                                .map(|p| guidance::lift(&layout, &p, channel_scale.scale, y))
-                                .transpose()?,
-                            Some(codec) => {
-                                let mut grid = vec![0.0; layout.width()];
-                                codec.decode(y, &mut grid)?;
-                                guidance::push(env, &layout, &grid, &g, &smoother)?
-                                    .map(|p| {
-                                        guidance::lift_to_spline(codec, &p, channel_scale.scale, y)
-                                    })
-                                    .transpose()?
-                            }
+                        let space = guidance::PushSpace {
+                            layout: &layout,
+                            codec,
+                            channel_scale: &channel_scale,
                         };
-                        if pushed.is_some() {
+                        if guidance::push_endpoint(env, &space, task, &g, &smoother, y)? {
                             map.shift_endpoint(&state_layout, y, g.strength, dr);
                         }
                         Ok(())
@@ -805,7 +822,7 @@ fn repair_sample(
 
 /// Writes the task's start and goal into the first and last position samples of every motion
 /// in a row-major batch.
-fn set_endpoints(layout: &MotionLayout, task: &Task, x: &mut [f32]) {
+pub(crate) fn set_endpoints(layout: &MotionLayout, task: &Task, x: &mut [f32]) {
     let last = layout.len - 1;
     for row in x.chunks_mut(layout.width()) {
         for j in 0..layout.dof {
