@@ -8,7 +8,7 @@ use xflowmp_bench::training::{parse_space, train, TrainOptions};
 use xflowmp_bench::Bench;
 use xflowmp_bridge::{Coupling, CouplingScope, Method};
 use xflowmp_motion::MotionSpace;
-use xflowmp_nets::ArchPreset;
+use xflowmp_nets::{ArchPreset, GuideSpace};
 
 use crate::args::bench_parser;
 
@@ -128,6 +128,19 @@ pub struct TrainArgs {
     /// of at the bridge batch's rows.
     #[arg(long, requires = "guide_weight")]
     pub guide_states: Option<usize>,
+    /// With `--guide-weight`: measure the guide term's pull in `drift` units (`Δv`, which grows
+    /// like 1/(1 − s) late in the flow) or in `end-point` units (the push `λ δ` itself).
+    #[arg(long, value_enum, default_value = "drift")]
+    pub guide_space: GuideSpaceArg,
+}
+
+/// `--guide-space` (`xflowmp_nets::GuideSpace`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum GuideSpaceArg {
+    /// The drift's units.
+    Drift,
+    /// The end point's units.
+    EndPoint,
 }
 
 impl TrainArgs {
@@ -166,6 +179,10 @@ impl TrainArgs {
             init_from: self.init_from.clone(),
             guide_weight: self.guide_weight,
             guide_states: self.guide_states,
+            guide_space: match self.guide_space {
+                GuideSpaceArg::Drift => GuideSpace::Drift,
+                GuideSpaceArg::EndPoint => GuideSpace::EndPoint,
+            },
         })
     }
 }

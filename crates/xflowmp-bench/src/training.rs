@@ -10,8 +10,8 @@ use xflowmp::{recorded_settings, GuidedDrift};
 use xflowmp_bridge::{Bridge, Coupling, CouplingScope, FieldParam, Method, DATA_PARAM_GAP};
 use xflowmp_motion::{ChannelScale, MotionBatch, MotionSpace, SplineCodec, SplineSpace};
 use xflowmp_nets::{
-    AdamConfig, ArchPreset, GuideStates, LrSchedule, MemorySource, Model, TrainConfig, Trainer,
-    UNetConfig,
+    AdamConfig, ArchPreset, GuideSpace, GuideStates, LrSchedule, MemorySource, Model, TrainConfig,
+    Trainer, UNetConfig,
 };
 
 use crate::benchmark::{
@@ -86,6 +86,8 @@ pub struct TrainOptions {
     /// unguided flow instead of the bridge batch's rows, this many samples per training task
     /// ([`guide_states`]).
     pub guide_states: Option<usize>,
+    /// With `guide_weight`: where the guide term measures its pull (drift or end-point units).
+    pub guide_space: GuideSpace,
 }
 
 impl Default for TrainOptions {
@@ -118,6 +120,7 @@ impl Default for TrainOptions {
             init_from: None,
             guide_weight: None,
             guide_states: None,
+            guide_space: GuideSpace::Drift,
         }
     }
 }
@@ -282,7 +285,9 @@ pub fn train(args: &TrainOptions, mut report: impl FnMut(&str)) -> Result<PathBu
                 args.bench.environment(&normaliser)?,
             )
             .with_context(|| format!("the guidance recorded in {}", from.display()))?;
-            trainer = trainer.with_guide(Box::new(guide), weight)?;
+            trainer = trainer
+                .with_guide(Box::new(guide), weight)?
+                .with_guide_space(args.guide_space)?;
             if let Some(per_task) = args.guide_states {
                 let t0 = Instant::now();
                 let states = guide_states(&from, &tasks, per_task, args.seed)?;
@@ -379,6 +384,7 @@ pub fn train(args: &TrainOptions, mut report: impl FnMut(&str)) -> Result<PathBu
         "init_record": start_record,
         "guide_weight": args.guide_weight,
         "guide_states_per_task": args.guide_states,
+        "guide_space": args.guide_weight.map(|_| args.guide_space),
         "guidance": guidance,
     });
     model

@@ -165,6 +165,11 @@ impl PredictionMap {
         }
     }
 
+    /// `B⁻¹`, the map from a drift change to the end point's change (`None`: `B` is singular).
+    pub fn b_inverse(&self) -> Option<[[f64; 3]; 3]> {
+        crate::bridge::inverse3(&self.b)
+    }
+
     /// The end point the drift points at, `x̂1 = B⁻¹ (v − A x_s)`, for one flat motion: the
     /// inverse of [`PredictionMap::apply`], so that a network that outputs the drift `v` (the
     /// velocity parameterisation) still gives a denoised motion to look at. For the linear path

@@ -109,10 +109,25 @@ impl GuideStates {
     }
 }
 
-/// A guide and the weight `w ≥ 0` of its loss term.
+/// Where the guide term measures the pull ([`crate::Trainer::with_guide_space`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GuideSpace {
+    /// `w · mean ‖v_θ − sg(v_θ + Δv)‖²`: in drift units, where `Δv = λ B(s) δ` grows like
+    /// `1/(1 − s)` with `B(s)`, so rows late in the flow weigh most.
+    #[default]
+    Drift,
+    /// `w · mean ‖x̂1(v_θ) − sg(x̂1(v_θ) + B(s)⁻¹ Δv)‖²`, `x̂1 = B(s)⁻¹ (v − A(s) x_s)` the end
+    /// point the drift points at (the mean path's map at `min(s, 1 − 0.05)`): in end-point
+    /// units, where the pull is the push `λ δ` itself at every flow time.
+    EndPoint,
+}
+
+/// A guide, the weight `w ≥ 0` of its loss term, and where the pull is measured.
 pub(crate) struct WeightedGuide {
     pub guide: Box<dyn DriftGuide>,
     pub weight: f64,
+    pub space: GuideSpace,
 }
 
 impl WeightedGuide {

@@ -31,7 +31,7 @@ pub use config::{Activation, ArchPreset, UNetConfig};
 pub use error::NetError;
 
 pub use fast::FastNet;
-pub use guide::{DriftGuide, GuideStates};
+pub use guide::{DriftGuide, GuideSpace, GuideStates};
 pub use io::{Model, CHECKSUM_KEY, MAX_LEN};
 pub use network::Network;
 pub use optim::{AdamConfig, LrSchedule};
@@ -42,9 +42,9 @@ pub use train::{StepStats, TrainConfig, Trainer};
 /// The types most users need.
 pub mod prelude {
     pub use crate::{
-        Activation, ArchPreset, BatchSource, DriftGuide, FastNet, GuideStates, LrSchedule,
-        MemorySource, Model, NetError, Network, PairedSource, StepStats, TrainConfig, Trainer,
-        UNetConfig,
+        Activation, ArchPreset, BatchSource, DriftGuide, FastNet, GuideSpace, GuideStates,
+        LrSchedule, MemorySource, Model, NetError, Network, PairedSource, StepStats, TrainConfig,
+        Trainer, UNetConfig,
     };
 }
 #[cfg(test)]

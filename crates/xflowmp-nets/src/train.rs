@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use xflowmp_bridge::{Bridge, FieldParam};
 use xflowmp_motion::{ChannelScale, MotionLayout, MotionSpace, Normaliser, Task};
 
-use crate::guide::{DriftGuide, GuideStates, WeightedGuide};
+use crate::guide::{DriftGuide, GuideSpace, GuideStates, WeightedGuide};
 use crate::io::{
     push_net, remove_orphaned_tmp, write_atomic, write_file, Model, NamedTensor, Parsed,
 };
@@ -76,7 +76,8 @@ pub struct StepStats {
     pub field_loss: f64,
     /// `mean‖σ_s s_θ + ε‖²` (0 without a score head).
     pub score_loss: f64,
-    /// The guide term `w · mean‖Δv‖²` (0 without a guide; [`Trainer::with_guide`]).
+    /// The guide term: `w · mean‖Δv‖²`, or `w · mean‖B⁻¹Δv‖²` in end-point units (0 without a
+    /// guide; [`Trainer::with_guide`], [`Trainer::with_guide_space`]).
     pub guide_loss: f64,
     /// Global gradient norm before clipping.
     pub grad_norm: f64,
@@ -318,13 +319,31 @@ impl Trainer {
                     .into(),
             ));
         }
-        self.guide = Some(WeightedGuide { guide, weight });
+        self.guide = Some(WeightedGuide {
+            guide,
+            weight,
+            space: GuideSpace::Drift,
+        });
+        Ok(self)
+    }
+
+    /// Measures the guide term in `space` ([`GuideSpace`]; the default is the drift's units).
+    /// Needs a guide ([`Trainer::with_guide`]).
+    pub fn with_guide_space(mut self, space: GuideSpace) -> Result<Self, NetError> {
+        match &mut self.guide {
+            Some(g) => g.space = space,
+            None => {
+                return Err(NetError::Config(
+                    "a guide space needs a guide (Trainer::with_guide first)".into(),
+                ))
+            }
+        }
         Ok(self)
     }
 
     /// Applies the guide term at `rows` states a step drawn from `states` (uniformly, with
-    /// replacement) instead of at the bridge batch's rows: `𝓛 = 𝓛_bridge + w · mean‖v_θ −
-    /// sg(v_θ + Δv)‖²` over the drawn states, e.g. the states the planner's own flow passes
+    /// replacement) instead of at the bridge batch's rows: `𝓛 = 𝓛_bridge + 𝓛_guide` with the
+    /// guide term over the drawn states, e.g. the states the planner's own flow passes
     /// through (`xflowmp::Planner::flow_states`), where the sampler needs the field to keep
     /// clear. Needs a guide ([`Trainer::with_guide`]) and states of the trainer's layout.
     pub fn with_guide_states(mut self, states: GuideStates, rows: usize) -> Result<Self, NetError> {
@@ -463,7 +482,20 @@ impl Trainer {
         let mut gm = 0.0;
         if let Some(g) = guide {
             let (target, _) = g.targets(&xs, &drift.v, s, tasks)?;
-            let (with_guide, term) = be.pull(loss, drift, target, g.weight as f32)?;
+            let (pulled, target) = match g.space {
+                GuideSpace::Drift => (drift, target),
+                GuideSpace::EndPoint => {
+                    // x̂1 = B⁻¹ v − B⁻¹ A x_s: the pull on x̂1 is the pull on B⁻¹ v (the A x_s
+                    // part is the same in both), so both sides go through B⁻¹ on the tape.
+                    let inverses = self.endpoint_maps(s)?;
+                    let mapped_target =
+                        be.input(target, b, self.layout.len, self.layout.channels())?;
+                    let mapped_target = be.map_channels(mapped_target, &inverses)?;
+                    let y = be.map_channels(drift, &inverses)?;
+                    (y, mapped_target.v.to_vec())
+                }
+            };
+            let (with_guide, term) = be.pull(loss, pulled, target, g.weight as f32)?;
             loss = with_guide;
             gm = term;
         }
@@ -475,6 +507,21 @@ impl Trainer {
             )));
         }
         Ok((be.backward(loss)?, fm + sm, gm))
+    }
+
+    /// `B(s)⁻¹` of the mean path's map at each row's flow time ([`GuideSpace::EndPoint`]).
+    fn endpoint_maps(&self, s: &[f32]) -> Result<Vec<[[f64; 3]; 3]>, NetError> {
+        s.iter()
+            .map(|&si| {
+                self.bridge
+                    .path
+                    .prediction_map(si as f64, xflowmp_bridge::DATA_PARAM_GAP)
+                    .b_inverse()
+                    .ok_or_else(|| {
+                        NetError::Bridge(format!("the mean path's B is singular at s = {si}"))
+                    })
+            })
+            .collect()
     }
 
     /// One optimisation step on a minibatch from `source`.

@@ -728,6 +728,27 @@ fn guide_states_carry_the_guide_term() {
             .with_guide_states(wrong, 5),
         Err(NetError::Source(_))
     ));
+    // In end-point units the pull is B(s)⁻¹ Δv: for flow matching's path
+    // B(s)⁻¹ = 1 − (1 − σ_min) s, so at s = 0.7 the term is (1 − 0.7 (1 − σ_min))² as large.
+    let mut at_end = trainer()
+        .with_guide(Box::new(ConstantGuide(c)), w)
+        .unwrap()
+        .with_guide_space(GuideSpace::EndPoint)
+        .unwrap()
+        .with_guide_states(states(), 5)
+        .unwrap();
+    let end = at_end.step(&mut dataset(layout, 4, 1.0)).unwrap();
+    let shrink = (1.0 - 0.7 * (1.0 - 1e-4f64)).powi(2);
+    assert!(
+        (end.guide_loss / st.guide_loss - shrink).abs() < 1e-3 * shrink,
+        "{} vs {}",
+        end.guide_loss / st.guide_loss,
+        shrink
+    );
+    assert!(matches!(
+        trainer().with_guide_space(GuideSpace::EndPoint),
+        Err(NetError::Config(_))
+    ));
     assert!(GuideStates::new(x.clone(), vec![0.7; 5], tasks.clone()).is_err());
     assert!(GuideStates::new(x.clone(), vec![1.5; 6], tasks.clone()).is_err());
 }
