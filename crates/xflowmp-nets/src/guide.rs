@@ -13,7 +13,8 @@
 //! over every element of the batch's drift (rows without a push contribute 0), whose gradient
 //! `−2 w Δv / n` moves the drift towards its guided value. Where the field already keeps clear,
 //! `Δv = 0` and only the flow-matching loss acts. The rows are the bridge batch's, or given
-//! states ([`GuideStates`]: the planner's own flow).
+//! states ([`GuideStates`]: the planner's own flow); the pull is measured in drift units, or in
+//! end-point units through `B(s)⁻¹` ([`GuideSpace`]).
 
 use rand::{Rng, RngCore};
 use xflowmp_motion::{MotionBatch, MotionLayout, Task};
