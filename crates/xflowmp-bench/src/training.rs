@@ -419,8 +419,8 @@ fn guide_state_times(start: f64) -> Vec<f64> {
 
 /// The guide states of [`TrainOptions::guide_states`]: for each distinct task of `tasks`, the
 /// weights' recorded sampler without its guidance draws `per_task` samples (seed `seed + k`
-/// for the `k`-th task) and their states at the guided flow times ([`guide_state_times`] of
-/// the recorded guidance's start), in model space. The states a guided sampler would bend,
+/// for the `k`-th task) and their states at the guided flow times (every 0.1 from the recorded
+/// guidance's start `s₀` to 0.9), in model space. The states a guided sampler would bend,
 /// so the guide term teaches the field where its own flow goes wrong.
 pub fn guide_states(
     weights: &Path,
