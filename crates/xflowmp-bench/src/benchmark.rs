@@ -251,7 +251,7 @@ pub fn load_planner(
 }
 
 /// [`load_planner`] of a model already loaded (its benchmark not checked).
-fn planner_of_model(
+pub(crate) fn planner_of_model(
     bench: Bench,
     model: Model,
     settings: Option<&SamplerSettings>,

@@ -15,7 +15,8 @@ use xflowmp_nets::{
 };
 
 use crate::benchmark::{
-    recorded_planner, shipped_weights, workspace_root, Bench, TRAINING_INFO_KEY,
+    check_recorded_bench, planner_of_model, shipped_weights, workspace_root, Bench,
+    TRAINING_INFO_KEY,
 };
 use crate::error::{bail, create_dir_all, ensure, BenchError, OptionExt, Result, ResultExt};
 
@@ -247,36 +248,42 @@ pub fn train(args: &TrainOptions, mut report: impl FnMut(&str)) -> Result<PathBu
     }
     // A fine-tune keeps the sampler its start recorded (`xflowmp.sampler`): the planner of the
     // new weights samples as the old ones did until `ablate --adopt` chooses again.
-    let (mut inherited_sampler, mut start_record) = (None, None);
+    let (mut start, mut start_record) = (None, None);
     if let Some(path) = &args.init_from {
         ensure!(
             !args.resume,
             "--init-from starts a new run from a weights file; --resume continues a checkpoint"
         );
-        let start = Model::load(path).with_context(|| format!("loading {}", path.display()))?;
+        let model = Model::load(path).with_context(|| format!("loading {}", path.display()))?;
+        check_recorded_bench(&model, args.bench)?;
         trainer = trainer
-            .with_weights(&start)
+            .with_weights(&model)
             .with_context(|| format!("starting from {}", path.display()))?;
-        inherited_sampler = start.info.get(xflowmp::SAMPLER_INFO_KEY).cloned();
         // The start's own training record, so the new record tells the whole recipe.
-        start_record = match start.info.get(TRAINING_INFO_KEY) {
-            Some(text) => Some(
-                serde_json::from_str::<serde_json::Value>(text)
-                    .context("the start weights' training record is not JSON")?,
-            ),
-            None => None,
-        };
+        start_record = model
+            .info
+            .get(TRAINING_INFO_KEY)
+            .map(|text| serde_json::from_str::<serde_json::Value>(text))
+            .transpose()
+            .context("the start weights' training record is not JSON")?;
+        start = Some((path.clone(), model));
     }
+    let inherited_sampler = start
+        .as_ref()
+        .and_then(|(_, m)| m.info.get(xflowmp::SAMPLER_INFO_KEY).cloned());
     let guidance = match args.guide_weight {
         Some(weight) => {
-            let from = args
-                .init_from
-                .clone()
-                .unwrap_or_else(|| shipped_weights(args.bench, args.method));
-            let settings = recorded_settings(
-                &Model::load(&from).with_context(|| format!("loading {}", from.display()))?,
-            )?
-            .or_missing(
+            // The guidance (and the guide states' flow) of the start, else of the shipped weights.
+            let (from, source) = match start {
+                Some(start) => start,
+                None => {
+                    let path = shipped_weights(args.bench, args.method);
+                    let model = Model::load(&path)
+                        .with_context(|| format!("loading {}", path.display()))?;
+                    (path, model)
+                }
+            };
+            let settings = recorded_settings(&source)?.or_missing(
                 "--guide-weight: the weights record no sampler to take the guidance from",
             )?;
             let guide = GuidedDrift::new(
@@ -290,7 +297,8 @@ pub fn train(args: &TrainOptions, mut report: impl FnMut(&str)) -> Result<PathBu
                 .with_guide_space(args.guide_space)?;
             if let Some(per_task) = args.guide_states {
                 let t0 = Instant::now();
-                let states = guide_states(&from, &tasks, per_task, args.seed)?;
+                let states =
+                    guide_states(args.bench, source, &data.train.tasks, per_task, args.seed)?;
                 report(&format!(
                     "guide states: {} from {per_task} unguided flows of each of the training \
                      tasks ({}) in {:.1} s",
@@ -417,19 +425,21 @@ fn guide_state_times(start: f64) -> Vec<f64> {
         .collect()
 }
 
-/// The guide states of [`TrainOptions::guide_states`]: for each distinct task of `tasks`, the
-/// weights' recorded sampler without its guidance draws `per_task` samples (seed `seed + k`
-/// for the `k`-th task) and their states at the guided flow times (every 0.1 from the recorded
-/// guidance's start `s₀` to 0.9), in model space. The states a guided sampler would bend,
-/// so the guide term teaches the field where its own flow goes wrong.
+/// The guide states of [`TrainOptions::guide_states`]: for each of the (distinct) `tasks`, the
+/// planner of `model` on `bench` with its recorded sampler without the guidance draws
+/// `per_task` samples (seed `seed + k` for the `k`-th task) and their states at the guided flow
+/// times (every 0.1 from the recorded guidance's start `s₀` to 0.9), in model space. The
+/// states a guided sampler would bend, so the guide term teaches the field where its own flow
+/// goes wrong.
 pub fn guide_states(
-    weights: &Path,
+    bench: Bench,
+    model: Model,
     tasks: &[xflowmp_motion::Task],
     per_task: usize,
     seed: u64,
 ) -> Result<GuideStates> {
     ensure!(per_task > 0, "--guide-states must be at least 1");
-    let mut planner = recorded_planner(weights)?;
+    let mut planner = planner_of_model(bench, model, None)?;
     let start = planner
         .settings
         .guidance
@@ -437,14 +447,8 @@ pub fn guide_states(
         .start;
     planner.settings.guidance = None;
     let at = guide_state_times(start);
-    let mut distinct: Vec<&xflowmp_motion::Task> = Vec::new();
-    for t in tasks {
-        if !distinct.contains(&t) {
-            distinct.push(t);
-        }
-    }
     let (mut rows, mut times, mut of) = (Vec::new(), Vec::new(), Vec::new());
-    for (k, task) in distinct.into_iter().enumerate() {
+    for (k, task) in tasks.iter().enumerate() {
         for (s, batch) in planner.flow_states(task, per_task, seed.wrapping_add(k as u64), &at)? {
             for i in 0..batch.batch() {
                 rows.push(batch.row_vec(i));

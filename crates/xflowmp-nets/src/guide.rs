@@ -133,14 +133,14 @@ pub(crate) struct WeightedGuide {
 
 impl WeightedGuide {
     /// The pull targets `v + Δv` of a batch of drifts `v` (row-major, `s.len()` rows) at states
-    /// `xs`, and how many rows were pushed. Rows the guide leaves alone get `v` itself.
+    /// `xs`. Rows the guide leaves alone get `v` itself.
     pub fn targets(
         &self,
         xs: &[f32],
         v: &[f32],
         s: &[f32],
         tasks: &[Task],
-    ) -> Result<(Vec<f32>, usize), NetError> {
+    ) -> Result<Vec<f32>, NetError> {
         let b = s.len();
         if tasks.len() != b {
             return Err(NetError::shape("tasks of the guided rows", b, tasks.len()));
@@ -155,7 +155,6 @@ impl WeightedGuide {
         let w = v.len() / b;
         let mut target = v.to_vec();
         let mut shift = vec![0f32; w];
-        let mut pushed = 0;
         for (i, row) in target.chunks_exact_mut(w).enumerate() {
             let si = s[i] as f64;
             if !self.guide.active_at(si) {
@@ -167,12 +166,11 @@ impl WeightedGuide {
                 .guide
                 .drift_shift(si, &xs[span.clone()], &v[span], &tasks[i], &mut shift)?
             {
-                pushed += 1;
                 for (t, d) in row.iter_mut().zip(&shift) {
                     *t += d;
                 }
             }
         }
-        Ok((target, pushed))
+        Ok(target)
     }
 }

@@ -91,6 +91,28 @@ where
     }
 }
 
+/// `dst += M src` (or `Mᵀ src`) for one flat motion of `d` coordinates, channels `[q, q̇, q̈]`:
+/// the per-sample-and-coordinate 3 × 3 channel map of [`TapeBackend::map_channels`].
+pub(crate) fn add_channel_map<E: Real>(
+    m: &[[f64; 3]; 3],
+    transpose: bool,
+    d: usize,
+    src: &[E],
+    dst: &mut [E],
+) {
+    for (sr, dr) in src.chunks_exact(3 * d).zip(dst.chunks_exact_mut(3 * d)) {
+        for j in 0..d {
+            let v = [sr[j].f64(), sr[d + j].f64(), sr[2 * d + j].f64()];
+            for c in 0..3 {
+                let acc: f64 = (0..3)
+                    .map(|k| if transpose { m[k][c] } else { m[c][k] } * v[k])
+                    .sum();
+                dr[c * d + j] += E::of(acc);
+            }
+        }
+    }
+}
+
 /// The gradient buffer of `t` in the store (allocated as zeros when absent).
 fn grad_buf<'a, E: Real>(
     grads: &'a mut Gradients<E, Cpu>,
@@ -183,17 +205,7 @@ where
         let (rows, d) = (x.b, x.c / 3);
         let per = x.l * x.c;
         let apply = move |m: &[[f64; 3]; 3], transpose: bool, src: &[E], dst: &mut [E]| {
-            for (sr, dr) in src.chunks_exact(3 * d).zip(dst.chunks_exact_mut(3 * d)) {
-                for j in 0..d {
-                    let v = [sr[j].f64(), sr[d + j].f64(), sr[2 * d + j].f64()];
-                    for c in 0..3 {
-                        let acc: f64 = (0..3)
-                            .map(|k| if transpose { m[k][c] } else { m[c][k] } * v[k])
-                            .sum();
-                        dr[c * d + j] += E::of(acc);
-                    }
-                }
-            }
+            add_channel_map(m, transpose, d, src, dst)
         };
         let mut out = vec![E::ZERO; x.v.len()];
         for r in 0..rows {

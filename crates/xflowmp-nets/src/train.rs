@@ -19,9 +19,10 @@ use crate::guide::{DriftGuide, GuideSpace, GuideStates, WeightedGuide};
 use crate::io::{
     push_net, remove_orphaned_tmp, write_atomic, write_file, Model, NamedTensor, Parsed,
 };
+use crate::kernels::elementwise::add_into;
 use crate::optim::{clip, ema_update, global_norm, Adam, AdamConfig, LrSchedule};
 use crate::source::BatchSource;
-use crate::tape::{Scratch, TapeBackend};
+use crate::tape::{add_channel_map, Scratch, TapeBackend};
 use crate::unet::Backend;
 use crate::{NetError, Network, UNetConfig};
 
@@ -481,18 +482,24 @@ impl Trainer {
         };
         let mut gm = 0.0;
         if let Some(g) = guide {
-            let (target, _) = g.targets(&xs, &drift.v, s, tasks)?;
+            let target = g.targets(&xs, &drift.v, s, tasks)?;
             let (pulled, target) = match g.space {
                 GuideSpace::Drift => (drift, target),
                 GuideSpace::EndPoint => {
                     // x̂1 = B⁻¹ v − B⁻¹ A x_s: the pull on x̂1 is the pull on B⁻¹ v (the A x_s
-                    // part is the same in both), so both sides go through B⁻¹ on the tape.
+                    // part is the same in both), so the drift goes through B⁻¹ on the tape and
+                    // the fixed target through the same maps off it.
                     let inverses = self.endpoint_maps(s)?;
-                    let mapped_target =
-                        be.input(target, b, self.layout.len, self.layout.channels())?;
-                    let mapped_target = be.map_channels(mapped_target, &inverses)?;
-                    let y = be.map_channels(drift, &inverses)?;
-                    (y, mapped_target.v.to_vec())
+                    let w = self.layout.width();
+                    let mut mapped = vec![0f32; target.len()];
+                    for ((m, t), y) in inverses
+                        .iter()
+                        .zip(target.chunks_exact(w))
+                        .zip(mapped.chunks_exact_mut(w))
+                    {
+                        add_channel_map(m, false, self.layout.dof, t, y);
+                    }
+                    (be.map_channels(drift, &inverses)?, mapped)
                 }
             };
             let (with_guide, term) = be.pull(loss, pulled, target, g.weight as f32)?;
@@ -609,9 +616,7 @@ impl Trainer {
                 self.guide.as_ref(),
             )?;
             for (a, b) in gf.iter_mut().zip(&g) {
-                for (x, y) in a.iter_mut().zip(b) {
-                    *x += y;
-                }
+                add_into(a, b);
             }
             gm = term;
         }

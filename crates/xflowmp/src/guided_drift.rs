@@ -8,12 +8,12 @@
 //! its states), and the change `Δv = λ B(s) δ`.
 
 use xflowmp_bridge::{MeanPath, DATA_PARAM_GAP};
-use xflowmp_limits::StateTracking;
 use xflowmp_motion::{ChannelScale, MotionLayout, MotionSpace, SplineCodec, Task};
 use xflowmp_nets::{DriftGuide, Model, NetError};
 
 use crate::guidance::{self, PushSpace, Smoother};
-use crate::{Environment, Guidance, PlanError, SamplerSettings, SettingsError};
+use crate::planner::{check_environment_dof, state_tracking};
+use crate::{Environment, Guidance, PlanError, SamplerSettings};
 
 /// A model's cost guidance over one environment, as a [`DriftGuide`] of its training.
 pub struct GuidedDrift {
@@ -43,20 +43,11 @@ impl GuidedDrift {
         })?;
         guidance.validate()?;
         let layout = model.layout;
-        if environment.dof() != layout.dof {
-            return Err(SettingsError::DimensionMismatch {
-                environment: environment.name(),
-                environment_dof: environment.dof(),
-                model_dof: layout.dof,
-            }
-            .into());
-        }
+        check_environment_dof(environment.as_ref(), &layout)?;
         let codec = match model.space {
             MotionSpace::Grid => None,
             MotionSpace::Spline(space) => {
-                let [_, s_v, s_a] = model.channel_scale.scale.map(f64::from);
-                let tracking =
-                    StateTracking::from_channel_scales(settings.derivative_tracking, s_v, s_a);
+                let tracking = state_tracking(&model.channel_scale, settings);
                 Some(
                     SplineCodec::new(space, layout)?
                         .with_tracking(tracking.velocity, tracking.acceleration)?,

@@ -243,14 +243,7 @@ impl Planner {
 
     /// Sets the environment used for task checks, verdicts and repair.
     pub fn with_environment(mut self, env: Box<dyn Environment>) -> Result<Self, PlanError> {
-        if env.dof() != self.layout.dof {
-            return Err(SettingsError::DimensionMismatch {
-                environment: env.name(),
-                environment_dof: env.dof(),
-                model_dof: self.layout.dof,
-            }
-            .into());
-        }
+        check_environment_dof(env.as_ref(), &self.layout)?;
         self.environment = Some(env);
         Ok(self)
     }
@@ -373,11 +366,11 @@ impl Planner {
     ) -> Result<(MotionBatch, MotionBatch), PlanError> {
         let settings = self.checked_settings(task, n)?;
         let (x0, solution) = self.integrate_states(task, n, seed, &[], &settings)?;
-        let (layout, w) = (self.state_layout, self.state_layout.width());
-        let batch = |v: &[f32]| {
-            MotionBatch::from_mat(layout, faer::Mat::from_fn(n, w, |i, k| v[i * w + k]))
-        };
-        Ok((batch(&x0)?, batch(&solution.state)?))
+        let layout = self.state_layout;
+        Ok((
+            state_batch(layout, n, &x0)?,
+            state_batch(layout, n, &solution.state)?,
+        ))
     }
 
     /// The states this planner's flow passes through for `task`: `n` samples drawn from `seed`
@@ -395,16 +388,10 @@ impl Planner {
     ) -> Result<Vec<(f64, MotionBatch)>, PlanError> {
         let settings = self.checked_settings(task, n)?;
         let (_, solution) = self.integrate_states(task, n, seed, at, &settings)?;
-        let (layout, w) = (self.state_layout, self.state_layout.width());
         solution
             .snapshots
             .into_iter()
-            .map(|snap| {
-                let v = snap.state;
-                let batch =
-                    MotionBatch::from_mat(layout, faer::Mat::from_fn(n, w, |i, k| v[i * w + k]))?;
-                Ok((snap.s, batch))
-            })
+            .map(|snap| Ok((snap.s, state_batch(self.state_layout, n, &snap.state)?)))
             .collect()
     }
 
@@ -419,7 +406,7 @@ impl Planner {
     ) -> Result<Plan, PlanError> {
         let t0 = Instant::now();
         let settings = self.checked_settings(task, n)?;
-        let tracking = self.state_tracking(&settings);
+        let tracking = state_tracking(&self.channel_scale, &settings);
         let (layout, state_layout) = (self.layout, self.state_layout);
         let (_, solution) = self.integrate_states(task, n, seed, snapshots_at, &settings)?;
         let b = n;
@@ -577,13 +564,6 @@ impl Planner {
         Ok(settings)
     }
 
-    /// The derivative tracking of the projection and of a spline model's decoding, from the
-    /// settings' weight and the model's channel scales.
-    fn state_tracking(&self, settings: &SamplerSettings) -> StateTracking {
-        let [_, s_v, s_a] = self.channel_scale.scale.map(f64::from);
-        StateTracking::from_channel_scales(settings.derivative_tracking, s_v, s_a)
-    }
-
     /// Draws the `n` starting states `x0 = τ z`, `z ~ N(0, I)` (seeded by `seed`), and
     /// integrates the field from them with `settings`' solver, form and guidance: the starts
     /// and the solution, in the networks' model space (row-major, `n × state width`).
@@ -600,7 +580,7 @@ impl Planner {
         let g = self.bridge.diffusion();
         // A spline model's states are decoded with the projection's derivative tracking: the
         // control points that also follow the generated derivative channels.
-        let tracking = self.state_tracking(settings);
+        let tracking = state_tracking(&self.channel_scale, settings);
         let want = [tracking.velocity, tracking.acceleration];
         if let Some(codec) = self.codec.as_ref().filter(|c| c.tracking() != want) {
             self.codec = Some(codec.clone().with_tracking(want[0], want[1])?);
@@ -818,6 +798,41 @@ fn repair_sample(
         }
     }
     Ok(Some(outcome))
+}
+
+/// `n` row-major states of `layout` as a batch.
+fn state_batch(layout: MotionLayout, n: usize, v: &[f32]) -> Result<MotionBatch, PlanError> {
+    let w = layout.width();
+    Ok(MotionBatch::from_mat(
+        layout,
+        faer::Mat::from_fn(n, w, |i, k| v[i * w + k]),
+    )?)
+}
+
+/// Refuses an environment whose dimension is not the model's motions'.
+pub(crate) fn check_environment_dof(
+    env: &dyn Environment,
+    layout: &MotionLayout,
+) -> Result<(), PlanError> {
+    if env.dof() != layout.dof {
+        return Err(SettingsError::DimensionMismatch {
+            environment: env.name(),
+            environment_dof: env.dof(),
+            model_dof: layout.dof,
+        }
+        .into());
+    }
+    Ok(())
+}
+
+/// The derivative tracking of the projection and of a spline model's decoding: the settings'
+/// weight `β` over the model's channel scales `s_v`, `s_a`.
+pub(crate) fn state_tracking(
+    channel_scale: &ChannelScale,
+    settings: &SamplerSettings,
+) -> StateTracking {
+    let [_, s_v, s_a] = channel_scale.scale.map(f64::from);
+    StateTracking::from_channel_scales(settings.derivative_tracking, s_v, s_a)
 }
 
 /// Writes the task's start and goal into the first and last position samples of every motion
